@@ -1,0 +1,90 @@
+"""The Python protocol against the shared vectors (spec/vectors/protocol_v1.json), the same
+file the firmware's C tests check."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pdfs_host.protocol import cobs
+from pdfs_host.protocol import messages as m
+from pdfs_host.protocol.crc import crc16
+from pdfs_host.protocol.framing import FrameDecoder
+
+ROOT = Path(__file__).resolve().parents[2]
+VECTORS = json.loads((ROOT / "spec" / "vectors" / "protocol_v1.json").read_text())
+
+
+def test_vectors_file_is_current():
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "gen_protocol_vectors.py"), "--check"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_crc16_check_value_and_vectors():
+    assert crc16(b"123456789") == 0x29B1
+    for v in VECTORS["crc16"]:
+        assert crc16(bytes.fromhex(v["data_hex"])) == v["crc"]
+
+
+@pytest.mark.parametrize("v", VECTORS["cobs"], ids=lambda v: v["raw_hex"][:12] or "empty")
+def test_cobs_vectors(v):
+    raw, enc = bytes.fromhex(v["raw_hex"]), bytes.fromhex(v["encoded_hex"])
+    assert cobs.encode(raw) == enc
+    assert cobs.decode(enc) == raw
+    assert 0 not in enc
+
+
+def test_every_message_type_has_a_vector():
+    assert {v["type"] for v in VECTORS["frames"]} == set(m.MESSAGES)
+
+
+@pytest.mark.parametrize("v", VECTORS["frames"], ids=lambda v: v["name"])
+def test_frame_vectors_decode_and_encode(v):
+    wire = bytes.fromhex(v["wire_hex"])
+    dec = FrameDecoder()
+    frames = dec.feed(wire)
+    assert len(frames) == 1 and dec.crc_errors == 0 and dec.framing_errors == 0
+    f = frames[0]
+    assert (f.type, f.seq, f.payload.hex()) == (v["type"], v["seq"], v["payload_hex"])
+    msg = m.decode_message(f)
+    assert msg.to_fields() == v["fields"]
+    rebuilt = m.MESSAGES[v["type"]].from_fields(v["fields"])
+    assert rebuilt.encode(v["seq"]) == wire
+
+
+@pytest.mark.parametrize("v", VECTORS["bad_frames"], ids=lambda v: v["name"])
+def test_bad_frame_vectors(v):
+    wire = bytes.fromhex(v["wire_hex"])
+    for chunking in ("whole", "bytewise"):
+        dec = FrameDecoder()
+        if chunking == "whole":
+            frames = dec.feed(wire)
+        else:
+            frames = [f for b in wire for f in dec.feed(bytes([b]))]
+        assert dec.crc_errors == v["crc_errors"]
+        assert dec.framing_errors == v["framing_errors"]
+        assert [{"type": f.type, "seq": f.seq} for f in frames] == v["frames"]
+        errors = []
+        for f in frames:
+            try:
+                m.decode_message(f)
+            except m.MessageError as e:
+                errors.append(e.code.name)
+        if v["error"].startswith("E_"):
+            assert errors == [v["error"]]
+        else:
+            assert errors == []
+
+
+def test_payload_sizes_match_protocol_md():
+    sizes = {m.Info: 72, m.Telemetry: 48, m.Cycle: 68, m.StartTrial: 20, m.PosFix: 12,
+             m.ParamValue: 16, m.Event: 10, m.Nack: 6, m.Ack: 2, m.SetGait: 6, m.SetAction: 6,
+             m.Stop: 1, m.ParamGet: 2, m.ParamSet: 6, m.PolicyBegin: 8, m.Hello: 0}
+    for cls, n in sizes.items():
+        assert cls.payload_size() == n, cls.__name__
+    # link budget of protocol.md: TELEMETRY is 55 bytes on the wire
+    tel = next(v for v in VECTORS["frames"] if v["name"] == "telemetry")
+    assert len(bytes.fromhex(tel["wire_hex"])) == 55
