@@ -1,0 +1,6 @@
+"""pdfs_host: the `pdfs` command line (flash, trial, emulate, metrics, plot) and the HIL emulator.
+
+Runs without torch. Entry point: `pdfs_host.cli:main`.
+"""
+
+__version__ = "0.1.0"
