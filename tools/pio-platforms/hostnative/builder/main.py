@@ -10,10 +10,13 @@ custom options in platformio.ini:
   custom_cc = gcc             ; C compiler (custom_cxx for C++), e.g. clang
 
 `pio test` always builds the test program (artifact forced to `program`), so an
-environment whose sources have no main() can still run its unit tests.
+environment whose sources have no main() can still run its unit tests. In the test
+program the sources are linked from an archive (see build_test_program): a test may
+define its own fake of any function the sources define.
 Sources come from build_src_filter (PlatformIO globs them, so new files are picked up).
 """
 
+import os
 import sys
 
 from SCons.Script import AlwaysBuild, Default, DefaultEnvironment  # pylint: disable=import-error
@@ -45,16 +48,49 @@ progname = env.GetProjectOption("custom_progname", "lib" + env["PIOENV"])
 
 if artifact == "shared":
     # Before BuildProgram: the project's objects are built by a clone of this env.
-    env.Append(CCFLAGS=["-fPIC"], LINKFLAGS=["-shared"])
+    # -z defs: an unresolved symbol fails the link, not the later dlopen() / ctypes load
+    env.Append(CCFLAGS=["-fPIC"], LINKFLAGS=["-shared", "-Wl,-z,defs"])
     env.Replace(PROGNAME=progname, PROGSUFFIX=".so")
 
-if artifact == "static":
+
+
+def _process_deps():
+    """What env.BuildProgram() does before linking: flags, then the project's objects."""
     env.ProcessProgramDeps()
     env.ProcessCompileDbToolchainOption()
     env.ProcessProjectDeps()
-    target = env.StaticLibrary("$BUILD_DIR/" + progname, env["PIOBUILDFILES"])
-    env.Replace(PIOMAINPROG=target)
     print("Building in %s mode" % env["BUILD_TYPE"])
+    return env.Flatten(env["PIOBUILDFILES"])
+
+
+def build_test_program():
+    """The test program: test objects + the project's sources as an archive.
+
+    Linking the sources from an archive (not as loose objects) lets a test program define
+    its own version of a function, e.g. a fake of a HAL call: the archive member that
+    would define it is then not linked, provided the test needs nothing else from that
+    object file. It also keeps a test from needing every module of the sources.
+    """
+    objects = _process_deps()
+    src_dir = os.path.abspath(env.subst("$BUILD_SRC_DIR")) + os.sep
+    src_objects = [o for o in objects if o.get_abspath().startswith(src_dir)]
+    test_objects = [o for o in objects if not o.get_abspath().startswith(src_dir)]
+    if src_objects:
+        archive = env.StaticLibrary("$BUILD_DIR/libsources_under_test", src_objects)
+        env.Prepend(LIBS=archive)
+    if env.get("LIBS"):
+        env.Prepend(_LIBFLAGS="-Wl,--start-group ")
+        env.Append(_LIBFLAGS=" -Wl,--end-group")
+    program = env.Program(env.subst("$PROGPATH"), test_objects)
+    env.Replace(PIOMAINPROG=program)
+    return program
+
+
+if "test" in env["BUILD_TYPE"]:
+    target = build_test_program()
+elif artifact == "static":
+    target = env.StaticLibrary("$BUILD_DIR/" + progname, _process_deps())
+    env.Replace(PIOMAINPROG=target)
 else:
     target = env.BuildProgram()
 
