@@ -53,7 +53,6 @@ if artifact == "shared":
     env.Replace(PROGNAME=progname, PROGSUFFIX=".so")
 
 
-
 def _process_deps():
     """What env.BuildProgram() does before linking: flags, then the project's objects."""
     env.ProcessProgramDeps()
