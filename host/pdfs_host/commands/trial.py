@@ -1,0 +1,468 @@
+"""`pdfs trial`: run one timed trial on the board (or the emulator) and log it.
+
+Handshake; record the firmware build id and policy hash; bind the tracker stream; wait for
+the first fix (the trial frame's origin) and convert the target to the tank frame; start
+the trial; relay every fix to the board as POS_FIX; log every frame and fix as it arrives;
+end at the board's TRIAL_ENDED (Ctrl-C sends STOP first); print the summary of the log.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import queue
+import signal
+import sys
+import time
+from dataclasses import dataclass
+
+from pdfs_host import __version__, emulator_registry
+from pdfs_host.errors import PdfsError
+from pdfs_host.protocol import codes
+from pdfs_host.protocol import messages as m
+from pdfs_host.protocol.codes import ErrorCode, EventCode, Mode
+from pdfs_host.protocol.units import action_to_i16, gait_to_wire, pos_to_0p1mm, yaw_to_1e4rad
+
+MODES = {"onboard": Mode.ONBOARD, "host": Mode.HOST, "open-loop": Mode.OPEN_LOOP}
+DEFAULT_GAIT = (3.0, 20.0)         # the centre of act_v1: a = (0, 0)
+FIRST_FIX_TIMEOUT_S = 5.0
+SILENCE_TIMEOUT_S = 3.0            # no frame at all from the board for this long: it is gone
+KEEPALIVE_S = 0.2                  # host traffic at least this often (board time and host time)
+DRAIN_S = 0.3                      # keep logging this long after the trial ended
+EXIT_TRIAL_ABORTED = 3
+EXIT_INTERRUPTED = 130
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "trial", help="run a timed trial on the board or emulator and log it",
+        description="Run a timed trial: handshake, start, relay tracker fixes, log every telemetry frame "
+                    "and fix as it arrives (crash-safe), end with the summary (e_pos, COT, energy, ...).")
+    p.add_argument("--port", required=True, help="serial device path or pyserial URL (socket://HOST:PORT)")
+    p.add_argument("--log", required=True, metavar="FILE",
+                   help="trial log: .csv (plus a .meta.json sidecar) or .mcap")
+    p.add_argument("--target", required=True, metavar="X[,Y]",
+                   help="target in the trial frame, metres: X ahead of the fish's start pose, Y to its left (default 0)")
+    p.add_argument("--horizon", required=True, type=float, metavar="T", help="trial duration, seconds (1..120)")
+    p.add_argument("--mode", choices=sorted(MODES), default="onboard",
+                   help="onboard: the board's int8 policy decides (default); host: the float ONNX policy runs here "
+                        "($PDFS_HOST_POLICY or models/policy.onnx); open-loop: hold --gait")
+    p.add_argument("--gait", metavar="F,A",
+                   help=f"open-loop gait: frequency Hz (1..5), amplitude deg (10..30); default {DEFAULT_GAIT[0]:g},{DEFAULT_GAIT[1]:g}")
+    p.add_argument("--tracker", metavar="URL",
+                   help="tracker stream to receive, udp://HOST:PORT (found automatically for the emulator)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON document on stdout")
+    p.set_defaults(func=run)
+
+
+@dataclass
+class TrialArgs:
+    port: str
+    log: str
+    target: tuple[float, float]
+    horizon_s: float
+    mode: Mode
+    gait: tuple[float, float]
+    tracker: str | None
+    json: bool
+
+
+def parse_target(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) not in (1, 2) or not all(math.isfinite(v) for v in vals):
+        raise PdfsError(f"--target {text!r} is not X or X,Y in metres", hint="e.g. --target 1.5 or --target 1.5,-0.3",
+                        exit_code=2)
+    return (vals[0], vals[1] if len(vals) == 2 else 0.0)
+
+
+def parse_gait(text: str) -> tuple[float, float]:
+    try:
+        f, a = (float(p) for p in text.split(","))
+    except ValueError:
+        raise PdfsError(f"--gait {text!r} is not F,A", hint="frequency Hz and amplitude deg, e.g. --gait 2.5,25",
+                        exit_code=2) from None
+    if not (1.0 <= f <= 5.0 and 10.0 <= a <= 30.0):
+        raise PdfsError(f"--gait {text!r} is outside the act_v1 ranges", hint="frequency 1..5 Hz, amplitude 10..30 deg",
+                        exit_code=2)
+    return f, a
+
+
+def check_args(args) -> TrialArgs:
+    mode = MODES[args.mode]
+    if not (1.0 <= args.horizon <= 120.0):
+        raise PdfsError(f"--horizon {args.horizon:g} s is outside 1..120 s", hint="the board accepts 1 to 120 s",
+                        exit_code=2)
+    if args.gait is not None and mode != Mode.OPEN_LOOP:
+        raise PdfsError("--gait only applies to --mode open-loop",
+                        hint="onboard and host modes let the policy choose the gait", exit_code=2)
+    gait = parse_gait(args.gait) if args.gait else DEFAULT_GAIT
+    return TrialArgs(port=args.port, log=args.log, target=parse_target(args.target), horizon_s=args.horizon,
+                     mode=mode, gait=gait, tracker=args.tracker, json=args.json)
+
+
+def resolve_tracker(port: str, tracker: str | None) -> str:
+    if tracker:
+        return tracker
+    entry = emulator_registry.lookup(port)
+    if entry is None:
+        raise PdfsError(f"no tracker stream known for {port}",
+                        hint="pass --tracker udp://HOST:PORT, the address the tank's tracker bridge sends its fixes to")
+    return entry["tracker"]
+
+
+def trial_to_tank(origin, target: tuple[float, float]) -> tuple[float, float]:
+    """contracts.md 1: X ahead along the start heading, Y to its left, from the start pose."""
+    c, s = math.cos(origin.yaw), math.sin(origin.yaw)
+    return (origin.x + target[0] * c - target[1] * s, origin.y + target[0] * s + target[1] * c)
+
+
+_START_HINTS = {
+    ErrorCode.E_SENSOR: "a sensor is faulted on the board: check the IMU and power sensor wiring, then power-cycle it",
+    ErrorCode.E_STATE: "a trial is still running or the board is in fault state: wait a second (the host timeout "
+                       "ends an orphaned trial) or power-cycle the board",
+    ErrorCode.E_RANGE: "target must be within +-2147 km and the horizon 1..120 s; the gait within act_v1",
+}
+
+
+class _Terminate(Exception):
+    """SIGTERM: treated like Ctrl-C (the fish is stopped, the log closed)."""
+
+
+def run(args) -> int:
+    from pdfs_host.device import Device
+    from pdfs_host.metrics import format_summary, summarize
+    from pdfs_host.tracker import TrackerStream
+    from pdfs_host.trial_log import read_log
+
+    ta = check_args(args)
+    tracker_url = resolve_tracker(ta.port, ta.tracker)
+    policy = None
+    if ta.mode == Mode.HOST:
+        from pdfs_host.host_policy import HostPolicy
+        policy = HostPolicy()
+
+    dev = Device.open(ta.port)
+    try:
+        info = dev.connect()
+        dims = tuple(info.dims[: info.n_layers + 1])
+        if policy is not None:
+            policy.check_board(info.spec_id, dims)
+        with TrackerStream(tracker_url) as tracker:
+            outcome = run_trial(dev, info, tracker, ta, policy)
+    finally:
+        dev.close()
+
+    log = read_log(ta.log)
+    summary = summarize(log)
+    summary["log"] = ta.log
+    if summary["fixes"] and summary["duration_s"] > 0:
+        fix_rate = summary["fixes"] / summary["duration_s"]
+        if fix_rate < 20.0:
+            print(f"pdfs: warning: the tracker delivered {fix_rate:.1f} fixes/s, below the 20 Hz the board expects",
+                  file=sys.stderr)
+    if ta.json:
+        print(json.dumps(summary, sort_keys=True))
+    else:
+        print(f"log              {ta.log}")
+        print(format_summary(summary))
+    sys.stdout.flush()
+    if outcome.interrupted:
+        print("pdfs: interrupted: the fish was stopped; the log is complete up to here", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if outcome.failure:
+        raise PdfsError(outcome.failure, hint=outcome.hint, exit_code=EXIT_TRIAL_ABORTED)
+    return 0
+
+
+@dataclass
+class Outcome:
+    interrupted: bool = False
+    failure: str | None = None
+    hint: str | None = None
+
+
+def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
+    from pdfs_host.progress import Status
+    from pdfs_host.recorder import Recorder
+    from pdfs_host.trial_log import open_writer
+
+    meta = {
+        "pdfs_version": __version__,
+        "argv": list(sys.argv),
+        "args": {"port": ta.port, "log": ta.log, "target": list(ta.target), "horizon": ta.horizon_s,
+                 "mode": ta.mode.name.lower().replace("_", "-"), "gait": list(ta.gait), "tracker": ta.tracker,
+                 "json": ta.json},
+        "port": ta.port, "tracker": tracker.url, "mode": ta.mode.name.lower().replace("_", "-"),
+        "horizon_s": ta.horizon_s, "target_trial": list(ta.target),
+        "gait": list(ta.gait) if ta.mode == Mode.OPEN_LOOP else None,
+        "build_id": info.build_id, "fw_version": info.fw_version, "spec_id": info.spec_id,
+        "policy_hash": info.policy_hash.hex(), "policy_crc32": f"{info.policy_crc32:08x}",
+        "policy_source": codes.enum_name(codes.PolicySource, info.policy_source).lower(),
+        "dims": list(info.dims[: info.n_layers + 1]), "baud": info.baud, "telemetry_hz": info.telemetry_hz,
+        "accel_lsb_per_g": info.accel_lsb_per_g, "gyro_lsb_per_dps_x10": info.gyro_lsb_per_dps_x10,
+        "reset_reason": codes.enum_name(codes.ResetReason, info.reset_reason).lower(),
+        "emulator": info.is_emulator, "started_unix": time.time(),
+    }
+    if policy is not None:
+        meta["host_policy"] = {"path": str(policy.path), "sha256": policy.sha256, "spec_id": policy.spec_id,
+                               "checkpoint_sha256": policy.metadata.get("pdfs.checkpoint_sha256")}
+    writer = open_writer(ta.log, meta)
+    rec = Recorder(writer, clock=dev.clock)
+    status = Status()
+    q: queue.Queue = queue.Queue()
+    dev.add_listener(lambda msg, seq, t: q.put((msg, seq, t)))
+    rec.link(dev.stats.crc_errors, dev.stats.framing_errors, dev.stats.bad_messages)
+    outcome = Outcome()
+    st = _TrialState()
+
+    old_term = signal.getsignal(signal.SIGTERM)
+
+    def on_term(signum, frame):
+        raise _Terminate()
+
+    try:
+        signal.signal(signal.SIGTERM, on_term)
+    except ValueError:  # not the main thread (tests)
+        old_term = None
+    end_meta: dict = {}
+    try:
+        try:
+            origin = _wait_first_fix(dev, tracker, rec, q, st, tracker.url)
+            target_tank = trial_to_tank(origin, ta.target)
+            more = {"origin_tank": [origin.x, origin.y, origin.yaw], "target_tank": list(target_tank)}
+            writer.update_meta(more)  # persisted now: a log cut short still has its target
+            end_meta.update(more)
+            _start(dev, rec, ta, target_tank, st)
+            _loop(dev, tracker, rec, q, st, ta, policy, status)
+        except (KeyboardInterrupt, _Terminate):
+            outcome.interrupted = True
+            status.clear()
+            rec.note("interrupted: sending STOP")
+            _stop(dev, rec, q, st, tracker)
+        status.clear()
+        if not outcome.interrupted:
+            outcome.failure, outcome.hint = st.failure, st.hint
+        _drain(dev, tracker, rec, q, st, DRAIN_S)
+    except PdfsError as exc:
+        # the link died or the board went silent: keep what was logged, say what happened
+        status.clear()
+        rec.note(f"error: {exc.message}")
+        end_meta["error"] = exc.message
+        try:
+            if st.started and not st.ended and dev.error is None:
+                _stop(dev, rec, q, st, tracker)
+        except PdfsError:
+            pass
+        outcome.failure, outcome.hint = exc.message, exc.hint
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+        try:
+            rec.link(dev.stats.crc_errors, dev.stats.framing_errors, dev.stats.bad_messages)
+        finally:
+            end_meta.update({"ended_unix": time.time(), "interrupted": outcome.interrupted,
+                             "failure": outcome.failure, "link": dev.stats.to_dict(),
+                             "tracker_bad_lines": tracker.bad_lines})
+            writer.close(end_meta)
+    return outcome
+
+
+class _TrialState:
+    def __init__(self) -> None:
+        self.started = False
+        self.ended = False
+        self.start_sent_host_t: float | None = None
+        self.start_board_t: float | None = None
+        self.board_t: float | None = None
+        self.last_tx_host_t = 0.0
+        self.last_tx_board_t: float | None = None
+        self.last_rx_host_t = time.monotonic()
+        self.last_fix = None
+        self.fixes = 0
+        self.samples = 0
+        self.failure: str | None = None
+        self.hint: str | None = None
+        self.saw_trial_started = False
+
+
+def _relay(dev, rec, st, fix) -> None:
+    rec.fix(fix)
+    st.last_fix = fix
+    st.fixes += 1
+    age = int(min(65535, max(0, round((dev.clock() - fix.host_t) * 1000))))
+    dev.send(m.PosFix(x_0p1mm=pos_to_0p1mm(fix.x), y_0p1mm=pos_to_0p1mm(fix.y),
+                      yaw_1e4rad=yaw_to_1e4rad(fix.yaw), age_ms=age))
+    st.last_tx_host_t = dev.clock()
+    st.last_tx_board_t = st.board_t
+
+
+def _pump(dev, tracker, rec, q, st, timeout: float, on_frame=None) -> None:
+    """Relay fixes that arrived and log the device frames queued, waiting up to ``timeout``."""
+    for fix in tracker.read(0.0):
+        _relay(dev, rec, st, fix)
+    try:
+        item = q.get(timeout=timeout)
+    except queue.Empty:
+        item = None
+    while item is not None:
+        msg, seq, host_t = item
+        row = rec.frame(msg, seq, host_t)
+        st.last_rx_host_t = host_t
+        if row is not None and "board_t" in row:
+            st.board_t = row["board_t"]
+        if isinstance(msg, m.Event) and msg.code == EventCode.TRIAL_STARTED:
+            st.saw_trial_started = True
+        if on_frame is not None:
+            on_frame(msg, row)
+        try:
+            item = q.get_nowait()
+        except queue.Empty:
+            item = None
+    if dev.error is not None:
+        raise dev.error
+
+
+def _wait_first_fix(dev, tracker, rec, q, st, url: str):
+    deadline = dev.clock() + FIRST_FIX_TIMEOUT_S
+    while st.last_fix is None:
+        if dev.clock() > deadline:
+            raise PdfsError(f"no tracker fix arrived on {url} within {FIRST_FIX_TIMEOUT_S:g} s",
+                            hint="check that the tracker bridge (or the emulator) sends `t x y yaw` lines to "
+                                 "this address; pass --tracker udp://HOST:PORT")
+        _pump(dev, tracker, rec, q, st, 0.01)
+        _keepalive(dev, st)
+    return st.last_fix
+
+
+def _keepalive(dev, st) -> None:
+    now = dev.clock()
+    by_host = now - st.last_tx_host_t >= KEEPALIVE_S
+    by_board = (st.board_t is not None and st.last_tx_board_t is not None
+                and st.board_t - st.last_tx_board_t >= KEEPALIVE_S)
+    if by_host or by_board:
+        dev.send(m.Ping())
+        st.last_tx_host_t = now
+        st.last_tx_board_t = st.board_t
+
+
+def _start(dev, rec, ta: TrialArgs, target_tank, st) -> None:
+    f_mhz, a_cdeg, b_cdeg = gait_to_wire(ta.gait[0], ta.gait[1], 0.0)
+    if ta.mode != Mode.OPEN_LOOP:
+        f_mhz = a_cdeg = b_cdeg = 0
+    tx, ty = (int(round(v * 1000)) for v in target_tank)
+    if not all(-(2**31) <= v < 2**31 for v in (tx, ty)):
+        raise PdfsError(f"target {ta.target} is too far away", hint="targets are metres in the tank", exit_code=2)
+    msg = m.StartTrial(mode=int(ta.mode), flags=0, target_x_mm=tx, target_y_mm=ty,
+                       horizon_ms=int(round(ta.horizon_s * 1000)), freq_mhz=f_mhz, amp_cdeg=a_cdeg,
+                       bias_cdeg=b_cdeg)
+    rec.note(f"START_TRIAL mode={ta.mode.name.lower()} target_tank_mm={tx},{ty} "
+             f"horizon_ms={msg.horizon_ms}")
+    st.start_sent_host_t = dev.clock()
+    try:
+        dev.request(msg, timeout=0.5, retries=2, nack_hint=None,
+                    on_retry_nack=lambda n: n.error == ErrorCode.E_STATE and st.saw_trial_started)
+    except PdfsError as exc:
+        code = getattr(exc, "code", None)
+        if code is not None and code in _START_HINTS:
+            exc.hint = _START_HINTS[ErrorCode(code)]
+        raise
+    st.started = True
+    st.last_tx_host_t = dev.clock()
+
+
+def _loop(dev, tracker, rec, q, st, ta: TrialArgs, policy, status) -> None:
+    from pdfs_host.protocol.codes import EndReason
+
+    horizon = ta.horizon_s
+    host_deadline = dev.clock() + horizon + 15.0   # backstop only: the board ends the trial
+    last_link = dev.clock()
+
+    def on_frame(msg, row):
+        if isinstance(msg, m.Telemetry):
+            st.samples += 1
+        elif isinstance(msg, m.Event):
+            if msg.code == EventCode.TRIAL_STARTED and st.start_board_t is None:
+                st.start_board_t = row["board_t"]
+            elif msg.code == EventCode.TRIAL_ENDED and st.start_board_t is not None:
+                st.ended = True
+                reason = codes.enum_name(EndReason, msg.value)
+                if msg.value == EndReason.HOST_TIMEOUT:
+                    st.failure = "the board ended the trial: no host traffic for host_timeout_ms (HOST_TIMEOUT failsafe)"
+                    st.hint = "the host or the link stalled; check the cable and the machine's load"
+                elif msg.value in (EndReason.IMU_FAULT, EndReason.POWER_FAULT):
+                    which = "IMU (MPU-6050)" if msg.value == EndReason.IMU_FAULT else "power sensor (INA219)"
+                    st.failure = f"the trial ended early: the {which} stopped answering ({reason})"
+                    st.hint = "check the sensor's wiring and power-cycle the board; the log is complete up to the fault"
+                elif msg.value not in (EndReason.HORIZON, EndReason.STOP_COMMAND):
+                    st.failure = f"the trial ended with reason {reason}"
+            elif msg.code == EventCode.BOOT and st.start_board_t is not None:
+                st.ended = True
+                st.failure = (f"the board reset during the trial (reset reason "
+                              f"{codes.enum_name(codes.ResetReason, msg.value).lower()})")
+                st.hint = "the log is intact up to the reset; check the power supply (brown-out) or the watchdog"
+            elif msg.code == EventCode.SENSOR_FAULT:
+                rec.note(f"sensor fault reported: {'IMU' if msg.value == 0 else 'power sensor'}")
+        elif isinstance(msg, m.Cycle) and policy is not None and not st.ended:
+            a = policy.act(msg.obs)
+            act = tuple(action_to_i16(float(v)) for v in a)
+            try:
+                dev.request(m.SetAction(action=act), timeout=0.2, retries=1)
+            except PdfsError as exc:
+                if getattr(exc, "code", None) != ErrorCode.E_STATE:  # the trial just ended
+                    rec.note(f"SET_ACTION failed: {exc.message}")
+            st.last_tx_host_t = dev.clock()
+            st.last_tx_board_t = st.board_t
+
+    while not st.ended:
+        _pump(dev, tracker, rec, q, st, 0.005, on_frame)
+        _keepalive(dev, st)
+        now = dev.clock()
+        if now - last_link >= 1.0:
+            rec.link(dev.stats.crc_errors, dev.stats.framing_errors, dev.stats.bad_messages)
+            last_link = now
+        if now - st.last_rx_host_t > SILENCE_TIMEOUT_S:
+            raise PdfsError(f"the board on {ta.port} went silent for {SILENCE_TIMEOUT_S:g} s during the trial",
+                            hint="it may have lost power or hung; the log is complete up to the silence")
+        if now > host_deadline:
+            rec.note("the board did not end the trial at its horizon: sending STOP")
+            _stop(dev, rec, q, st, tracker)
+            st.failure = "the board did not end the trial at its horizon"
+            st.hint = "the firmware's trial timer did not fire; check the firmware build"
+            break
+        if st.start_board_t is not None and st.board_t is not None:
+            elapsed = st.board_t - st.start_board_t
+            dist = ""
+            if st.last_fix is not None and "origin_tank" in rec.writer.meta:
+                o = rec.writer.meta["origin_tank"]
+                dist = f" | dist {math.hypot(st.last_fix.x - o[0], st.last_fix.y - o[1]):.2f} m"
+            status.show(f"trial {min(elapsed, horizon):5.1f}/{horizon:g} s | samples {st.samples} | "
+                        f"lost {dev.stats.lost_frames} | corrupted {dev.stats.corrupted_frames} | "
+                        f"fixes {st.fixes}{dist}")
+
+
+def _stop(dev, rec, q, st, tracker) -> None:
+    try:
+        dev.request(m.Stop(reason=codes.StopReason.USER), timeout=0.3, retries=5)
+        rec.note("STOP acknowledged")
+    except PdfsError as exc:
+        rec.note(f"STOP not acknowledged: {exc.message}")
+        raise
+    deadline = dev.clock() + 2.0
+    while not st.ended and dev.clock() < deadline:
+        _pump(dev, tracker, rec, q, st, 0.01, lambda msg, row: _mark_end(st, msg))
+    st.ended = True
+
+
+def _mark_end(st, msg) -> None:
+    if isinstance(msg, m.Event) and msg.code in (EventCode.TRIAL_ENDED, EventCode.BOOT):
+        st.ended = True
+
+
+def _drain(dev, tracker, rec, q, st, seconds: float) -> None:
+    deadline = dev.clock() + seconds
+    while dev.clock() < deadline:
+        _pump(dev, tracker, rec, q, st, 0.01)
