@@ -1,0 +1,401 @@
+"""The one typed training configuration (`TrainConfig`) and its named presets.
+
+Every artifact of a run carries `TrainConfig.to_dict()`: the dataset file, the surrogate
+checkpoint, every policy checkpoint (contracts.md 6, `config`) and `report.json`.
+
+Named configurations: `quick` (the whole chain in a few minutes on a 2-core machine, used by
+the tests) and `full` (what produced the shipped policy in `models/`). A FILE (JSON or TOML)
+holds a nested mapping with the same sections as `TrainConfig`; an optional top-level
+`base = "quick" | "full"` names the preset it modifies (default `full`); only the fields it
+names change. Unknown sections or fields are errors that name them.
+
+Nothing here imports torch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+CONFIG_SCHEMA = "pdfs-train-config-1"
+
+
+class ConfigError(ValueError):
+    """A configuration value or file is wrong; the message names the field."""
+
+
+@dataclass
+class DatasetConfig:
+    """Cycle-level transitions from the reference plant (`pdfs_train.dataset`)."""
+
+    n_episodes: int = 480
+    """episodes recorded; the split into train/val/test is by episode"""
+    cycles_per_episode: int = 48
+    """decisions (cycles) per episode; each gives one transition (s_t, a_t, s_t+1)"""
+    n_fish: int = 24
+    """fish simulated at once (one PlantBatch); episodes are recorded in groups of n_fish"""
+    p_hold_freq: float = 0.4
+    """probability that a cycle keeps the previous frequency command (mode `const`)"""
+    p_small_switch: float = 0.3
+    """probability of a small frequency switch, |delta a0| in (tol, 0.3]; the rest are
+    jumps to a uniform new frequency (large switches of both signs)"""
+    p_amp_change: float = 0.3
+    """probability per cycle that the amplitude command is redrawn"""
+    p_steer_change: float = 0.3
+    """probability per cycle that the steering command is redrawn"""
+    steer_scale: float = 1.0
+    """steering draws are uniform in [-steer_scale, steer_scale] (act_v1 units)"""
+    flow_fraction: float = 0.0
+    """fraction of episodes run under a flow perturbation drawn from `flow_specs`"""
+    flow_specs: tuple[str, ...] = ("lateral=0.2", "gust=0.2", "jet=3:1.5")
+    """FlowSpec strings (docs/plant.md) for the perturbed episodes"""
+    split: tuple[float, float, float] = (0.70, 0.15, 0.15)
+    """train / validation / test fractions of the episodes"""
+
+
+@dataclass
+class SurrogateConfig:
+    """Partitioned residual-MLP surrogate (paper Table 1 and appendix A)."""
+
+    depth: int = 3
+    """residual blocks n"""
+    hidden: int = 256
+    """hidden width d_h"""
+    dropout: float = 0.1
+    ln_eps: float = 1e-5
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    batch_size: int = 64
+    patience: int = 30
+    """early stopping: epochs without validation-loss improvement"""
+    max_epochs: int = 400
+    """hard cap on epochs (the paper has none; a run must end)"""
+    loss_mse_weight: float = 0.7
+    loss_mae_weight: float = 0.3
+    mode_tol: float = 0.05
+    """mode classifier tolerance on |a0_t - a0_t-1| (act_v1 units; 0.05 = 0.1 Hz)"""
+    drift_k: tuple[int, ...] = (1, 5, 10, 20)
+    """horizons K (cycles) for the Drift(K) rollout metric"""
+    global_baselines: bool = True
+    """also train the global MLP and global residual MLP over all modes (ablation)"""
+
+
+@dataclass
+class PPOConfig:
+    """PPO hyperparameters (CleanRL ppo_continuous_action semantics).
+
+    The defaults are the paper's Table 3 surrogate column; `PPOConfig.cfd()` is the CFD column
+    (used for the refinement on the reference plant).
+    """
+
+    num_envs: int = 64
+    """environments stepped together (one tensor)"""
+    num_steps: int = 32
+    """steps per environment per rollout; num_envs * num_steps = steps per update (2048)"""
+    minibatch_size: int = 64
+    update_epochs: int = 10
+    lr: float = 3e-4
+    anneal_lr: bool = True
+    """linear learning-rate decay to 0 over the phase's updates"""
+    gamma: float = 0.995
+    gae_lambda: float = 0.98
+    clip_coef: float = 0.20
+    clip_vloss: bool = True
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    norm_adv: bool = True
+    target_kl: float | None = None
+    init_log_std: float = 0.0
+    norm_obs: bool = True
+    norm_reward: bool = True
+    clip_obs: float = 10.0
+    clip_reward: float = 10.0
+    total_steps: int = 2_000_000
+    """environment steps (cycles) of this phase"""
+
+    @property
+    def batch_size(self) -> int:
+        return self.num_envs * self.num_steps
+
+    @classmethod
+    def surrogate(cls, **kw: Any) -> "PPOConfig":
+        """Table 3, surrogate column."""
+        return cls(**kw)
+
+    @classmethod
+    def cfd(cls, **kw: Any) -> "PPOConfig":
+        """Table 3, CFD column: 512 steps per update, minibatch 32, lr 1e-4, clip 0.15,
+        entropy 0.005, gamma 0.995, lambda 0.95, value coef 0.5."""
+        base = dict(num_envs=16, num_steps=32, minibatch_size=32, lr=1e-4, clip_coef=0.15,
+                    ent_coef=0.005, gamma=0.995, gae_lambda=0.95, vf_coef=0.5)
+        base.update(kw)
+        return cls(**base)
+
+
+@dataclass
+class TaskConfig:
+    """Time-constrained point-to-point task and reward (paper eq. 11)."""
+
+    dist_min: float = 0.5
+    """target distance ahead of the start, m (trial frame +x)"""
+    dist_max: float = 2.0
+    lateral_max: float = 0.3
+    """lateral target offset bound, m (uniform in [-lateral_max, lateral_max])"""
+    horizon_min: float = 5.0
+    """horizon T, s"""
+    horizon_max: float = 20.0
+    feasible_speed: tuple[float, float] = (0.04, 0.40)
+    """horizons are drawn so that the mean speed needed, distance / T, lies in this range
+    (m/s) as well as in [horizon_min, horizon_max]; `docs/training.md` explains why"""
+    success_radius: float = 0.10
+    """success: e_pos < success_radius at T"""
+    swim_mode: str = "I"
+    """`I` (goal first) or `II` (energy first): selects (alpha, beta) below"""
+    swim_modes: dict[str, tuple[float, float]] = field(
+        default_factory=lambda: {"I": (1.0, 0.002), "II": (1.0, 0.02)})
+    """(alpha, beta) of r = alpha r_goal - beta c_eff for each swim mode"""
+    terminal_bonus: float = 1.0
+    """r_goal at T: + terminal_bonus * max(0, 1 - e_pos / (2 success_radius))"""
+    terminal_error_weight: float = 1.0
+    """r_goal at T: - terminal_error_weight * e_pos / d0 (d0 the start distance)"""
+    u_min: float = 0.05
+    """c_eff = P / (m g max(U, u_min)): guards small and negative forward speeds, m/s"""
+    ceff_max: float = 20.0
+    """c_eff is clipped to this (a stalled fish would otherwise dominate the return)"""
+    max_cycles: int = 200
+    """time-limit truncation (bootstrapped), a cap above any horizon at 5 Hz (100 cycles)"""
+    flow: str = ""
+    """FlowSpec string for the plant environment ("" = still water)"""
+    mass_kg: float = 1.4839
+    g: float = 9.81
+
+    @property
+    def alpha_beta(self) -> tuple[float, float]:
+        if self.swim_mode not in self.swim_modes:
+            raise ConfigError(f"task.swim_mode '{self.swim_mode}' is not one of {sorted(self.swim_modes)}")
+        a, b = self.swim_modes[self.swim_mode]
+        return float(a), float(b)
+
+
+@dataclass
+class ObsNoiseConfig:
+    """Observation model of the surrogate environment (the plant env uses the real
+    Tracker / ImuModel). Defaults match the plant's Tracker and ImuModel defaults."""
+
+    tracker_noise_m: float = 0.002
+    tracker_noise_yaw: float = 0.01
+    tracker_latency_s: float = 0.03
+    tracker_rate_hz: float = 50.0
+    gyro_noise: float = 0.01
+    """std of the cycle-mean gyro z error, rad/s"""
+    power_noise_frac: float = 0.01
+    """relative std of the cycle-mean power"""
+
+
+@dataclass
+class RefineConfig:
+    """Stage 2: Algorithm 2 (surrogate PPO iterations with plant fine-tuning every K)."""
+
+    rounds: int = 6
+    """outer iterations; each runs k_surrogate_iters surrogate updates, then plant_steps"""
+    k_surrogate_iters: int = 2
+    """K: surrogate PPO updates between two plant fine-tuning phases (0: plant only)"""
+    plant_steps: int = 4096
+    """N_c: plant cycles collected (and trained on) per round"""
+
+
+@dataclass
+class EvalConfig:
+    episodes: int = 64
+    """task draws per evaluation condition"""
+    flows: tuple[str, ...] = ("", "lateral=0.2", "gust=0.2", "jet=3:1.5")
+    """conditions: still water and the paper's three perturbations"""
+    seed_offset: int = 10_000
+    """evaluation tasks use seed + seed_offset (never the training draws)"""
+
+
+@dataclass
+class TrainConfig:
+    name: str = "full"
+    seed: int = 0
+    dataset: DatasetConfig = field(default_factory=DatasetConfig)
+    surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig.surrogate)
+    """stage 1 (surrogate) PPO"""
+    ppo_refine: PPOConfig = field(default_factory=PPOConfig.cfd)
+    """stage 2 (plant) PPO"""
+    refine: RefineConfig = field(default_factory=RefineConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    obs_noise: ObsNoiseConfig = field(default_factory=ObsNoiseConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    torch_threads: int = 2
+
+    # ---- serialisation -------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["schema"] = CONFIG_SCHEMA
+        return _lists(d)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+        d = dict(d)
+        d.pop("schema", None)
+        d.pop("base", None)
+        return _build(cls, d, "")
+
+    def validate(self) -> "TrainConfig":
+        _check(self)
+        return self
+
+
+def _lists(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _lists(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_lists(v) for v in x]
+    return x
+
+
+def _build(cls: type, d: dict[str, Any], where: str):
+    if not isinstance(d, dict):
+        raise ConfigError(f"config section '{where or 'top'}' must be a mapping, got {type(d).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - set(fields))
+    if unknown:
+        raise ConfigError(f"unknown config field(s) {', '.join(where + k for k in unknown)}; "
+                          f"known in '{where or 'top'}': {', '.join(sorted(fields))}")
+    kw = {}
+    defaults = cls()
+    for name, value in d.items():
+        cur = getattr(defaults, name)
+        if dataclasses.is_dataclass(cur):
+            kw[name] = _build(type(cur), value, f"{where}{name}.")
+        elif isinstance(cur, tuple):
+            kw[name] = tuple(value)
+        elif isinstance(cur, dict):
+            kw[name] = {k: tuple(v) if isinstance(v, list) else v for k, v in value.items()}
+        elif isinstance(cur, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"config field {where}{name} must be true or false, got {value!r}")
+            kw[name] = value
+        elif isinstance(cur, int) and not isinstance(cur, bool):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+                raise ConfigError(f"config field {where}{name} must be an integer, got {value!r}")
+            kw[name] = int(value)
+        elif isinstance(cur, float) or cur is None:
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                raise ConfigError(f"config field {where}{name} must be a number, got {value!r}")
+            kw[name] = None if value is None else float(value)
+        else:
+            kw[name] = value
+    # merge onto the defaults of this section
+    return dataclasses.replace(defaults, **kw)
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and k != "swim_modes":
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _check(c: TrainConfig) -> None:
+    def need(ok: bool, msg: str) -> None:
+        if not ok:
+            raise ConfigError(msg)
+
+    ds = c.dataset
+    need(ds.n_episodes >= 7, "dataset.n_episodes must be >= 7 (the 70/15/15 split needs episodes in each part)")
+    need(ds.cycles_per_episode >= 2, "dataset.cycles_per_episode must be >= 2")
+    need(ds.n_fish >= 1, "dataset.n_fish must be >= 1")
+    need(len(ds.split) == 3 and abs(sum(ds.split) - 1.0) < 1e-9 and min(ds.split) > 0,
+         "dataset.split must be three positive fractions summing to 1")
+    need(0 <= ds.flow_fraction <= 1, "dataset.flow_fraction must be in [0, 1]")
+    for p in ("p_hold_freq", "p_small_switch", "p_amp_change", "p_steer_change"):
+        need(0 <= getattr(ds, p) <= 1, f"dataset.{p} must be in [0, 1]")
+    need(ds.p_hold_freq + ds.p_small_switch <= 1, "dataset.p_hold_freq + p_small_switch must be <= 1")
+    s = c.surrogate
+    need(s.depth >= 1 and s.hidden >= 1, "surrogate.depth and surrogate.hidden must be >= 1")
+    need(0 <= s.dropout < 1, "surrogate.dropout must be in [0, 1)")
+    need(s.batch_size >= 1 and s.patience >= 1 and s.max_epochs >= 1,
+         "surrogate.batch_size, patience and max_epochs must be >= 1")
+    need(0 < s.mode_tol < 1, "surrogate.mode_tol must be in (0, 1) (act_v1 units)")
+    for name in ("ppo", "ppo_refine"):
+        p: PPOConfig = getattr(c, name)
+        need(p.num_envs >= 1 and p.num_steps >= 1, f"{name}.num_envs and num_steps must be >= 1")
+        need(p.minibatch_size >= 2 and p.batch_size % p.minibatch_size == 0,
+             f"{name}.minibatch_size must be >= 2 and divide num_envs * num_steps = {p.batch_size}")
+        need(0 < p.gamma <= 1 and 0 <= p.gae_lambda <= 1, f"{name}.gamma in (0, 1], gae_lambda in [0, 1]")
+        need(p.lr > 0 and p.update_epochs >= 1 and p.total_steps >= 0, f"{name}.lr > 0, update_epochs >= 1, total_steps >= 0")
+    t = c.task
+    need(0 < t.dist_min <= t.dist_max, "task.dist_min must be in (0, dist_max]")
+    need(0 < t.horizon_min <= t.horizon_max, "task.horizon_min must be in (0, horizon_max]")
+    need(t.lateral_max >= 0 and t.success_radius > 0, "task.lateral_max >= 0 and task.success_radius > 0")
+    need(0 < t.feasible_speed[0] < t.feasible_speed[1], "task.feasible_speed must be (low, high) with 0 < low < high")
+    lo = max(t.horizon_min, t.dist_min / t.feasible_speed[1])
+    hi = min(t.horizon_max, math.hypot(t.dist_max, t.lateral_max) / t.feasible_speed[0])
+    need(lo <= hi, "task: no horizon satisfies both the horizon range and feasible_speed")
+    t.alpha_beta  # noqa: B018 - validates swim_mode
+    need(t.u_min > 0 and t.ceff_max > 0 and t.max_cycles >= 1, "task.u_min, ceff_max > 0 and max_cycles >= 1")
+    need(c.refine.rounds >= 0 and c.refine.k_surrogate_iters >= 0 and c.refine.plant_steps >= 0,
+         "refine.rounds, k_surrogate_iters and plant_steps must be >= 0")
+    need(c.torch_threads >= 1, "torch_threads must be >= 1")
+
+
+# ---- presets ---------------------------------------------------------------------------
+
+def full_config() -> TrainConfig:
+    """What produced the shipped policy (about an hour on 2 cores)."""
+    return TrainConfig(name="full").validate()
+
+
+def quick_config() -> TrainConfig:
+    """The whole chain in a few minutes on 2 cores (tests, smoke runs)."""
+    return TrainConfig(
+        name="quick",
+        dataset=DatasetConfig(n_episodes=60, cycles_per_episode=24, n_fish=20),
+        surrogate=SurrogateConfig(max_epochs=12, patience=5, drift_k=(1, 5, 10)),
+        ppo=PPOConfig.surrogate(total_steps=200_000),
+        ppo_refine=PPOConfig.cfd(num_envs=8, num_steps=32),
+        refine=RefineConfig(rounds=2, k_surrogate_iters=1, plant_steps=256),
+        eval=EvalConfig(episodes=16, flows=("", "lateral=0.2")),
+    ).validate()
+
+
+PRESETS = {"quick": quick_config, "full": full_config}
+
+
+def load_config(name_or_file: str | Path) -> TrainConfig:
+    """A preset name (`quick`, `full`) or a JSON/TOML file (see the module docstring)."""
+    key = str(name_or_file)
+    if key in PRESETS:
+        return PRESETS[key]()
+    path = Path(key)
+    if not path.exists():
+        raise ConfigError(f"config '{key}' is neither a preset ({', '.join(PRESETS)}) nor an existing file")
+    text = path.read_text()
+    try:
+        if path.suffix.lower() == ".toml":
+            data = tomllib.loads(text)
+        elif path.suffix.lower() == ".json":
+            data = json.loads(text)
+        else:
+            raise ConfigError(f"config file {path} must end in .json or .toml")
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"config file {path} does not parse: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {path} must hold a mapping at the top level")
+    base_name = data.get("base", "full")
+    if base_name not in PRESETS:
+        raise ConfigError(f"config file {path}: base '{base_name}' is not one of {', '.join(PRESETS)}")
+    merged = _merge(PRESETS[base_name]().to_dict(), {k: v for k, v in data.items() if k != "base"})
+    return TrainConfig.from_dict(merged).validate()

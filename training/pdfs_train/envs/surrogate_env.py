@@ -1,0 +1,215 @@
+"""SurrogateVecEnv: N fish stepped one cycle per action through the partitioned surrogate, in
+one torch tensor.
+
+Per step: mode = c(a_t, a_t-1); x = [s_t, a_t-1, a_t] is routed to its mode's expert
+(`Surrogate.predict_routed`); s_t+1 = clamp(s_t + ds, state range of the dataset); the pose is
+integrated from the predicted body-frame increment. Reward and task: `pdfs_train.envs.task`.
+
+Observations follow obs_v1 (`pdfs_train.envs.obs`) from a simple tracker model, since the
+surrogate has no 1 kHz trajectory: each decision sees a fix received `age ~ U(0, 1/rate)` ago,
+measured `latency` before that, placed on the cycle's straight-line motion and blurred by the
+tracker noise; r_cyc and p_cyc are the predicted cycle means with small noise
+(`ObsNoiseConfig`). Tracker dropouts are not modelled here (the plant environment has them).
+
+Gymnasium: a `gymnasium.vector.VectorEnv` with same-step autoreset: when a sub-environment
+ends, `step` returns the first observation of its next episode and puts the last one in
+`infos["final_obs"]` (rows valid where `infos["_final_obs"]`). `step_tensor` is the same step
+on torch tensors, used by the PPO loop. Episodes end with `terminated` at the horizon (t_left
+is in the observation, so the end is part of the MDP) and with `truncated` at task.max_cycles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode
+
+from pdfs_train.config import ObsNoiseConfig, TaskConfig
+from pdfs_train.envs import obs as O
+from pdfs_train.envs.task import c_eff, horizon_bounds, terminal_goal
+from pdfs_train.seeding import torch_gen
+from pdfs_train.surrogate.partitioned import Surrogate, integrate_pose
+
+T_CYC_RANGE = (0.15, 1.5)
+"""predicted cycle durations are clamped here (s): 1/5 Hz .. 1/1 Hz with transients"""
+
+
+class SurrogateVecEnv(gym.vector.VectorEnv):
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, surrogate: Surrogate, num_envs: int, task: TaskConfig,
+                 obs_noise: ObsNoiseConfig | None = None, seed: int = 0):
+        self.sur = surrogate.eval()
+        self.num_envs = int(num_envs)
+        self.task = task
+        self.noise = obs_noise or ObsNoiseConfig()
+        self.alpha, self.beta = task.alpha_beta
+        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (O.OBS_DIM,), np.float32)
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        fields = list(surrogate.meta["state_fields"])
+        self.ns = len(fields)
+        self.i_u, self.i_p, self.i_t, self.i_r = (fields.index(k) for k in ("u_mean", "p_mean", "t_cyc", "r_mean"))
+        self.s0 = torch.as_tensor(np.asarray(surrogate.meta["s0"], np.float32))
+        self.lo = surrogate.state_lo.float() if surrogate.state_lo is not None else None
+        self.hi = surrogate.state_hi.float() if surrogate.state_hi is not None else None
+        self._seed(seed)
+        n = self.num_envs
+        self.s = self.s0.repeat(n, 1)
+        self.a_prev = torch.zeros(n, 3)
+        self.pose = torch.zeros(n, 3)
+        self.t = torch.zeros(n)
+        self.horizon = torch.ones(n)
+        self.target = torch.zeros(n, 2)
+        self.d0 = torch.ones(n)
+        self.dist = torch.ones(n)
+        self.fix = torch.zeros(n, 3)
+        self.fix_t = torch.zeros(n)
+        self.ep_len = torch.zeros(n, dtype=torch.long)
+        self.ep_ret = torch.zeros(n)
+        self.ep_energy = torch.zeros(n)
+        self.episodes: list[dict] = []
+        """finished episodes since the last `pop_episodes()`: return, length, e_pos, ..."""
+        self.steps = 0
+
+    def _seed(self, seed: int) -> None:
+        self.gen = torch_gen(seed, "surrogate-env")
+
+    # ---- tasks ------------------------------------------------------------------------------
+    def _new_tasks(self, idx: torch.Tensor) -> None:
+        k = idx.numel()
+        if k == 0:
+            return
+        c, g = self.task, self.gen
+        d = c.dist_min + (c.dist_max - c.dist_min) * torch.rand(k, generator=g)
+        lat = (2 * torch.rand(k, generator=g) - 1) * c.lateral_max
+        D = torch.hypot(d, lat)
+        lo, hi = horizon_bounds(D.numpy().astype(np.float64), c)
+        lo, hi = torch.as_tensor(lo, dtype=torch.float32), torch.as_tensor(hi, dtype=torch.float32)
+        self.horizon[idx] = lo + (hi - lo) * torch.rand(k, generator=g)
+        self.target[idx] = torch.stack([d, lat], 1)
+        self.d0[idx] = D
+        self.dist[idx] = D
+        self.s[idx] = self.s0
+        self.a_prev[idx] = 0.0
+        self.pose[idx] = 0.0
+        self.t[idx] = 0.0
+        self.ep_len[idx] = 0
+        self.ep_ret[idx] = 0.0
+        self.ep_energy[idx] = 0.0
+
+    def _first_obs(self, idx: torch.Tensor) -> torch.Tensor:
+        k = idx.numel()
+        nz = self.noise
+        age = torch.rand(k, generator=self.gen) / nz.tracker_rate_hz
+        fix = self.pose[idx] + torch.randn(k, 3, generator=self.gen) * torch.tensor(
+            [nz.tracker_noise_m, nz.tracker_noise_m, nz.tracker_noise_yaw])
+        self.fix[idx] = fix
+        self.fix_t[idx] = -age
+        fwd, lat = O.target_body(self.target[idx, 0], self.target[idx, 1], fix[:, 0], fix[:, 1], fix[:, 2])
+        z = torch.zeros(k)
+        return O.assemble(fwd, lat, z, z, z, self.horizon[idx], z, torch.zeros(k, 3), z, age)
+
+    # ---- gymnasium API --------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._seed(seed)
+        idx = torch.arange(self.num_envs)
+        self._new_tasks(idx)
+        obs = self._first_obs(idx)
+        return obs.numpy(), {}
+
+    def step(self, actions):
+        obs, rew, term, trunc, final_obs = self.step_tensor(torch.as_tensor(np.asarray(actions), dtype=torch.float32))
+        done = (term | trunc).numpy()
+        infos = {"final_obs": final_obs.numpy(), "_final_obs": done}
+        return obs.numpy(), rew.numpy(), term.numpy(), trunc.numpy(), infos
+
+    def reset_tensor(self) -> torch.Tensor:
+        idx = torch.arange(self.num_envs)
+        self._new_tasks(idx)
+        return self._first_obs(idx)
+
+    # ---- the step ---------------------------------------------------------------------------
+    @torch.no_grad()
+    def step_tensor(self, a: torch.Tensor):
+        """(obs, reward, terminated, truncated, final_obs); final_obs rows are meaningful
+        where terminated | truncated (elsewhere they equal obs)."""
+        n, ns, c, nz, g = self.num_envs, self.ns, self.task, self.noise, self.gen
+        a = a.clamp(-1.0, 1.0)
+        mode = self.sur.modes(a, self.a_prev)
+        d = self.sur.predict_routed(torch.cat([self.s, self.a_prev, a], 1), mode)
+        s_new = self.s + d[:, :ns]
+        if self.lo is not None:
+            s_new = torch.maximum(torch.minimum(s_new, self.hi), self.lo)
+        t_cyc = s_new[:, self.i_t].clamp(*T_CYC_RANGE)
+        s_new[:, self.i_t] = t_cyc
+        pose_old = self.pose
+        pose_new = integrate_pose(pose_old, d[:, ns:ns + 3])
+        t_old = self.t
+        t_new = t_old + t_cyc
+        # reward
+        dist_new = torch.hypot(self.target[:, 0] - pose_new[:, 0], self.target[:, 1] - pose_new[:, 1])
+        r_goal = (self.dist - dist_new) / self.d0
+        p_mean = s_new[:, self.i_p]
+        ce = c_eff(p_mean, s_new[:, self.i_u], c, xp=torch)
+        self.ep_len += 1
+        term = t_new >= self.horizon
+        trunc = (self.ep_len >= c.max_cycles) & ~term
+        e_pos = dist_new
+        if bool(term.any()):
+            frac = ((self.horizon - t_old) / (t_new - t_old)).clamp(0.0, 1.0)
+            xT = pose_old[:, 0] + frac * (pose_new[:, 0] - pose_old[:, 0])
+            yT = pose_old[:, 1] + frac * (pose_new[:, 1] - pose_old[:, 1])
+            e_T = torch.hypot(self.target[:, 0] - xT, self.target[:, 1] - yT)
+            e_pos = torch.where(term, e_T, dist_new)
+            r_goal = r_goal + torch.where(term, terminal_goal(e_T, self.d0, c, xp=torch), torch.zeros(n))
+        rew = self.alpha * r_goal - self.beta * ce
+        self.ep_ret += rew
+        self.ep_energy += p_mean * t_cyc
+        # observation at the new decision
+        age = torch.rand(n, generator=g) / nz.tracker_rate_hz
+        back = (nz.tracker_latency_s + age) / t_cyc
+        fix = pose_new - back[:, None] * torch.stack([pose_new[:, 0] - pose_old[:, 0], pose_new[:, 1] - pose_old[:, 1],
+                                                      torch.atan2(torch.sin(pose_new[:, 2] - pose_old[:, 2]),
+                                                                  torch.cos(pose_new[:, 2] - pose_old[:, 2]))], 1)
+        fix = fix + torch.randn(n, 3, generator=g) * torch.tensor([nz.tracker_noise_m, nz.tracker_noise_m, nz.tracker_noise_yaw])
+        fix_t = t_new - age
+        u, v = O.fix_velocity(fix[:, 0], fix[:, 1], fix[:, 2], self.fix[:, 0], self.fix[:, 1], fix_t, self.fix_t,
+                              torch.ones(n, dtype=torch.bool))
+        fwd, lat = O.target_body(self.target[:, 0], self.target[:, 1], fix[:, 0], fix[:, 1], fix[:, 2])
+        r_obs = s_new[:, self.i_r] + nz.gyro_noise * torch.randn(n, generator=g)
+        p_obs = p_mean * (1 + nz.power_noise_frac * torch.randn(n, generator=g))
+        obs = O.assemble(fwd, lat, u, v, r_obs, O.time_left(self.horizon, t_new), p_obs, a, t_cyc, age)
+        # commit
+        self.s, self.pose, self.t, self.a_prev, self.dist = s_new, pose_new, t_new, a, dist_new
+        self.fix, self.fix_t = fix, fix_t
+        self.steps += n
+        done = term | trunc
+        final_obs = obs
+        if bool(done.any()):
+            idx = done.nonzero(as_tuple=True)[0]
+            for i in idx.tolist():
+                self.episodes.append({"return": float(self.ep_ret[i]), "length": int(self.ep_len[i]),
+                                      "e_pos": float(e_pos[i]), "success": bool(term[i] and e_pos[i] < c.success_radius),
+                                      "terminated": bool(term[i]), "energy_j": float(self.ep_energy[i]),
+                                      "horizon": float(self.horizon[i]), "d0": float(self.d0[i])})
+            final_obs = obs.clone()
+            self._new_tasks(idx)
+            obs[idx] = self._first_obs(idx)
+        return obs, rew, term, trunc, final_obs
+
+    def pop_episodes(self) -> list[dict]:
+        out, self.episodes = self.episodes, []
+        return out
+
+
+def rest_state(state_fields) -> np.ndarray:  # pragma: no cover - convenience
+    return np.zeros(len(state_fields), np.float32)
+
+
+__all__ = ["SurrogateVecEnv", "T_CYC_RANGE", "math"]

@@ -1,0 +1,1 @@
+"""Frequency-aware partitioned surrogate: mode classifier, residual MLPs, training, metrics."""
