@@ -118,6 +118,9 @@ class PPOConfig:
     clip_reward: float = 10.0
     total_steps: int = 2_000_000
     """environment steps (cycles) of this phase"""
+    kernel: str = "numpy"
+    """mini-batch update implementation: `numpy` (fast) or `torch`; both compute the same
+    gradient and Adam step (tests check them against autograd and each other)"""
 
     @property
     def batch_size(self) -> int:
@@ -335,6 +338,7 @@ def _check(c: TrainConfig) -> None:
         need(p.minibatch_size >= 2 and p.batch_size % p.minibatch_size == 0,
              f"{name}.minibatch_size must be >= 2 and divide num_envs * num_steps = {p.batch_size}")
         need(0 < p.gamma <= 1 and 0 <= p.gae_lambda <= 1, f"{name}.gamma in (0, 1], gae_lambda in [0, 1]")
+        need(p.kernel in ("numpy", "torch"), f"{name}.kernel must be 'numpy' or 'torch', got '{p.kernel}'")
         need(p.lr > 0 and p.update_epochs >= 1 and p.total_steps >= 0, f"{name}.lr > 0, update_epochs >= 1, total_steps >= 0")
     t = c.task
     need(0 < t.dist_min <= t.dist_max, "task.dist_min must be in (0, dist_max]")

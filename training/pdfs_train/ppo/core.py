@@ -103,7 +103,7 @@ def gae(rewards: torch.Tensor, values: torch.Tensor, ended: torch.Tensor, last_v
     T = rewards.shape[0]
     adv = torch.zeros_like(rewards)
     last = torch.zeros_like(last_value)
-    notdone = 1.0 - ended.float()
+    notdone = 1.0 - ended.to(rewards.dtype)
     for t in reversed(range(T)):
         nv = last_value if t == T - 1 else values[t + 1]
         delta = rewards[t] + gamma * nv * notdone[t] - values[t]

@@ -23,6 +23,7 @@ import torch
 from pdfs_train.config import PPOConfig
 from pdfs_train.ppo.agent import Adam, Agent, clip_grad_norm_
 from pdfs_train.ppo.core import ObsNormalizer, RewardScaler, gae
+from pdfs_train.ppo.npkernel import NumpyStep
 
 
 @dataclass
@@ -49,6 +50,7 @@ class PhaseState:
     def __init__(self, ppo: "PPO", env, cfg: PPOConfig):
         self.env, self.cfg = env, cfg
         self.opt = Adam(ppo.agent.theta, cfg.lr, eps=1e-5)
+        self.np_step = NumpyStep(ppo.agent, self.opt) if cfg.kernel == "numpy" else None
         self.rs = RewardScaler(env.num_envs, cfg.gamma, cfg.clip_reward, cfg.norm_reward)
         raw = env.reset_tensor()
         ppo.obs_norm.update(raw)
@@ -111,12 +113,20 @@ class PPO:
             ad = adv[perm].view(k, mb)
             if cfg.norm_adv:
                 ad = Agent.normalize_minibatch_adv(ad)
-            for i in range(k):
-                last = i == k - 1
-                pg, vl, ratio, logratio = ag.loss_and_grad(o[i], a[i], l[i], ad[i], r[i], v[i], cfg.clip_coef,
-                                                           cfg.ent_coef, cfg.vf_coef, cfg.clip_vloss, False, stats=last)
-                clip_grad_norm_(ag.grad, cfg.max_grad_norm)
-                st.opt.step(ag.grad)
+            if st.np_step is not None:
+                on, an, ln, adn, rn, vn = (t.numpy() for t in (o, a, l, ad, r, v))
+                for i in range(k):
+                    st.np_step.step(on[i], an[i], ln[i], adn[i], rn[i], vn[i], cfg.clip_coef, cfg.ent_coef,
+                                    cfg.vf_coef, cfg.clip_vloss, cfg.max_grad_norm)
+            else:
+                for i in range(k):
+                    ag.loss_and_grad(o[i], a[i], l[i], ad[i], r[i], v[i], cfg.clip_coef, cfg.ent_coef,
+                                     cfg.vf_coef, cfg.clip_vloss, False, stats=False)
+                    clip_grad_norm_(ag.grad, cfg.max_grad_norm)
+                    st.opt.step(ag.grad)
+            # statistics of the last mini-batch after the epoch's updates (CleanRL logs these)
+            pg, vl, ratio, logratio = ag.loss_and_grad(o[-1], a[-1], l[-1], ad[-1], r[-1], v[-1], cfg.clip_coef,
+                                                       cfg.ent_coef, cfg.vf_coef, cfg.clip_vloss, False)
             approx_kl = float(((ratio - 1) - logratio).mean())
             stats = {"pg_loss": float(pg), "v_loss": float(vl), "approx_kl": approx_kl,
                      "clipfrac": float(((ratio - 1.0).abs() > cfg.clip_coef).float().mean()), "epochs": epoch + 1}
