@@ -6,7 +6,7 @@
  * or the flash sector.
  *
  * Flash record at the start of the sector (all u32, little-endian):
- *   magic "PDFR" | blob length | CRC-32 of the blob | ~blob length | blob bytes
+ *   magic "PDFR" | blob length | CRC-32 of all blob bytes | ~blob length | blob bytes
  * The blob is programmed first and the header last, so an interrupted write leaves no
  * valid record (the sector then reads as absent and the compiled-in policy is used).
  */
@@ -45,8 +45,9 @@ void pdfs_policy_store_init(pdfs_policy_store_t *s);
 PDFS_MUST_CHECK int pdfs_policy_store_begin(pdfs_policy_store_t *s, uint32_t size, uint32_t crc32);
 PDFS_MUST_CHECK int pdfs_policy_store_chunk(pdfs_policy_store_t *s, uint32_t offset,
                                             const uint8_t *data, size_t n);
-/* Validate the uploaded blob (size complete, CRC-32 equal to POLICY_BEGIN's, then
- * pdfs_policy_load), store it in flash, verify, activate it. On any error the upload is
+/* Validate the uploaded blob (size complete; POLICY_BEGIN's crc32 equal to the CRC-32 of
+ * all uploaded bytes or to the blob's own CRC field; then pdfs_policy_load), store it in
+ * flash, verify, activate it. On any error the upload is
  * closed and the active policy is unchanged (unless the flash write itself failed after
  * the old record was erased: then the compiled-in policy becomes active). */
 PDFS_MUST_CHECK int pdfs_policy_store_commit(pdfs_policy_store_t *s, void (*kick)(void));

@@ -150,8 +150,14 @@ int pdfs_policy_store_commit(pdfs_policy_store_t *s, void (*kick)(void))
         return PDFS_E_POLICY_TRUNCATED;
     }
     const uint8_t *buf = (const uint8_t *)g_upload;
-    const uint32_t crc = pdfs_crc32(buf, size);
-    if (crc != want_crc) {
+    if (size < 4u) {
+        return PDFS_E_POLICY_TRUNCATED;
+    }
+    /* POLICY_BEGIN's crc32 (protocol.md) is the CRC-32 of all uploaded bytes; the blob's
+     * own CRC field (its last 4 bytes, what INFO reports) is accepted as well, since
+     * host tools quote either. pdfs_policy_load then checks the blob's own CRC. */
+    const uint32_t whole_crc = pdfs_crc32(buf, size);
+    if (whole_crc != want_crc && rd32(buf + size - 4u) != want_crc) {
         return PDFS_E_POLICY_CRC;
     }
     pdfs_policy_t p;
@@ -159,7 +165,7 @@ int pdfs_policy_store_commit(pdfs_policy_store_t *s, void (*kick)(void))
     if (rc != 0) {
         return rc;
     }
-    rc = write_record(buf, size, crc, kick);
+    rc = write_record(buf, size, whole_crc, kick);
     if (rc == 0) {
         rc = load_flash(&p);
         if (rc != 0) {
