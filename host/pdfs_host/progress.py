@@ -58,7 +58,7 @@ class Status:
         self.stream = stream if stream is not None else sys.stderr
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.period = period if not self.tty else 0.1
-        self._last = -1e9
+        self._last = -1e9 if self.tty else time.monotonic()  # plain lines: the first after a period
 
     def show(self, text: str, force: bool = False) -> None:
         now = time.monotonic()

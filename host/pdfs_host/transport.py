@@ -39,6 +39,9 @@ def _open_error(port: str, exc: Exception) -> PdfsError:
     if code == errno.ECONNREFUSED or "Connection refused" in text:
         return PdfsError(f"nothing is listening at {port}",
                          hint="start the emulator or the serial bridge first, and check host and port")
+    if code == errno.ENOTTY or "Could not configure port" in text:
+        return PdfsError(f"{port} is not a serial port",
+                         hint="pass the board's serial device (`pdfs ports`) or the emulator's port")
     if isinstance(exc, ValueError) or "invalid URL" in text or "expected" in text and _is_url(port):
         return PdfsError(f"invalid port {port!r}: {exc}",
                          hint="pass a device path (/dev/ttyACM0) or a pyserial URL (socket://HOST:PORT)")

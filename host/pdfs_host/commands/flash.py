@@ -21,6 +21,7 @@ from pdfs_host.errors import PdfsError
 from pdfs_host.protocol import codes
 from pdfs_host.protocol import messages as m
 from pdfs_host.protocol.codes import ErrorCode
+from pdfs_host.protocol.crc import crc32
 
 BOARD_ENV = "blackpill_f411ce"
 REPO_ROOT = Path(__file__).resolve().parents[3]
@@ -103,7 +104,7 @@ def flash_policy(dev, info: m.Info, data: bytes, *, source: str | None = None, f
         raise PdfsError(f"a trial is running on {dev.port}", hint="wait for it to end before flashing a policy")
     t0 = time.monotonic()
     hint = "the board kept its previous policy; retry, and re-export the blob if it keeps failing"
-    dev.request(m.PolicyBegin(size=len(data), crc32=parsed.crc32), timeout=1.0, nack_hint=hint)
+    dev.request(m.PolicyBegin(size=len(data), crc32=crc32(data)), timeout=1.0, nack_hint=hint)
     bar = Progress(f"flashing {len(data)} bytes", len(data), stream=stream)
     for off in range(0, len(data), chunk):
         piece = data[off:off + chunk]

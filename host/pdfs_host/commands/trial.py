@@ -105,7 +105,10 @@ def check_args(args) -> TrialArgs:
 
 
 def resolve_tracker(port: str, tracker: str | None) -> str:
+    from pdfs_host.tracker import parse_url
+
     if tracker:
+        parse_url(tracker)  # a malformed URL fails before the port is touched
         return tracker
     entry = emulator_registry.lookup(port)
     if entry is None:

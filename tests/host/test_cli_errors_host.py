@@ -1,0 +1,53 @@
+"""CLI error paths: one clear line on stderr, a non-zero exit, nothing on stdout."""
+
+import pytest
+
+from pdfs_host.cli import main
+
+
+@pytest.mark.parametrize("argv, code, needle", [
+    (["trial", "--port", "/dev/ttyPDFS_NOPE", "--log", "x.csv", "--target", "1", "--horizon", "5",
+      "--tracker", "udp://127.0.0.1:0"], 1, "does not exist"),
+    (["trial", "--port", "socket://127.0.0.1:1", "--log", "x.csv", "--target", "1", "--horizon", "5",
+      "--tracker", "udp://127.0.0.1:0"], 1, "nothing is listening"),
+    (["trial", "--port", "/dev/null", "--log", "x.csv", "--target", "a,b", "--horizon", "5"], 2, "--target"),
+    (["trial", "--port", "/dev/null", "--log", "x.csv", "--target", "1", "--horizon", "500"], 2, "1..120"),
+    (["trial", "--port", "/dev/null", "--log", "x.csv", "--target", "1", "--horizon", "5", "--gait", "2,20"], 2,
+     "open-loop"),
+    (["trial", "--port", "/dev/null", "--log", "x.csv", "--target", "1", "--horizon", "5", "--mode", "open-loop",
+      "--gait", "9,20"], 2, "1..5 Hz"),
+    (["trial", "--port", "/dev/null", "--log", "x.csv", "--target", "1", "--horizon", "5", "--tracker", "tcp://a:1"],
+     1, "udp://HOST:PORT"),
+    (["flash", "--port", "/dev/ttyPDFS_NOPE", "--policy", "x.bin"], 1, "does not exist"),
+    (["metrics", "/nonexistent/log.csv"], 1, "does not exist"),
+    (["plot", "/nonexistent/log.csv", "-o", "x.png"], 1, "does not exist"),
+])
+def test_one_line_errors(capsys, tmp_path, monkeypatch, argv, code, needle):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == code
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.startswith("pdfs: error:") and err.count("\n") == 1 and needle in err
+
+
+def test_no_board_answering_on_a_silent_port(capsys, make_peer, tmp_path):
+    peer = make_peer(answer=False)
+    rc = main(["trial", "--port", peer.port, "--log", str(tmp_path / "x.csv"), "--target", "1", "--horizon", "5",
+               "--tracker", "udp://127.0.0.1:0"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "no board answering" in err and err.count("\n") == 1
+    assert not (tmp_path / "x.csv").exists()   # nothing is logged before the handshake
+
+
+def test_log_not_a_pdfs_log(capsys, tmp_path):
+    p = tmp_path / "other.csv"
+    p.write_text("a,b\n1,2\n")
+    assert main(["metrics", str(p)]) == 1
+    assert "not a pdfs trial log" in capsys.readouterr().err
+
+
+def test_ports_lists_registered_emulators(capsys, make_peer):
+    peer = make_peer()
+    assert main(["ports"]) == 0
+    out = capsys.readouterr().out
+    assert peer.port in out and peer.tracker_url in out

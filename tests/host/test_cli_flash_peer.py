@@ -1,0 +1,98 @@
+"""`pdfs flash` against the protocol test peer."""
+
+import pytest
+
+from conftest import make_blob
+from pdfs_host.cli import main
+from pdfs_host.device import Device
+from pdfs_host.protocol import messages as m
+
+
+def uploads(peer):
+    return [x for x in peer.log.received if isinstance(x, (m.PolicyBegin, m.PolicyChunk, m.PolicyCommit))]
+
+
+def test_flash_verifies_then_skips_then_forces(capsys, make_peer, blob_file):
+    peer = make_peer()
+    data = blob_file.read_bytes()
+    assert main(["flash", "--port", peer.port, "--policy", str(blob_file)]) == 0
+    out, err = capsys.readouterr()
+    assert "verified" in out and data[24:32].hex() in out
+    assert "flashing" in err                         # progress goes to stderr
+    assert peer.policy_blob == data
+    chunks = [x for x in uploads(peer) if isinstance(x, m.PolicyChunk)]
+    assert b"".join(c.data for c in chunks) == data and all(len(c.data) <= 200 for c in chunks)
+    n = len(uploads(peer))
+
+    assert main(["flash", "--port", peer.port, "--policy", str(blob_file)]) == 0
+    assert "already active" in capsys.readouterr().out
+    assert len(uploads(peer)) == n                  # nothing written
+
+    assert main(["flash", "--port", peer.port, "--policy", str(blob_file), "--force"]) == 0
+    assert len(uploads(peer)) > n
+
+
+def test_shape_mismatch_is_refused_before_writing(capsys, make_peer, tmp_path):
+    peer = make_peer(dims=(12, 32, 3))
+    blob = tmp_path / "p.bin"
+    blob.write_bytes(make_blob(1))
+    assert main(["flash", "--port", peer.port, "--policy", str(blob)]) != 0
+    err = capsys.readouterr().err
+    assert "E_POLICY_SHAPE" in err and err.count("\n") == 1
+    assert uploads(peer) == []
+
+
+def test_spec_mismatch_is_refused(capsys, make_peer, tmp_path):
+    # a board on another spec does not even pass the handshake of this pdfs
+    peer = make_peer(spec_id="obs_v2")
+    blob = tmp_path / "p.bin"
+    blob.write_bytes(make_blob(1))
+    assert main(["flash", "--port", peer.port, "--policy", str(blob)]) == 1
+    assert "obs_v2" in capsys.readouterr().err and uploads(peer) == []
+
+
+def test_corrupt_blob_is_refused_before_writing(capsys, make_peer, tmp_path):
+    peer = make_peer()
+    data = bytearray(make_blob(2))
+    data[100] ^= 0xFF
+    blob = tmp_path / "bad.bin"
+    blob.write_bytes(bytes(data))
+    assert main(["flash", "--port", peer.port, "--policy", str(blob)]) == 1
+    assert "E_POLICY_CRC" in capsys.readouterr().err
+    assert uploads(peer) == []
+
+
+def test_too_large_for_the_board(capsys, make_peer, blob_file):
+    peer = make_peer(max_policy_bytes=4096)
+    assert main(["flash", "--port", peer.port, "--policy", str(blob_file)]) == 1
+    assert "TOO_LARGE" in capsys.readouterr().err and uploads(peer) == []
+
+
+def test_lost_chunk_acks_are_retried(make_peer, blob_file):
+    from pdfs_host.commands.flash import flash_policy
+
+    peer = make_peer()
+    data = blob_file.read_bytes()
+    with Device.open(peer.port, reply_timeout=0.2) as dev:
+        info = dev.connect()
+        peer.cfg.ignore_first = 3      # the board misses POLICY_BEGIN and two chunks: retries recover
+        res = flash_policy(dev, info, data)
+    assert not res.skipped and peer.policy_blob == data
+
+
+def test_firmware_against_the_emulator_is_refused(capsys, make_peer):
+    peer = make_peer()   # build id ends in -sim
+    assert main(["flash", "--port", peer.port, "--firmware"]) == 1
+    err = capsys.readouterr().err
+    assert "emulator" in err and "testpeer-sim" in err and err.count("\n") == 1
+
+
+def test_nothing_to_flash(capsys):
+    assert main(["flash", "--port", "/dev/null"]) == 2
+    assert "--policy" in capsys.readouterr().err
+
+
+def test_missing_blob_file(capsys, make_peer, tmp_path):
+    peer = make_peer()
+    assert main(["flash", "--port", peer.port, "--policy", str(tmp_path / "none.bin")]) == 1
+    assert "does not exist" in capsys.readouterr().err

@@ -1,0 +1,52 @@
+"""The UDP tracker stream (contracts.md 8)."""
+
+import math
+import socket
+
+import pytest
+
+from pdfs_host.errors import PdfsError
+from pdfs_host.tracker import TrackerStream, parse_line, parse_url
+
+
+def test_parse_line():
+    f = parse_line("12.5 1.0 -2.0 3.5 extra fields 7", 9.0)
+    assert (f.t, f.x, f.y, f.host_t) == (12.5, 1.0, -2.0, 9.0)
+    assert f.yaw == pytest.approx(3.5 - 2 * math.pi)
+    assert parse_line("# comment", 0) is None and parse_line("   ", 0) is None
+    with pytest.raises(ValueError):
+        parse_line("1 2 3", 0)
+    with pytest.raises(ValueError):
+        parse_line("1 2 nan 0", 0)
+    assert parse_line("0 0 0 -3.141592653589793", 0).yaw == pytest.approx(math.pi)
+
+
+def test_bad_urls():
+    for url in ("tcp://1.2.3.4:5", "udp://nohostport", "127.0.0.1:5"):
+        with pytest.raises(PdfsError, match="udp://HOST:PORT"):
+            parse_url(url)
+
+
+def test_receives_fixes_and_counts_bad_lines():
+    with TrackerStream("udp://127.0.0.1:0") as tr:
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        addr = tr.address
+        tx.sendto(b"1.0 0.5 0.25 0.1\n", addr)
+        tx.sendto(b"# hello\n", addr)
+        tx.sendto(b"garbage\n", addr)
+        tx.sendto(b"1.05 0.6 0.3 0.2\n1.1 0.7 0.35 0.3\n", addr)
+        fixes = []
+        for _ in range(50):
+            fixes += tr.read(0.05)
+            if len(fixes) >= 3:
+                break
+        tx.close()
+        assert [f.t for f in fixes] == [1.0, 1.05, 1.1]
+        assert tr.bad_lines == 1
+
+
+def test_port_in_use():
+    with TrackerStream("udp://127.0.0.1:0") as tr:
+        host, port = tr.address
+        with pytest.raises(PdfsError, match="cannot receive"):
+            TrackerStream(f"udp://127.0.0.1:{port}")
