@@ -1,0 +1,20 @@
+"""Policy artifacts on the host side, torch-free (NumPy only).
+
+- `blob`: the `pdfs-policy v1` binary blob (docs/contracts.md section 6): build, parse,
+  validate. `pdfs flash` validates with it before writing anything to the board; the
+  firmware (`firmware/src/core/policy.c`) applies the same checks in the same order and
+  returns the same error codes.
+- `int8_reference`: the NumPy int8 reference of the quantized policy, run on the parameters
+  a blob holds (the same numbers the C kernel reads).
+"""
+
+from pdfs_host.artifacts.blob import (  # noqa: F401
+    BlobError,
+    BlobErrorCode,
+    LayerParams,
+    ParsedBlob,
+    PolicyParams,
+    load_blob_file,
+    pack_blob,
+    parse_blob,
+)

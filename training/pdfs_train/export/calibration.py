@@ -1,0 +1,143 @@
+"""Observations for calibrating the int8 quantization and for the parity checks.
+
+Calibration data (what sets the activation ranges of `quantize_static`) comes from, in this
+order of preference:
+
+1. a `.npy` file given by the user (`pdfs export --calibration FILE`): float array [N, 12]
+   of raw obs_v1 features, e.g. observations logged from policy rollouts;
+2. rollouts of the policy in the training environments, once `pdfs_train.envs` provides
+   `rollout_observations(policy, n, seed)` (not yet: see docs/export.md);
+3. the documented obs_v1 distribution below (`OBS_V1_RANGES`): each feature uniform over
+   the range a trial produces, with a fraction of trial-start rows (cycle features 0,
+   `fix_age` 2 s or fresh).
+
+Parity inputs (`parity_observations`) are a different draw of the same distribution plus
+a tenth of "wide" rows far outside it (up to 8 standard deviations, so every clip and
+saturation path is exercised).
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+import numpy as np
+
+from pdfs_host.errors import PdfsError
+
+OBS_DIM = 12
+
+# (name, low, high, unit, where the range comes from) -- obs_v1, contracts.md 5
+OBS_V1_RANGES = (
+    ("tgt_fwd", -0.5, 2.5, "m", "targets 0.5-2.0 m ahead (TaskConfig), approach and overshoot"),
+    ("tgt_lat", -0.6, 0.6, "m", "lateral target offset up to 0.3 m, plus drift"),
+    ("u_cyc", -0.1, 0.5, "m/s", "0.5-1.5 body lengths/s forward (0.13-0.38 m/s), noise, backing"),
+    ("v_cyc", -0.15, 0.15, "m/s", "body-frame lateral slip"),
+    ("r_cyc", -1.5, 1.5, "rad/s", "turning with a +-10 deg steering bias"),
+    ("t_left", 0.0, 20.0, "s", "horizons 5-20 s"),
+    ("p_cyc", 0.0, 6.0, "W", "three servos, mean electrical power"),
+    ("a_prev0", -1.0, 1.0, "1", "previous action, freq"),
+    ("a_prev1", -1.0, 1.0, "1", "previous action, amp"),
+    ("a_prev2", -1.0, 1.0, "1", "previous action, steer"),
+    ("t_cyc", 0.2, 1.0, "s", "cycle of a 1-5 Hz gait"),
+    ("fix_age", 0.0, 0.2, "s", "50 Hz tracker with 30 ms latency (2 s before the first fix)"),
+)
+TRIAL_START_FRACTION = 0.05
+_CYCLE_FEATURES = (2, 3, 4, 6, 7, 8, 9, 10)  # 0 at trial start (contracts.md 5)
+WIDE_FRACTION = 0.1
+WIDE_SIGMAS = 8.0
+
+
+def uniform_moments(ranges=OBS_V1_RANGES) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and variance (float64) of the per-feature uniform distributions."""
+    lo = np.array([r[1] for r in ranges], dtype=np.float64)
+    hi = np.array([r[2] for r in ranges], dtype=np.float64)
+    return (lo + hi) / 2.0, (hi - lo) ** 2 / 12.0
+
+
+def sample_obs_v1(n: int, rng: np.random.Generator) -> np.ndarray:
+    """n raw observations [n, 12] float32 from the documented obs_v1 distribution."""
+    lo = np.array([r[1] for r in OBS_V1_RANGES])
+    hi = np.array([r[2] for r in OBS_V1_RANGES])
+    obs = rng.uniform(lo, hi, size=(n, OBS_DIM))
+    start = rng.random(n) < TRIAL_START_FRACTION
+    k = int(start.sum())
+    if k:
+        rows = obs[start]
+        rows[:, list(_CYCLE_FEATURES)] = 0.0
+        rows[:, 5] = rng.uniform(5.0, 20.0, size=k)  # t_left = the horizon
+        rows[:, 11] = np.where(rng.random(k) < 0.5, 2.0, rows[:, 11])  # no fix yet: 2 s
+        obs[start] = rows
+    return obs.astype(np.float32)
+
+
+def parity_observations(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """n parity inputs [n, 12] float32 and a bool mask of the in-distribution rows (the
+    rest are wide rows: the distribution's mean + up to WIDE_SIGMAS standard deviations)."""
+    n_wide = int(round(n * WIDE_FRACTION))
+    inside = sample_obs_v1(n - n_wide, rng)
+    mean, var = uniform_moments()
+    wide = mean + np.sqrt(var) * rng.uniform(-WIDE_SIGMAS, WIDE_SIGMAS, size=(n_wide, OBS_DIM))
+    obs = np.concatenate([inside, wide.astype(np.float32)])
+    mask = np.zeros(n, dtype=bool)
+    mask[: n - n_wide] = True
+    order = rng.permutation(n)
+    return obs[order], mask[order]
+
+
+def load_calibration_npy(path) -> np.ndarray:
+    """A user calibration file: float array [N, 12] of raw, finite obs_v1 features."""
+    path = Path(path)
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise PdfsError(f"calibration file {path} does not exist", hint="pass a .npy of raw observations [N, 12]") from None
+    except (OSError, ValueError) as exc:
+        raise PdfsError(f"calibration file {path} is not a readable .npy: {exc}", hint="save it with numpy.save") from None
+    if arr.ndim != 2 or arr.shape[1] != OBS_DIM or arr.shape[0] < 1:
+        raise PdfsError(
+            f"calibration file {path} holds an array of shape {list(arr.shape)}, expected [N, {OBS_DIM}]",
+            hint="one row per observation, the 12 raw obs_v1 features in contract order",
+        )
+    if not np.issubdtype(arr.dtype, np.floating):
+        raise PdfsError(f"calibration file {path} has dtype {arr.dtype}, expected a float type", hint="save float32 observations")
+    arr = arr.astype(np.float32)
+    bad = ~np.isfinite(arr).all(axis=1)
+    if bad.any():
+        raise PdfsError(
+            f"calibration file {path}: {int(bad.sum())} rows hold NaN or infinity (first: row {int(np.argmax(bad))})",
+            hint="drop those rows",
+        )
+    return arr
+
+
+def rollout_source():
+    """`pdfs_train.envs.rollout_observations` if the training environments provide it."""
+    try:
+        envs = importlib.import_module("pdfs_train.envs")
+    except ImportError:
+        return None
+    return getattr(envs, "rollout_observations", None)
+
+
+def calibration_observations(policy, n: int, seed: int, npy=None) -> tuple[np.ndarray, str]:
+    """(observations [N, 12] float32, a description of where they came from).
+
+    policy: a callable raw obs [B, 12] float32 -> action [B, 3] (the float policy), used
+    for rollouts when the environments support them.
+    """
+    from pdfs_train.seeding import np_rng
+
+    if npy is not None:
+        obs = load_calibration_npy(npy)
+        return obs, f"file {Path(npy).name} ({len(obs)} rows)"
+    rollout = rollout_source()
+    if rollout is not None:
+        obs = np.asarray(rollout(policy, n, seed), dtype=np.float32)
+        if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
+            raise PdfsError(f"pdfs_train.envs.rollout_observations returned shape {list(obs.shape)}, expected [N, 12]")
+        return obs, f"policy rollouts in pdfs_train.envs ({len(obs)} observations, seed {seed})"
+    return sample_obs_v1(n, np_rng(seed, "export-calibration")), (
+        f"obs_v1 documented distribution (OBS_V1_RANGES, {n} samples, seed {seed}); "
+        "no rollouts: pdfs_train.envs has no rollout_observations yet"
+    )

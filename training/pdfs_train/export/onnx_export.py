@@ -1,0 +1,167 @@
+"""torch -> `policy.onnx` (docs/contracts.md section 6).
+
+The exported module is the deployed policy: `clamp(actor(clamp((obs - mean) * inv_std,
+-clip, clip)), -1, 1)`, float32, with mean/inv_std/clip as graph constants, so the ONNX file
+alone maps raw obs_v1 features to the action. Exported with `torch.onnx.export` (the
+TorchScript exporter, `dynamo=False`: the graph is Sub, Mul, Clip, Gemm, Tanh, Gemm, Tanh,
+Gemm, Clip, which the quantizer and the firmware's arithmetic are written for), opset 17,
+input `obs` [N, 12], output `action` [N, 3], checked with `onnx.checker` (full check) and
+against the torch module on many inputs.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import onnx
+
+from pdfs_host.artifacts.blob import ACT_V1_GAIN, ACT_V1_OFFSET
+from pdfs_host.errors import PdfsError
+from pdfs_train.export import EXPORTER_NAME, EXPORTER_VERSION
+
+OPSET = 17
+OBS_CLIP = 10.0
+INPUT_NAME = "obs"
+OUTPUT_NAME = "action"
+GRAPH_OPS = ("Sub", "Mul", "Clip", "Gemm", "Tanh", "Gemm", "Tanh", "Gemm", "Clip")
+# torch vs onnxruntime on the float policy: both float32; differences come from the
+# summation order of the Gemms and the tanh implementations (measured ~1e-7).
+ONNX_VS_TORCH_TOLERANCE = 1e-5
+
+ACTION_MAP = {
+    "spec": "act_v1",
+    "clip": [-1.0, 1.0],
+    "fields": [
+        {"index": 0, "name": "freq", "unit": "Hz", "offset": ACT_V1_OFFSET[0], "gain": ACT_V1_GAIN[0], "range": [1.0, 5.0]},
+        {"index": 1, "name": "amp", "unit": "deg", "offset": ACT_V1_OFFSET[1], "gain": ACT_V1_GAIN[1], "range": [10.0, 30.0]},
+        {"index": 2, "name": "steer", "unit": "deg", "offset": ACT_V1_OFFSET[2], "gain": ACT_V1_GAIN[2], "range": [-10.0, 10.0]},
+    ],
+}
+
+
+def deploy_module(ckpt):
+    """The torch module that policy.onnx is exported from (float32, eval mode)."""
+    import torch
+
+    mean, inv_std = ckpt.normalisation()
+
+    class DeployPolicy(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.register_buffer("mean", torch.from_numpy(mean.copy()))
+            self.register_buffer("inv_std", torch.from_numpy(inv_std.copy()))
+            self.actor = ckpt.actor()
+
+        def forward(self, obs):
+            z = torch.clamp((obs - self.mean) * self.inv_std, -OBS_CLIP, OBS_CLIP)
+            return torch.clamp(self.actor(z), -1.0, 1.0)
+
+    return DeployPolicy().eval()
+
+
+def _json_floats(values) -> str:
+    return json.dumps([float(v) for v in np.asarray(values, dtype=np.float32)])
+
+
+def metadata(ckpt) -> dict[str, str]:
+    mean, inv_std = ckpt.normalisation()
+    return {
+        "pdfs.spec_id": ckpt.spec_id,
+        "pdfs.act_spec": "act_v1",
+        "pdfs.dims": json.dumps([12, 64, 64, 3]),
+        "pdfs.obs_mean": _json_floats(mean),
+        "pdfs.obs_inv_std": _json_floats(inv_std),
+        "pdfs.obs_clip": json.dumps(OBS_CLIP),
+        "pdfs.action_map": json.dumps(ACTION_MAP, sort_keys=True),
+        "pdfs.config": json.dumps(ckpt.config, sort_keys=True),
+        "pdfs.checkpoint_sha256": ckpt.sha256 or "",
+        "pdfs.checkpoint_stage": ckpt.stage,
+        "pdfs.checkpoint_seed": str(ckpt.seed),
+        "pdfs.checkpoint_git_rev": ckpt.git_rev,
+        "pdfs.untrained": json.dumps(ckpt.untrained),
+        "pdfs.exporter": f"{EXPORTER_NAME} {EXPORTER_VERSION}",
+    }
+
+
+def set_metadata(model: onnx.ModelProto, props: dict[str, str]) -> None:
+    """Replaces the model's metadata_props with props (sorted by key, for stable bytes)."""
+    del model.metadata_props[:]
+    for key in sorted(props):
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, props[key]
+
+
+def read_metadata(model: onnx.ModelProto) -> dict[str, str]:
+    return {p.key: p.value for p in model.metadata_props}
+
+
+def _inline_identity_initializers(model: onnx.ModelProto) -> None:
+    """The TorchScript exporter shares equal parameters (e.g. two all-zero biases of an
+    untrained net) as one initializer plus `Identity` nodes; give each its own copy again
+    so every Gemm reads its own constants (what the quantizer and the extraction expect)."""
+    inits = {t.name: t for t in model.graph.initializer}
+    keep = []
+    for node in model.graph.node:
+        if node.op_type == "Identity" and node.input[0] in inits:
+            copy = onnx.TensorProto()
+            copy.CopyFrom(inits[node.input[0]])
+            copy.name = node.output[0]
+            model.graph.initializer.append(copy)
+        else:
+            keep.append(node)
+    del model.graph.node[:]
+    model.graph.node.extend(keep)
+
+
+def export_onnx(ckpt) -> bytes:
+    """policy.onnx bytes for a loaded checkpoint (validated: checker, graph shape)."""
+    import io
+
+    import torch
+
+    module = deploy_module(ckpt)
+    buffer = io.BytesIO()
+    with warnings.catch_warnings():
+        # the TorchScript exporter announces its deprecation; it is the one that keeps the
+        # plain Gemm graph and it is what this pinned torch provides without onnxscript
+        warnings.simplefilter("ignore", category=DeprecationWarning)
+        warnings.simplefilter("ignore", category=FutureWarning)
+        warnings.filterwarnings("ignore", message=".*legacy TorchScript-based ONNX export.*")
+        torch.onnx.export(
+            module,
+            (torch.zeros(1, 12, dtype=torch.float32),),
+            buffer,
+            dynamo=False,
+            opset_version=OPSET,
+            input_names=[INPUT_NAME],
+            output_names=[OUTPUT_NAME],
+            dynamic_axes={INPUT_NAME: {0: "N"}, OUTPUT_NAME: {0: "N"}},
+            do_constant_folding=True,
+        )
+    model = onnx.load_from_string(buffer.getvalue())
+    _inline_identity_initializers(model)
+    ops = tuple(n.op_type for n in model.graph.node if n.op_type != "Constant")
+    if ops != GRAPH_OPS:
+        raise PdfsError(
+            f"torch.onnx.export produced the ops {list(ops)}, expected {list(GRAPH_OPS)}",
+            hint="this exporter is pinned to torch 2.13's TorchScript ONNX exporter; install the pinned torch",
+        )
+    model.doc_string = "PD-FS policy (obs_v1 -> act_v1), float32; see docs/contracts.md section 6"
+    model.graph.name = "pdfs_policy"
+    set_metadata(model, metadata(ckpt))
+    onnx.checker.check_model(model, full_check=True)
+    return model.SerializeToString()
+
+
+def torch_actions(ckpt, obs: np.ndarray) -> np.ndarray:
+    """The deployed torch policy on raw observations (float32), in chunks."""
+    import torch
+
+    module = deploy_module(ckpt)
+    out = []
+    with torch.no_grad():
+        for start in range(0, len(obs), 8192):
+            out.append(module(torch.from_numpy(np.ascontiguousarray(obs[start : start + 8192]))).numpy())
+    return np.concatenate(out).astype(np.float32)
