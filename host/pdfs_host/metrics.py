@@ -7,7 +7,8 @@ identical by construction.
 Definitions (all from logged rows, in arrival order):
 
 - trial window: from the board's ``TRIAL_STARTED`` event to its ``TRIAL_ENDED`` event
-  (or a ``BOOT`` event: the board reset; or the end of the log when it stops early);
+  (or a ``BOOT`` event: the board reset; or, when the end event was lost, the first
+  telemetry row out of the trial state; or the end of the log when it stops early);
   ``duration_s`` is the board-time span from the start event to the end event (or the last
   telemetry sample of the window);
 - ``samples``: telemetry rows in the window; ``rate_hz = samples / duration_s``;
@@ -31,7 +32,7 @@ import math
 from typing import Any
 
 from pdfs_host.errors import PdfsError
-from pdfs_host.protocol.codes import EndReason, EventCode, Flag, enum_name
+from pdfs_host.protocol.codes import EndReason, EventCode, State, enum_name
 from pdfs_host.trial_log import TrialLog
 
 MASS_KG = 1.4839
@@ -49,21 +50,40 @@ def _event(row: dict, code: EventCode) -> bool:
     return row["kind"] == "event" and row.get("event") == code
 
 
+def _in_trial(row: dict) -> bool:
+    return row["kind"] == "tel" and row.get("state") == State.TRIAL
+
+
 def find_window(rows: list[dict]) -> tuple[int, int, str]:
-    """(start index, end index, end reason) of the trial in ``rows``."""
+    """(start index, end index, end reason) of the trial in ``rows``.
+
+    Start: the ``TRIAL_STARTED`` event, else (its frame lost) the first telemetry row in
+    the trial state. End: the ``TRIAL_ENDED`` event, a ``BOOT`` event (reset), else (the
+    end event lost) the first telemetry row out of the trial state after one in it, else
+    the end of the log."""
     start = next((i for i, r in enumerate(rows) if _event(r, EventCode.TRIAL_STARTED)), None)
     if start is None:
-        start = next((i for i, r in enumerate(rows)
-                      if r["kind"] == "tel" and r.get("flags", 0) & Flag.TRIAL), None)
+        start = next((i for i, r in enumerate(rows) if _in_trial(r)), None)
     if start is None:
         raise PdfsError("the log holds no trial start (no TRIAL_STARTED event, no telemetry in a trial)",
                         hint="the trial never started on the board; see the log's event and reply rows")
-    for i in range(start + 1, len(rows)):
+    seen_trial = False
+    left_trial = None
+    for i in range(start, len(rows)):
         r = rows[i]
-        if _event(r, EventCode.TRIAL_ENDED):
+        if i > start and _event(r, EventCode.TRIAL_ENDED):
             return start, i, enum_name(EndReason, r.get("value", -1)).lower()
-        if _event(r, EventCode.BOOT):
+        if i > start and _event(r, EventCode.BOOT):
+            if left_trial is not None:
+                return start, left_trial, "end_event_lost"
             return start, i, "board_reset"
+        if r["kind"] == "tel" and left_trial is None:
+            if _in_trial(r):
+                seen_trial = True
+            elif seen_trial:
+                left_trial = i
+    if left_trial is not None:
+        return start, left_trial, "end_event_lost"
     return start, len(rows) - 1, "incomplete"
 
 

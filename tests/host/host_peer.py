@@ -51,6 +51,7 @@ class PeerConfig:
     ignore_first: int = 0              # drop this many host frames (a board that missed them)
     max_policy_bytes: int = 16384
     register: bool = True              # write the emulator registry entry (tracker discovery)
+    drop_events: tuple = ()            # event codes never sent (frames lost on the link)
 
 
 @dataclass
@@ -252,6 +253,8 @@ class Peer:
             tx_dropped=self.tx_dropped, cycle=self.trial["cycle"] if self.trial else 0))
 
     def _event(self, code: int, value: int) -> None:
+        if code in self.cfg.drop_events:
+            return
         self._send(m.Event(t_us=int(round(self.t_board * 1e6)), code=code, value=value))
 
     def _end(self, reason: int) -> None:

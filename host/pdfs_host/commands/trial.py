@@ -221,6 +221,7 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
     rec.link(dev.stats.crc_errors, dev.stats.framing_errors, dev.stats.bad_messages)
     outcome = Outcome()
     st = _TrialState()
+    handler = _FrameHandler(dev, rec, st, policy)
 
     old_term = signal.getsignal(signal.SIGTERM)
 
@@ -240,16 +241,16 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
             writer.update_meta(more)  # persisted now: a log cut short still has its target
             end_meta.update(more)
             _start(dev, rec, ta, target_tank, st)
-            _loop(dev, tracker, rec, q, st, ta, policy, status)
+            _loop(dev, tracker, rec, q, st, ta, handler, status)
         except (KeyboardInterrupt, _Terminate):
             outcome.interrupted = True
             status.clear()
             rec.note("interrupted: sending STOP")
-            _stop(dev, rec, q, st, tracker)
+            _stop(dev, rec, q, st, tracker, handler)
         status.clear()
+        _drain(dev, tracker, rec, q, st, DRAIN_S, handler)   # a late TRIAL_ENDED is classified too
         if not outcome.interrupted:
             outcome.failure, outcome.hint = st.failure, st.hint
-        _drain(dev, tracker, rec, q, st, DRAIN_S)
     except PdfsError as exc:
         # the link died or the board went silent: keep what was logged, say what happened
         status.clear()
@@ -257,7 +258,7 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
         end_meta["error"] = exc.message
         try:
             if st.started and not st.ended and dev.error is None:
-                _stop(dev, rec, q, st, tracker)
+                _stop(dev, rec, q, st, tracker, handler)
         except PdfsError:
             pass
         outcome.failure, outcome.hint = exc.message, exc.hint
@@ -290,6 +291,8 @@ class _TrialState:
         self.failure: str | None = None
         self.hint: str | None = None
         self.saw_trial_started = False
+        self.saw_trial_tel = False
+        self.end_reason: int | None = None
 
 
 def _relay(dev, rec, st, fix) -> None:
@@ -377,21 +380,32 @@ def _start(dev, rec, ta: TrialArgs, target_tank, st) -> None:
     st.last_tx_host_t = dev.clock()
 
 
-def _loop(dev, tracker, rec, q, st, ta: TrialArgs, policy, status) -> None:
-    from pdfs_host.protocol.codes import EndReason
+class _FrameHandler:
+    """What the trial does with each logged device frame: follow the trial's state, classify
+    how it ended, and in host mode answer each CYCLE with the ONNX policy's SET_ACTION."""
 
-    horizon = ta.horizon_s
-    host_deadline = dev.clock() + horizon + 15.0   # backstop only: the board ends the trial
-    last_link = dev.clock()
+    def __init__(self, dev, rec, st, policy) -> None:
+        self.dev, self.rec, self.st, self.policy = dev, rec, st, policy
 
-    def on_frame(msg, row):
+    def __call__(self, msg, row) -> None:
+        from pdfs_host.protocol.codes import EndReason, State
+
+        st = self.st
         if isinstance(msg, m.Telemetry):
             st.samples += 1
+            if st.started:
+                if msg.state == State.TRIAL:
+                    st.saw_trial_tel = True
+                    if st.start_board_t is None:      # the TRIAL_STARTED event was lost
+                        st.start_board_t = row["board_t"]
+                elif st.saw_trial_tel:
+                    st.ended = True                   # the trial is over even if its event was lost
         elif isinstance(msg, m.Event):
-            if msg.code == EventCode.TRIAL_STARTED and st.start_board_t is None:
+            if msg.code == EventCode.TRIAL_STARTED and st.started and st.start_board_t is None:
                 st.start_board_t = row["board_t"]
-            elif msg.code == EventCode.TRIAL_ENDED and st.start_board_t is not None:
+            elif msg.code == EventCode.TRIAL_ENDED and st.started and st.end_reason is None:
                 st.ended = True
+                st.end_reason = msg.value
                 reason = codes.enum_name(EndReason, msg.value)
                 if msg.value == EndReason.HOST_TIMEOUT:
                     st.failure = "the board ended the trial: no host traffic for host_timeout_ms (HOST_TIMEOUT failsafe)"
@@ -402,23 +416,30 @@ def _loop(dev, tracker, rec, q, st, ta: TrialArgs, policy, status) -> None:
                     st.hint = "check the sensor's wiring and power-cycle the board; the log is complete up to the fault"
                 elif msg.value not in (EndReason.HORIZON, EndReason.STOP_COMMAND):
                     st.failure = f"the trial ended with reason {reason}"
-            elif msg.code == EventCode.BOOT and st.start_board_t is not None:
+            elif msg.code == EventCode.BOOT and st.started and st.end_reason is None:
                 st.ended = True
+                st.end_reason = -1
                 st.failure = (f"the board reset during the trial (reset reason "
                               f"{codes.enum_name(codes.ResetReason, msg.value).lower()})")
                 st.hint = "the log is intact up to the reset; check the power supply (brown-out) or the watchdog"
             elif msg.code == EventCode.SENSOR_FAULT:
-                rec.note(f"sensor fault reported: {'IMU' if msg.value == 0 else 'power sensor'}")
-        elif isinstance(msg, m.Cycle) and policy is not None and not st.ended:
-            a = policy.act(msg.obs)
+                self.rec.note(f"sensor fault reported: {'IMU' if msg.value == 0 else 'power sensor'}")
+        elif isinstance(msg, m.Cycle) and self.policy is not None and st.started and not st.ended:
+            a = self.policy.act(msg.obs)
             act = tuple(action_to_i16(float(v)) for v in a)
             try:
-                dev.request(m.SetAction(action=act), timeout=0.2, retries=1)
+                self.dev.request(m.SetAction(action=act), timeout=0.2, retries=1)
             except PdfsError as exc:
-                if getattr(exc, "code", None) != ErrorCode.E_STATE:  # the trial just ended
-                    rec.note(f"SET_ACTION failed: {exc.message}")
-            st.last_tx_host_t = dev.clock()
+                if getattr(exc, "code", None) != ErrorCode.E_STATE:  # E_STATE: the trial just ended
+                    self.rec.note(f"SET_ACTION failed: {exc.message}")
+            st.last_tx_host_t = self.dev.clock()
             st.last_tx_board_t = st.board_t
+
+
+def _loop(dev, tracker, rec, q, st, ta: TrialArgs, on_frame, status) -> None:
+    horizon = ta.horizon_s
+    host_deadline = dev.clock() + horizon + 15.0   # backstop only: the board ends the trial
+    last_link = dev.clock()
 
     while not st.ended:
         _pump(dev, tracker, rec, q, st, 0.005, on_frame)
@@ -432,7 +453,7 @@ def _loop(dev, tracker, rec, q, st, ta: TrialArgs, policy, status) -> None:
                             hint="it may have lost power or hung; the log is complete up to the silence")
         if now > host_deadline:
             rec.note("the board did not end the trial at its horizon: sending STOP")
-            _stop(dev, rec, q, st, tracker)
+            _stop(dev, rec, q, st, tracker, on_frame)
             st.failure = "the board did not end the trial at its horizon"
             st.hint = "the firmware's trial timer did not fire; check the firmware build"
             break
@@ -447,7 +468,7 @@ def _loop(dev, tracker, rec, q, st, ta: TrialArgs, policy, status) -> None:
                         f"fixes {st.fixes}{dist}")
 
 
-def _stop(dev, rec, q, st, tracker) -> None:
+def _stop(dev, rec, q, st, tracker, on_frame=None) -> None:
     try:
         dev.request(m.Stop(reason=codes.StopReason.USER), timeout=0.3, retries=5)
         rec.note("STOP acknowledged")
@@ -456,16 +477,11 @@ def _stop(dev, rec, q, st, tracker) -> None:
         raise
     deadline = dev.clock() + 2.0
     while not st.ended and dev.clock() < deadline:
-        _pump(dev, tracker, rec, q, st, 0.01, lambda msg, row: _mark_end(st, msg))
+        _pump(dev, tracker, rec, q, st, 0.01, on_frame)
     st.ended = True
 
 
-def _mark_end(st, msg) -> None:
-    if isinstance(msg, m.Event) and msg.code in (EventCode.TRIAL_ENDED, EventCode.BOOT):
-        st.ended = True
-
-
-def _drain(dev, tracker, rec, q, st, seconds: float) -> None:
+def _drain(dev, tracker, rec, q, st, seconds: float, on_frame=None) -> None:
     deadline = dev.clock() + seconds
     while dev.clock() < deadline:
-        _pump(dev, tracker, rec, q, st, 0.01)
+        _pump(dev, tracker, rec, q, st, 0.01, on_frame)
