@@ -96,3 +96,13 @@ def test_missing_blob_file(capsys, make_peer, tmp_path):
     peer = make_peer()
     assert main(["flash", "--port", peer.port, "--policy", str(tmp_path / "none.bin")]) == 1
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_the_shipped_policy_blob_flashes(capsys, make_peer, repo_root):
+    shipped = repo_root / "models" / "policy.bin"
+    if not shipped.exists():
+        pytest.skip("models/policy.bin not exported yet")
+    peer = make_peer()
+    assert main(["flash", "--port", peer.port, "--policy", str(shipped)]) == 0
+    assert peer.policy_blob == shipped.read_bytes()
+    assert "verified" in capsys.readouterr().out

@@ -228,3 +228,17 @@ def test_killed_host_leaves_a_readable_log(make_peer, tmp_path):
     seqs = [r["tel_seq"] for r in tel]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
     assert main(["metrics", str(log)]) == 0   # the summary of an incomplete log
+
+
+def test_the_shipped_onnx_policy_loads_and_acts(repo_root, monkeypatch):
+    from pdfs_host.host_policy import HostPolicy
+
+    monkeypatch.delenv("PDFS_HOST_POLICY", raising=False)
+    if not (repo_root / "models" / "policy.onnx").exists():
+        pytest.skip("models/policy.onnx not exported yet")
+    pol = HostPolicy()
+    assert pol.spec_id == "obs_v1" and pol.dims == (12, 64, 64, 3)
+    pol.check_board("obs_v1", (12, 64, 64, 3))
+    a = pol.act([0.5, 0.1, 0.2, 0.0, 0.1, 10.0, 3.0, 0.0, 0.0, 0.0, 0.33, 0.05])
+    assert a.shape == (3,) and all(-1 <= v <= 1 for v in a)
+    assert (pol.act([0.5] * 12) == pol.act([0.5] * 12)).all()
