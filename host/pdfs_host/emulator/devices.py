@@ -11,10 +11,10 @@
 - `ImuMount`: how the MPU-6050 sits in the head. contracts.md section 1: its axes are the
   body axes, so the default is the identity; another mounting is a rotation
   (sensor <- body) applied to the plant's body-frame specific force and angular rate.
-- `Battery`: the pack behind the inline power sensor. The plant's electrical model gives the
-  current drawn at its nominal bus voltage; the battery adds the pack's internal
-  resistance (voltage sag under load) and its discharge, so the bus voltage the firmware
-  measures moves with the load as on the fish.
+
+The battery (open-circuit voltage, internal resistance: the bus voltage sags under load) is
+part of the plant's electrical model (pdfs_train.plant.power.PowerModel.bus); the emulator
+uses it as it is.
 """
 
 from __future__ import annotations
@@ -71,34 +71,3 @@ class ImuMount:
         if self._identity:
             return np.asarray(specific_force_body), np.asarray(gyro_body)
         return self.rotation @ np.asarray(specific_force_body), self.rotation @ np.asarray(gyro_body)
-
-
-@dataclass
-class Battery:
-    """A 2S LiPo pack: open-circuit voltage falling linearly with the charge drawn (a
-    good fit between 20 % and 90 % charge), plus internal resistance. The plant's current
-    is taken as drawn at the plant's nominal voltage; the battery conserves the power
-    (I_bus = P / V_bus) so energy accounting stays the plant's."""
-
-    capacity_ah: float = 2.2
-    ocv_full_v: float = 8.2
-    ocv_empty_v: float = 7.0
-    internal_ohm: float = 0.06
-    charge_drawn_ah: float = 0.0
-
-    def ocv(self) -> float:
-        frac = min(1.0, self.charge_drawn_ah / self.capacity_ah)
-        return self.ocv_full_v - (self.ocv_full_v - self.ocv_empty_v) * frac
-
-    def bus(self, power_w: float, dt_s: float) -> tuple[float, float]:
-        """(bus voltage V, current A) while the load draws power_w for dt_s."""
-        e = self.ocv()
-        p = max(0.0, float(power_w))
-        # V = E - I R and P = V I  ->  I = (E - sqrt(E^2 - 4 R P)) / (2 R)
-        disc = e * e - 4.0 * self.internal_ohm * p
-        if disc <= 0.0:        # beyond the pack's maximum power: it collapses to E/2
-            current = e / (2.0 * self.internal_ohm)
-        else:
-            current = (e - math.sqrt(disc)) / (2.0 * self.internal_ohm)
-        self.charge_drawn_ah += current * dt_s / 3600.0
-        return e - current * self.internal_ohm, current

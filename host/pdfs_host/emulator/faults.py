@@ -74,6 +74,10 @@ SPEC is a comma list of items (no spaces needed; spaces are ignored):
       brownout=T         board reset, reset reason 4 (brown-out)
       fw_stall=T:D       the firmware's main loop stalls for D s (interrupts keep running):
                          the watchdog must reset the board
+      Timed events are armed at every trial start and fire at most once per trial, while
+      that trial runs.
+
+    seeded by --seed (one random stream per fault kind); every injection is counted.
 """
 
 

@@ -5,9 +5,9 @@ firmware touches. Servo pulses in, sensor values out.
 - plant `imu_truth()` -> the plant's `ImuModel` (noise, bias) -> `devices.ImuMount` ->
   specific force and angular rate in the sensor frame;
 - plant electrical power, averaged over the step just taken (energy difference / time: a
-  power sensor integrates over its conversion time; an instantaneous sample of a power that
-  oscillates at twice the gait frequency would alias) -> `devices.Battery` -> bus voltage
-  and current;
+  sensor fed one value per chunk should see the chunk's mean, not a sample of the servo
+  loop's millisecond torque ripple, which would alias into the 100 Hz samples) -> the
+  plant's battery model (PowerModel.bus) -> bus voltage and current;
 - plant pose -> the plant's `Tracker` model (noise, latency, dropouts) -> fixes.
 
 The fish starts away from the tank origin (`START_POSE`, x 1.0 m, y 0.5 m, heading 0.3 rad)
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pdfs_host.emulator.devices import Battery, ImuMount, ServoBank
+from pdfs_host.emulator.devices import ImuMount, ServoBank
 
 START_POSE = (1.0, 0.5, 0.3)
 
@@ -32,9 +32,9 @@ def derive_seed(seed: int, purpose: str) -> int:
 
 class PlantCoupling:
     def __init__(self, *, seed: int, flow: str | None = None, start_pose=START_POSE,
-                 mount: ImuMount | None = None, battery: Battery | None = None,
-                 servos: ServoBank | None = None, tracker_kwargs: dict | None = None) -> None:
+                 mount: ImuMount | None = None, servos: ServoBank | None = None, tracker_kwargs: dict | None = None) -> None:
         from pdfs_train.plant import FishPlant, FlowSpec, ImuModel, PlantParams, Tracker
+        from pdfs_train.plant.power import PowerModel
 
         flow_spec = FlowSpec.parse(flow) if flow else None
         self.params = PlantParams()
@@ -45,7 +45,7 @@ class PlantCoupling:
         self.tracker = Tracker(seed=derive_seed(seed, "tracker"), **(tracker_kwargs or {}))
         self.servos = servos or ServoBank()
         self.mount = mount or ImuMount()
-        self.battery = battery or Battery()
+        self._power_model = PowerModel(self.params)
         self.start_pose = tuple(start_pose)
         self._energy_prev = float(self.plant.energy_j)
         self._mean_power = float(self.plant.power_w())
@@ -76,9 +76,10 @@ class PlantCoupling:
         sf, w = self.mount.to_sensor(sf, w)
         return sf, w, self.mount.temperature_c
 
-    def power(self, dt_s: float) -> tuple[float, float]:
-        """(bus voltage V, current A) at the power sensor over the last step."""
-        return self.battery.bus(self._mean_power, dt_s)
+    def power(self) -> tuple[float, float]:
+        """(bus voltage V, current A) at the power sensor, mean over the last step."""
+        v, i = self._power_model.bus(self._mean_power)
+        return float(v), float(i)
 
     def pose(self) -> tuple[float, float, float]:
         x, y, yaw = self.plant.pose()

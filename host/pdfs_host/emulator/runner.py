@@ -205,7 +205,7 @@ class Emulator:
 
         sf, w, temp = self.plant.read_imu()
         self.fw.set_imu(sf, w, temp)
-        bus_v, current = self.plant.power(self.chunk_us * 1e-6)
+        bus_v, current = self.plant.power()
         self.fw.set_power(bus_v, current)
 
         if self._rx_pending and not self.link.stalled:

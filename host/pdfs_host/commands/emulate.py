@@ -1,0 +1,159 @@
+"""`pdfs emulate`: the hardware-in-the-loop emulator behind a virtual serial port."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+from pathlib import Path
+
+from pdfs_host.errors import PdfsError
+
+DESCRIPTION = """\
+Runs the fish's firmware (its own C code, built for the host with the simulation HAL:
+libpdfs_fw.so, built on demand with `pio run -e emulator`) in lockstep with the reference
+plant (MuJoCo), behind a raw pseudo-terminal that `pdfs ... --port PATH` opens like the
+board's serial port. It prints the port path on stdout and runs until stopped (Ctrl-C,
+SIGTERM). It also plays the tank's tracker: UDP lines `t x y yaw` sent to an address it
+publishes for `pdfs trial`, which finds it by itself when --tracker is not given.
+
+Virtual time runs as fast as the machine allows, bounded so that the host's wall-clock
+latencies do not turn into virtual silences (see docs/emulator.md, "co-simulation"), or
+paced to real time with --realtime. The policy sector of the board's flash persists in a
+file across runs (--flash).
+"""
+
+EPILOG_TAIL = """
+
+FLOW: the plant's flow perturbations (pdfs_train.plant.FlowSpec; docs/plant.md), a comma
+list of: inflow=U (mean current, m/s, towards -x), lateral=F[:AMP] (wave-maker, Hz, m/s),
+gust=FRAC[:PERIOD] (random gusts of +-FRAC of the inflow), jet=T0:DUR[:SPEED] (a cross-flow
+jet; T0 in seconds of the emulator's virtual time since it started). Example:
+`lateral=0.2,gust=0.2,jet=3:1.5,inflow=0.05`.
+
+Counts of every injected fault are printed on stderr at exit and kept in the status file
+(--status, JSON, rewritten every 0.5 s).
+
+examples:
+  pdfs emulate --port-file /tmp/fish.port &
+  pdfs trial --port "$(cat /tmp/fish.port)" --log run.csv --target 1.0 --horizon 10
+  pdfs emulate --faults corrupt=1e-3,drop=1e-4,stall=5:2,imu_fail=8,reset=12 --seed 3
+"""
+
+
+def register(subparsers) -> None:
+    from pdfs_host.emulator.faults import SPEC_HELP
+
+    p = subparsers.add_parser(
+        "emulate", help="run the HIL emulator (firmware + simulated fish) behind a virtual serial port",
+        description=DESCRIPTION, epilog="FAULTS: " + SPEC_HELP + EPILOG_TAIL,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--port-file", type=Path, metavar="FILE",
+                   help="also write the port path to FILE (once the emulator is ready)")
+    p.add_argument("--realtime", action="store_true", help="pace virtual time to the wall clock")
+    p.add_argument("--faults", metavar="SPEC", default="", help="faults to inject (grammar below)")
+    p.add_argument("--flow", metavar="SPEC", default=None, help="the plant's flow perturbations (below)")
+    p.add_argument("--seed", type=int, default=0, metavar="N",
+                   help="seed of everything random (plant, sensors, tracker, faults); default 0")
+    p.add_argument("--tcp", type=int, metavar="PORT", default=None,
+                   help="also serve the UART on a TCP socket (pyserial URL socket://127.0.0.1:PORT)")
+    p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
+                   help="address of the TCP socket (default 127.0.0.1: loopback only)")
+    p.add_argument("--tracker", metavar="URL", default=None,
+                   help="send the tracker stream to this udp://HOST:PORT (default: a free port on 127.0.0.1, "
+                        "published for `pdfs trial`)")
+    p.add_argument("--flash", type=Path, metavar="FILE", default=None,
+                   help="file that holds the board's flash policy sector (default ~/.cache/pdfs/emulator-flash.bin)")
+    p.add_argument("--volatile-flash", action="store_true", help="keep the flash in memory only")
+    p.add_argument("--baud", type=int, metavar="B", default=None,
+                   help="UART rate; the rate is part of the firmware build: a non-default rate builds a "
+                        "variant library (default: the firmware's 115200)")
+    p.add_argument("--status", type=Path, metavar="FILE", default=None,
+                   help="write the status (counts, times, trial, faults) as JSON to FILE")
+    p.add_argument("--tx-capture", type=Path, metavar="FILE", default=None,
+                   help="record every byte the board sent (before injected faults) to FILE")
+    p.add_argument("--lookahead-ms", type=float, default=250.0, metavar="MS",
+                   help="fast mode: virtual time may run this far past the host's last byte (default 250)")
+    p.add_argument("--chunk-ms", type=int, default=5, metavar="MS",
+                   help="lockstep chunk of virtual time, 1..5 ms (default 5, one servo frame)")
+    p.add_argument("--quiet", action="store_true", help="no event lines on stderr")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from pdfs_host import emulator_registry as registry
+    from pdfs_host.emulator.faults import FaultSpec
+    from pdfs_host.emulator.pty_port import PtyPort, TcpPort
+    from pdfs_host.emulator.runner import Emulator, EmulatorOptions, print_event
+    from pdfs_host.emulator.tracker_out import TrackerOut, free_udp_port
+
+    faults = FaultSpec.parse(args.faults)
+    if args.flow:
+        from pdfs_train.plant import FlowSpec, FlowSpecError
+        try:
+            FlowSpec.parse(args.flow)
+        except (FlowSpecError, ValueError) as exc:
+            raise PdfsError(f"bad --flow {args.flow!r}: {exc}", hint="see `pdfs emulate --help` (FLOW)") from None
+    if not 1 <= args.chunk_ms <= 5:
+        raise PdfsError(f"--chunk-ms {args.chunk_ms}: must be 1..5")
+    if not 0 < args.lookahead_ms <= 10_000:
+        raise PdfsError(f"--lookahead-ms {args.lookahead_ms:g}: must be in (0, 10000]")
+    if args.seed < 0:
+        raise PdfsError(f"--seed {args.seed}: must be >= 0")
+    if args.tcp is not None and not 0 <= args.tcp <= 65535:
+        raise PdfsError(f"--tcp {args.tcp}: not a TCP port number")
+
+    stop = {"flag": False}
+
+    def _stop(signum, frame):
+        stop["flag"] = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _stop)
+
+    opts = EmulatorOptions(realtime=args.realtime, faults=faults, flow=args.flow, seed=args.seed,
+                           flash_path=args.flash, volatile_flash=args.volatile_flash, baud=args.baud,
+                           chunk_us=args.chunk_ms * 1000, lookahead_s=args.lookahead_ms / 1000.0,
+                           status_path=args.status, tx_capture=args.tx_capture)
+    say = (lambda text: None) if args.quiet else print_event
+    emu = Emulator(opts, on_event=say)
+    registered: list[str] = []
+    try:
+        pty = PtyPort()
+        emu.attach_port(pty)
+        tcp = None
+        if args.tcp is not None:
+            tcp = TcpPort(args.tcp, host=args.bind)
+            emu.attach_port(tcp)
+        tracker_url = args.tracker or f"udp://127.0.0.1:{free_udp_port()}"
+        emu.attach_tracker(TrackerOut(emu.plant.tracker, tracker_url))
+        for port in [pty.path] + ([tcp.url] if tcp else []):
+            registry.register(port, tracker_url)
+            registered.append(port)
+        emu.status_info = {"port": pty.path, "tcp": tcp.url if tcp else None, "tracker": tracker_url}
+        emu.write_status()
+        if args.port_file:
+            tmp = Path(f"{args.port_file}.tmp{os.getpid()}")
+            tmp.write_text(pty.path + "\n")
+            os.replace(tmp, args.port_file)
+        print(pty.path, flush=True)
+        say(f"port {pty.path}" + (f", {tcp.url}" if tcp else "") + f"; tracker {tracker_url}; "
+            f"{emu.baud} baud; flash {emu.flash_path or '(volatile)'}; "
+            f"{'real time' if args.realtime else 'fast'}; faults: {faults.describe()}"
+            + (f"; status {args.status}" if args.status else "") + "; Ctrl-C stops")
+        emu.run(lambda: stop["flag"], status_cb=emu.write_status)
+    finally:
+        for port in registered:
+            registry.unregister(port)
+        try:
+            emu.write_status()
+        finally:
+            emu.close()
+        if not args.quiet:
+            st = emu.status()
+            print_event(f"stopped at virtual {st['virtual_s']:.3f} s after {st['wall_s']:.1f} s "
+                        f"(x{st['x_realtime'] or 0:.1f}); trials {st['trial']['started']}; "
+                        f"board sent {st['link']['board_tx_bytes']} bytes, host {st['link']['host_rx_bytes']}")
+        print(f"pdfs emulate: faults injected: {emu.counts.summary()}", file=sys.stderr, flush=True)
+    return 0
