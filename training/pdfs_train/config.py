@@ -153,7 +153,7 @@ class TaskConfig:
     horizon_min: float = 5.0
     """horizon T, s"""
     horizon_max: float = 20.0
-    feasible_speed: tuple[float, float] = (0.04, 0.40)
+    feasible_speed: tuple[float, float] = (0.035, 0.45)
     """horizons are drawn so that the mean speed needed, distance / T, lies in this range
     (m/s) as well as in [horizon_min, horizon_max]; `docs/training.md` explains why"""
     success_radius: float = 0.10

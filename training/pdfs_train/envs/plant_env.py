@@ -1,0 +1,136 @@
+"""PlantVecEnv: the reference plant (MuJoCo) behind the same interface as SurrogateVecEnv.
+
+Each step runs one CPG cycle per fish (until its own lead wrap, `CycleSim.run_cycle`), with the
+firmware's observation bookkeeping (`ObsV1Board`): tracker fixes (noise, latency, dropouts) as
+they are received, 100 Hz gyro z (IMU model) and power samples, the previous action. The task
+and reward are `pdfs_train.envs.task`, computed from the plant's ground truth; e_pos at the
+horizon uses the pose interpolated at exactly T inside the last cycle.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode
+
+from pdfs_train.config import TaskConfig
+from pdfs_train.envs import obs as O
+from pdfs_train.envs.plant_runner import CycleSim
+from pdfs_train.envs.task import c_eff, sample_tasks, terminal_goal
+from pdfs_train.seeding import derive_seed, np_rng
+
+
+class PlantVecEnv(gym.vector.VectorEnv):
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int, task: TaskConfig, seed: int = 0, flow: str | None = None, params=None):
+        self.num_envs = int(num_envs)
+        self.task = task
+        self.alpha, self.beta = task.alpha_beta
+        self.flow = task.flow if flow is None else flow
+        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (O.OBS_DIM,), np.float32)
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self._params = params
+        self._seed(seed)
+        self.episodes: list[dict] = []
+        self.steps = 0
+
+    def _seed(self, seed: int) -> None:
+        self.seed_ = int(seed)
+        self.rng = np_rng(seed, "plant-env-tasks")
+        self.sim = CycleSim(self.num_envs, flow=self.flow, seed=derive_seed(seed, "plant-env"), params=self._params,
+                            sensors=True)
+        self.board = O.ObsV1Board(self.num_envs)
+        n = self.num_envs
+        self.target = np.zeros((n, 2)); self.horizon = np.ones(n); self.t0 = np.zeros(n)
+        self.d0 = np.ones(n); self.dist = np.ones(n); self.pose0 = np.zeros((n, 3))
+        self.ep_len = np.zeros(n, np.int64); self.ep_ret = np.zeros(n); self.e0 = np.zeros(n)
+
+    def _start(self, idx: np.ndarray) -> np.ndarray:
+        """New trials for fish idx: rest at the origin, a task in the trial frame."""
+        self.sim.reset(idx)
+        tk = sample_tasks(len(idx), self.task, self.rng)
+        pose = self.sim.pose()[idx]
+        c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+        tx = pose[:, 0] + c * tk["target_x"] - s * tk["target_y"]
+        ty = pose[:, 1] + s * tk["target_x"] + c * tk["target_y"]
+        self.target[idx] = np.stack([tx, ty], 1)
+        self.horizon[idx] = tk["horizon"]
+        t = self.sim.time()[idx]
+        self.t0[idx] = t
+        self.pose0[idx] = pose
+        D = np.hypot(tk["target_x"], tk["target_y"])
+        self.d0[idx] = D
+        self.dist[idx] = D
+        self.ep_len[idx] = 0
+        self.ep_ret[idx] = 0.0
+        self.e0[idx] = self.sim.energy()[idx]
+        self.board.reset(idx, self.target[idx], self.horizon[idx], t)
+        self.sim.prime_tracker(idx, self.board)
+        return self.board.decide(t, idx)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._seed(seed)
+        return self._start(np.arange(self.num_envs)), {}
+
+    def reset_tensor(self) -> torch.Tensor:
+        return torch.as_tensor(self.reset()[0])
+
+    def step(self, actions):
+        a = np.clip(np.asarray(actions, np.float64), -1.0, 1.0)
+        n, c = self.num_envs, self.task
+        self.board.set_action(a)
+        pose_old = self.sim.pose().copy()
+        t_old = self.sim.time().copy()
+        res = self.sim.run_cycle(a, self.board)
+        pose_new, t_new = res.end_pose, res.end_time
+        dist_new = np.hypot(self.target[:, 0] - pose_new[:, 0], self.target[:, 1] - pose_new[:, 1])
+        r_goal = (self.dist - dist_new) / self.d0
+        ce = c_eff(res.p_mean, res.u_mean, c)
+        self.ep_len += 1
+        elapsed = t_new - self.t0
+        term = elapsed >= self.horizon
+        trunc = (self.ep_len >= c.max_cycles) & ~term
+        frac = np.clip((self.t0 + self.horizon - t_old) / np.maximum(t_new - t_old, 1e-9), 0.0, 1.0)
+        xT = pose_old[:, 0] + frac * (pose_new[:, 0] - pose_old[:, 0])
+        yT = pose_old[:, 1] + frac * (pose_new[:, 1] - pose_old[:, 1])
+        e_T = np.hypot(self.target[:, 0] - xT, self.target[:, 1] - yT)
+        e_pos = np.where(term, e_T, dist_new)
+        r_goal = r_goal + np.where(term, terminal_goal(e_T, self.d0, c), 0.0)
+        rew = self.alpha * r_goal - self.beta * ce
+        self.ep_ret += rew
+        self.dist = dist_new
+        self.steps += n
+        obs = self.board.decide(t_new)
+        done = term | trunc
+        final_obs = obs.copy()
+        if done.any():
+            idx = np.nonzero(done)[0]
+            energy = self.sim.energy()
+            for i in idx:
+                # energy up to the end of the last cycle, scaled to the horizon inside it
+                e_cyc = res.energy_j[i]
+                E = energy[i] - self.e0[i] - (1.0 - frac[i]) * e_cyc if term[i] else energy[i] - self.e0[i]
+                D = float(np.hypot(xT[i] - self.pose0[i, 0], yT[i] - self.pose0[i, 1]))
+                cot = E / (c.mass_kg * c.g * D) if D >= 0.01 else None
+                self.episodes.append({"return": float(self.ep_ret[i]), "length": int(self.ep_len[i]),
+                                      "e_pos": float(e_pos[i]), "success": bool(term[i] and e_pos[i] < c.success_radius),
+                                      "terminated": bool(term[i]), "energy_j": float(E), "distance_m": D, "cot": cot,
+                                      "horizon": float(self.horizon[i]), "d0": float(self.d0[i]),
+                                      "target": [float(v) for v in (self.target[i] - self.pose0[i, :2])]})
+            obs[idx] = self._start(idx)
+        infos = {"final_obs": final_obs, "_final_obs": done}
+        return obs, rew.astype(np.float32), term, trunc, infos
+
+    def step_tensor(self, a: torch.Tensor):
+        obs, rew, term, trunc, info = self.step(a.numpy())
+        return (torch.as_tensor(obs), torch.as_tensor(rew), torch.as_tensor(term), torch.as_tensor(trunc),
+                torch.as_tensor(info["final_obs"]))
+
+    def pop_episodes(self) -> list[dict]:
+        out, self.episodes = self.episodes, []
+        return out

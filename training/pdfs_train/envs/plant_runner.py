@@ -1,0 +1,258 @@
+"""CycleSim: N fish on the reference plant (`pdfs_train.plant.PlantBatch`), one CPG cycle per
+call, with the board's timing: CPG cpg_v1 at 1 kHz, servo setpoints refreshed at 200 Hz (the
+firmware's servo_rate_hz default) and held in between, IMU and power sampled at 100 Hz, the
+tracker at 50 Hz with latency, noise and dropouts.
+
+The CPG here is a batched, per-fish-masked NumPy implementation of contracts.md 3 (float64):
+fish end their cycles at different steps, so each fish's oscillator must stop exactly at its
+own wrap; `tests/training/test_plant_runner.py` checks it against the firmware's formulas
+(phase lags, convergence, cycle locking). Decisions are applied at the wrap step itself
+(contracts.md 4), so training never queues a gait.
+
+A trial starts at rest: `reset(idx)` stops fish idx (the CPG's stop law), lets them settle
+for `settle_s` of plant time, and the trial frame is the pose reached then (PlantBatch resets
+only all fish at once; a tank trial also starts from wherever the stopped fish floats).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pdfs_train.dataset import STATE_FIELDS
+
+TWO_PI = 2.0 * math.pi
+LAG = math.pi / 3.0
+CPG_DT = 0.001
+SERVO_MS = 5          # 200 Hz servo refresh
+SAMPLE_MS = 10        # 100 Hz IMU / power
+TRACKER_MS = 20       # 50 Hz tracker
+
+
+class BatchCpg:
+    """cpg_v1 for n fish; step(mask) advances only the masked fish by 1 ms."""
+
+    def __init__(self, n: int, a: float = 20.0, a_stop: float = 40.0, w: float = 4.0):
+        self.n, self.a, self.a_stop, self.w = n, a, a_stop, w
+        self.reset(np.arange(n))
+
+    def reset(self, idx) -> None:
+        if not hasattr(self, "phi"):
+            n = self.n
+            self.phi = np.zeros((n, 3)); self.x = np.zeros((n, 3)); self.xd = np.zeros((n, 3))
+            self.tgt = np.zeros((n, 3)); self.stopping = np.zeros(n, bool)
+        self.phi[idx] = -np.arange(3) * LAG
+        self.x[idx] = 0.0; self.xd[idx] = 0.0; self.tgt[idx] = 0.0; self.stopping[idx] = False
+        self.tgt[idx, 0] = 0.0
+
+    def set_action(self, a: np.ndarray, idx) -> None:
+        """act_v1 -> targets (nu Hz, r rad, b rad), applied now (the decision at the wrap)."""
+        a = np.clip(a, -1.0, 1.0)
+        self.tgt[idx, 0] = 3.0 + 2.0 * a[:, 0]
+        self.tgt[idx, 1] = math.radians(20.0) + math.radians(10.0) * a[:, 1]
+        self.tgt[idx, 2] = math.radians(10.0) * a[:, 2]
+        self.stopping[idx] = False
+
+    def stop(self, idx) -> None:
+        self.tgt[idx, 1] = 0.0
+        self.tgt[idx, 2] = 0.0
+        self.stopping[idx] = True
+
+    def at_rest(self) -> np.ndarray:
+        return (self.tgt[:, 1] == 0.0) & (self.x[:, 1] < 1e-3) & (np.abs(self.xd[:, 1]) < 1e-3)
+
+    def step(self, m: np.ndarray) -> np.ndarray:
+        """1 ms for fish m (bool mask); returns wrapped (n,) (False where not stepped)."""
+        x, xd, tgt, phi = self.x[m], self.xd[m], self.tgt[m], self.phi[m]
+        a = np.full((len(x), 3), self.a)
+        a[self.stopping[m], 1:] = self.a_stop
+        xd = xd + CPG_DT * a * (0.25 * a * (tgt - x) - xd)
+        x = x + CPG_DT * xd
+        nu = x[:, 0]
+        base = TWO_PI * nu
+        w = self.w
+        d01 = np.sin(phi[:, 1] - phi[:, 0] + LAG)
+        d10 = np.sin(phi[:, 0] - phi[:, 1] - LAG)
+        d12 = np.sin(phi[:, 2] - phi[:, 1] + LAG)
+        d21 = np.sin(phi[:, 1] - phi[:, 2] - LAG)
+        phi = phi + CPG_DT * np.stack([base + w * d01, base + w * (d10 + d12), base + w * d21], 1)
+        wr = phi[:, 0] >= TWO_PI
+        phi[wr] -= TWO_PI
+        self.x[m], self.xd[m], self.phi[m] = x, xd, phi
+        out = np.zeros(self.n, bool)
+        out[np.nonzero(m)[0][wr]] = True
+        return out
+
+    def theta(self) -> np.ndarray:
+        return self.x[:, 2:3] + self.x[:, 1:2] * np.sin(self.phi)
+
+
+@dataclass
+class CycleResult:
+    state: np.ndarray      # (n, S) STATE_FIELDS at the end of the cycle
+    start_pose: np.ndarray
+    end_pose: np.ndarray
+    end_time: np.ndarray
+    duration: np.ndarray
+    energy_j: np.ndarray
+    p_mean: np.ndarray
+    u_mean: np.ndarray
+
+
+class CycleSim:
+    def __init__(self, n: int, flow: str = "", seed: int = 0, params=None, sensors: bool = False,
+                 settle_s: float = 1.0, tracker_noise_m: float = 0.002, tracker_noise_yaw: float = 0.01,
+                 tracker_latency_s: float = 0.03, tracker_dropout: float = 0.02, gyro_noise: float = 0.005,
+                 gyro_bias_std: float = 0.005, max_cycle_s: float = 3.0):
+        from pdfs_train.plant import PlantBatch, PlantParams
+
+        self.n = int(n)
+        self.params = params or PlantParams()
+        self.batch = PlantBatch(self.n, self.params, flow or None, seed=seed % (2**63), nthread=1)
+        self.cpg = BatchCpg(self.n)
+        self.rng = np.random.default_rng(seed)
+        self.sensors = sensors
+        self.settle_s = settle_s
+        self.trk = (tracker_noise_m, tracker_noise_yaw, tracker_latency_s, tracker_dropout)
+        self.gyro_noise, self.gyro_bias = gyro_noise, self.rng.normal(0, gyro_bias_std, self.n)
+        self.max_cycle_ms = int(max_cycle_s * 1000)
+        self.pending: list[list[tuple[float, float, float, float]]] = [[] for _ in range(self.n)]
+        self.state = np.zeros((self.n, len(STATE_FIELDS)))
+
+    # ---- accessors --------------------------------------------------------------------
+    def pose(self) -> np.ndarray:
+        return self.batch.pose()
+
+    def time(self) -> np.ndarray:
+        return self.batch.t
+
+    def energy(self) -> np.ndarray:
+        return self.batch.energy_j
+
+    def reset(self, idx=None) -> None:
+        """Trial start at rest for fish idx (default: all; at construction the plant is at rest
+        at the origin, so the first reset costs nothing)."""
+        idx = np.arange(self.n) if idx is None else np.asarray(idx)
+        fresh = self.batch.steps[idx] == 0
+        moving = idx[~fresh]
+        if len(moving):
+            self._settle(moving)
+        self.cpg.reset(idx)
+        self.state[idx] = 0.0
+
+    def _settle(self, idx: np.ndarray) -> None:
+        self.cpg.stop(idx)
+        m = np.zeros(self.n, bool)
+        m[idx] = True
+        n_ms = int(self.settle_s * 1000)
+        for k in range(0, n_ms, SERVO_MS):
+            for _ in range(SERVO_MS):
+                self.cpg.step(m)
+            self.batch.step(self.cpg.theta()[idx], SERVO_MS, idx=idx)
+        for i in idx:
+            self.pending[i] = []
+
+    # ---- the cycle -----------------------------------------------------------------------
+    def prime_tracker(self, idx, board) -> None:
+        """The board has the tracker's latest fix at trial start (the tracker runs all the
+        time): one fix of the current pose, received up to one tracker period ago."""
+        pose = self.pose()
+        t = self.time()
+        noise_m, noise_yaw, lat, _ = self.trk
+        for i in np.asarray(idx):
+            age = self.rng.uniform(0, TRACKER_MS / 1000)
+            board.on_fix(int(i), t[i] - age, pose[i, 0] + self.rng.normal(0, noise_m),
+                         pose[i, 1] + self.rng.normal(0, noise_m), _wrap(pose[i, 2] + self.rng.normal(0, noise_yaw)))
+
+    def run_cycle(self, actions: np.ndarray, board=None) -> CycleResult:
+        """Applies actions (n, 3) now and runs every fish to its next lead wrap."""
+        n = self.n
+        all_ix = np.arange(n)
+        self.cpg.set_action(np.asarray(actions, float), all_ix)
+        b = self.batch
+        start_pose = b.pose().copy()
+        t_start = b.t.copy()
+        e_start = b.energy_j.copy()
+        active = np.ones(n, bool)
+        ms = np.zeros(n, np.int64)
+        th_sum = np.zeros((n, 3))
+        vel_sum = np.zeros((n, 3))
+        vel_cnt = np.zeros(n)
+        steps0 = b.steps.copy()
+        while active.any():
+            # advance every active fish to its next servo tick or its wrap, whichever first
+            ix = np.nonzero(active)[0]
+            to_tick = SERVO_MS - (b.steps[ix] % SERVO_MS)
+            sp = self.cpg.theta()[ix]                       # setpoint latched at this tick
+            m = np.zeros(n, bool)
+            m[ix] = True
+            took = np.zeros(n, np.int64)
+            lim = SERVO_MS - (b.steps % SERVO_MS)
+            for j in range(int(to_tick.max())):
+                m &= took < lim
+                if not m.any():
+                    break
+                wr = self.cpg.step(m)
+                took[m] += 1
+                active &= ~wr
+                m &= ~wr
+            b.step(sp, took[ix], idx=ix)
+            ms[ix] += took[ix]
+            v = b.velocity_body()
+            vel_sum[ix] += v[ix] * took[ix, None]
+            vel_cnt[ix] += took[ix]
+            if self.sensors and board is not None:
+                self._sense(ix, board)
+            runaway = ms >= self.max_cycle_ms
+            if runaway.any():
+                active &= ~runaway
+        end_pose = b.pose().copy()
+        t_end = b.t.copy()
+        dur = t_end - t_start
+        energy = b.energy_j - e_start
+        p_mean = energy / np.maximum(dur, 1e-9)
+        mean_v = vel_sum / np.maximum(vel_cnt, 1)[:, None]
+        v_end = b.velocity_body()
+        st = np.zeros((n, len(STATE_FIELDS)))
+        st[:, 0:3] = mean_v
+        st[:, 3] = p_mean
+        st[:, 4] = dur
+        st[:, 5:8] = v_end
+        self.state = st
+        del th_sum, steps0
+        return CycleResult(st.astype(np.float32), start_pose, end_pose, t_end, dur, energy, p_mean, mean_v[:, 0])
+
+    def _sense(self, ix: np.ndarray, board) -> None:
+        """After a chunk: the 100 Hz samples and the tracker fixes that fall due."""
+        b = self.batch
+        steps = b.steps[ix]
+        due = steps % SAMPLE_MS == 0
+        if due.any():
+            _, w = b.imu_truth()
+            pw = b.power_w()
+            i = ix[due]
+            gz = w[i, 2] + self.gyro_bias[i] + self.rng.normal(0, self.gyro_noise, len(i))
+            mask = np.zeros(self.n, bool)
+            mask[i] = True
+            gfull = np.zeros(self.n); gfull[i] = gz
+            board.on_sample(gfull, pw, mask)
+        tdue = steps % TRACKER_MS == 0
+        noise_m, noise_yaw, lat, drop = self.trk
+        t = b.t
+        pose = b.pose()
+        for i in ix[tdue]:
+            if self.rng.uniform() >= drop:
+                self.pending[i].append((t[i] + lat, pose[i, 0] + self.rng.normal(0, noise_m),
+                                        pose[i, 1] + self.rng.normal(0, noise_m),
+                                        _wrap(pose[i, 2] + self.rng.normal(0, noise_yaw))))
+        for i in ix:
+            q = self.pending[i]
+            while q and q[0][0] <= t[i] + 1e-12:
+                tr, x, y, yaw = q.pop(0)
+                board.on_fix(int(i), tr, x, y, yaw)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi

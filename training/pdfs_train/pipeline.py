@@ -1,0 +1,347 @@
+"""The PD-FS pipeline: dataset -> surrogate -> pretrain (PPO stage 1, surrogate) -> refine
+(PPO stage 2, Algorithm 2 on the reference plant) -> export -> evaluate.
+
+Every stage reads what earlier stages left in the run directory DIR and writes:
+  dataset.npz                      `pdfs_train.dataset` (schema pdfs-dataset-1)
+  surrogate.pt                     the partitioned surrogate (+ surrogate_global_mlp.pt,
+                                   surrogate_global_resmlp.pt for the ablation)
+  policy_pretrain.pt               checkpoint pdfs-ckpt-1 after stage 1
+  policy_refine.pt                 checkpoint after stage 2 (the policy to export)
+  export/                          policy.onnx, int8 model, blob, header, vectors, manifest
+  report.json                      figures of every stage run so far (merged), the config,
+                                   the artifacts with their SHA-256
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pdfs_train.config import TrainConfig
+
+STAGE_ORDER = ("dataset", "surrogate", "pretrain", "refine", "export", "evaluate")
+REPORT_SCHEMA = "pdfs-train-report-1"
+
+
+class PipelineError(RuntimeError):
+    def __init__(self, message: str, hint: str | None = None):
+        super().__init__(message)
+        self.hint = hint
+
+
+def git_rev() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True,
+                             cwd=Path(__file__).resolve().parent, timeout=10)
+        rev = out.stdout.strip()
+        if rev:
+            dirty = subprocess.run(["git", "status", "--porcelain", "--", "training"], capture_output=True, text=True,
+                                   cwd=Path(__file__).resolve().parent, timeout=10).stdout.strip()
+            return rev + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return "unknown"
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+class Run:
+    def __init__(self, cfg: TrainConfig, out: Path, log):
+        self.cfg, self.out, self.log = cfg, Path(out), log
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.report_path = self.out / "report.json"
+        self.report = json.loads(self.report_path.read_text()) if self.report_path.exists() else {}
+        self.report.setdefault("schema", REPORT_SCHEMA)
+        self.report.setdefault("stages", {})
+        self.report.setdefault("artifacts", {})
+        self.report["config"] = cfg.to_dict()
+        self.report["git_rev"] = git_rev()
+
+    def path(self, name: str) -> Path:
+        return self.out / name
+
+    def need(self, name: str, stage: str) -> Path:
+        p = self.path(name)
+        if not p.exists():
+            raise PipelineError(f"{p} is missing", hint=f"run `pdfs train {stage} --out {self.out}` first")
+        return p
+
+    def artifact(self, name: str) -> None:
+        p = self.path(name)
+        self.report["artifacts"][name] = {"sha256": _sha256(p), "bytes": p.stat().st_size}
+
+    def save(self) -> None:
+        tmp = self.report_path.with_name(".report.json.tmp")
+        tmp.write_text(json.dumps(_jsonable(self.report), indent=1, allow_nan=False))
+        os.replace(tmp, self.report_path)
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return None if not math.isfinite(float(x)) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+# ---- stages ------------------------------------------------------------------------------
+
+def stage_dataset(run: Run) -> dict:
+    from pdfs_train.dataset import record
+
+    t0 = time.perf_counter()
+    ds = record(run.cfg, log=run.log)
+    ds.save(run.path("dataset.npz"))
+    run.artifact("dataset.npz")
+    E, K = ds.action.shape[:2]
+    return {"episodes": E, "transitions": E * K, "cycles": E * K, "env_steps": E * K,
+            "mode_counts": ds.mode_counts(run.cfg.surrogate.mode_tol),
+            "split_episodes": {n: int(len(ds.split_indices(n))) for n in ("train", "val", "test")},
+            "flows": sorted(set(ds.flow.tolist())), "seconds": round(time.perf_counter() - t0, 2)}
+
+
+def stage_surrogate(run: Run) -> dict:
+    import torch
+
+    from pdfs_train.dataset import Dataset
+    from pdfs_train.surrogate.train import MODEL_KINDS, report, train_all
+
+    t0 = time.perf_counter()
+    ds = Dataset.load(run.need("dataset.npz", "dataset"))
+    kinds = MODEL_KINDS if run.cfg.surrogate.global_baselines else ("partitioned",)
+    models, fits = train_all(ds, run.cfg.surrogate, run.cfg.seed, kinds=kinds, log=run.log)
+    for kind, m in models.items():
+        m.meta["s0"] = ds.s0.tolist()
+        m.meta["config"] = run.cfg.to_dict()
+        name = "surrogate.pt" if kind == "partitioned" else f"surrogate_{kind}.pt"
+        m.save(run.path(name))
+        run.artifact(name)
+    acc = report(models, ds, run.cfg.surrogate)
+    for kind in acc:
+        acc[kind]["fit"] = {k: {kk: vv for kk, vv in v.items() if kk != "history"} for k, v in fits[kind].items()}
+    curves = {kind: {k: v["history"] for k, v in fits[kind].items()} for kind in fits}
+    (run.path("surrogate_curves.json")).write_text(json.dumps(_jsonable(curves)))
+    run.artifact("surrogate_curves.json")
+    summary = {kind: {"r2_train": {m: acc[kind]["train"][m]["r2"] for m in ("const", "up", "down", "all")},
+                      "r2_test": {m: acc[kind]["test"][m]["r2"] for m in ("const", "up", "down", "all")},
+                      "mae_test": {m: acc[kind]["test"][m]["mae"] for m in ("const", "up", "down", "all")},
+                      "drift_test": {k: {"pos_m": v["pos_m"], "yaw_deg": v["yaw_deg"], "state_z": v["state_z"]}
+                                     for k, v in acc[kind]["drift_test"].items()}}
+               for kind in acc}
+    del torch
+    return {"summary": summary, "detail": acc, "seconds": round(time.perf_counter() - t0, 2)}
+
+
+def _make_ppo(cfg: TrainConfig):
+    from pdfs_train.ppo.trainer import PPO
+    from pdfs_train.seeding import torch_gen
+
+    return PPO(12, 3, cfg.ppo, torch_gen(cfg.seed, "ppo"))
+
+
+def save_policy(run: Run, ppo, stage: str, name: str) -> None:
+    ck = ppo.checkpoint_dict(run.cfg.to_dict(), run.cfg.seed, stage, run.report["git_rev"])
+    try:
+        from pdfs_train.export.checkpoint import save_checkpoint
+    except ImportError:
+        save_checkpoint = None
+    if save_checkpoint is not None:
+        save_checkpoint(run.path(name), ck["actor"], ck["log_std"], ck["critic"], ck["obs_rms"], ck["config"],
+                        seed=ck["seed"], stage=stage, git_rev=ck["git_rev"])
+    else:
+        import torch
+
+        tmp = run.path(name + ".tmp")
+        torch.save(ck, tmp)
+        os.replace(tmp, run.path(name))
+    run.artifact(name)
+
+
+def load_policy(run: Run, name: str, stage: str):
+    import torch
+
+    ppo = _make_ppo(run.cfg)
+    ck = torch.load(run.need(name, stage), map_location="cpu", weights_only=False)
+    if ck.get("format") != "pdfs-ckpt-1":
+        raise PipelineError(f"{run.path(name)} is not a pdfs-ckpt-1 checkpoint")
+    ppo.load_checkpoint_dict(ck)
+    return ppo
+
+
+def _tail_mean(curve: list[dict], key: str, n: int = 5):
+    vals = [c[key] for c in curve if c.get(key) is not None]
+    return float(np.mean(vals[-n:])) if vals else None
+
+
+def stage_pretrain(run: Run) -> dict:
+    import torch
+
+    from pdfs_train.envs.surrogate_env import SurrogateVecEnv
+    from pdfs_train.ppo.trainer import PhaseLog
+    from pdfs_train.seeding import derive_seed
+    from pdfs_train.surrogate.partitioned import Surrogate
+
+    cfg = run.cfg
+    torch.set_num_threads(1)
+    sur = Surrogate.load(run.need("surrogate.pt", "surrogate"))
+    env = SurrogateVecEnv(sur, cfg.ppo.num_envs, cfg.task, cfg.obs_noise, seed=derive_seed(cfg.seed, "pretrain-env"))
+    ppo = _make_ppo(cfg)
+    st = ppo.phase(env, cfg.ppo)
+    log = PhaseLog("pretrain")
+    every = max(1, math.ceil(cfg.ppo.total_steps / cfg.ppo.batch_size) // 20)
+
+    def cb(e):
+        if e["env_steps"] // cfg.ppo.batch_size % every == 0:
+            run.log(f"pretrain: {e['env_steps']} steps, {e['seconds']:.0f} s, return {e['ep_return']}, "
+                    f"e_pos {e['ep_e_pos']}, success {e['ep_success']}")
+
+    ppo.run_phase(st, cfg.ppo.total_steps, log, callback=cb)
+    save_policy(run, ppo, "pretrain", "policy_pretrain.pt")
+    return {"env_steps": log.env_steps, "seconds": round(log.seconds, 2),
+            "env_steps_per_s": round(log.env_steps / max(log.seconds, 1e-9), 1),
+            "return_final": _tail_mean(log.curve, "ep_return"), "e_pos_final": _tail_mean(log.curve, "ep_e_pos"),
+            "success_final": _tail_mean(log.curve, "ep_success"), "return_first": _head(log.curve, "ep_return"),
+            "curve": log.curve, "phase": log.to_dict() | {"curve": None}}
+
+
+def _head(curve, key, n=3):
+    vals = [c[key] for c in curve if c.get(key) is not None]
+    return float(np.mean(vals[:n])) if vals else None
+
+
+def stage_refine(run: Run) -> dict:
+    """Algorithm 2: rounds of K surrogate PPO updates then N_c plant cycles of fine-tuning."""
+    import torch
+
+    from pdfs_train.envs.plant_env import PlantVecEnv
+    from pdfs_train.envs.surrogate_env import SurrogateVecEnv
+    from pdfs_train.ppo.trainer import PhaseLog, episode_summary
+    from pdfs_train.seeding import derive_seed
+    from pdfs_train.surrogate.partitioned import Surrogate
+
+    cfg, rc = run.cfg, run.cfg.refine
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    ppo = load_policy(run, "policy_pretrain.pt", "pretrain")
+    sur = Surrogate.load(run.need("surrogate.pt", "surrogate"))
+    s_env = SurrogateVecEnv(sur, cfg.ppo.num_envs, cfg.task, cfg.obs_noise, seed=derive_seed(cfg.seed, "refine-sur-env"))
+    p_env = PlantVecEnv(cfg.ppo_refine.num_envs, cfg.task, seed=derive_seed(cfg.seed, "refine-plant-env"))
+    st_s = ppo.phase(s_env, cfg.ppo) if rc.k_surrogate_iters > 0 else None
+    # the surrogate return of the pretrained policy, just before transfer
+    if st_s is not None:
+        pre = PhaseLog("surrogate-before-transfer")
+        ppo.run_phase(st_s, 0, pre)
+    st_p = ppo.phase(p_env, cfg.ppo_refine)
+    log_s, log_p = PhaseLog("refine-surrogate"), PhaseLog("refine-plant")
+    plant_updates_per_round = max(1, math.ceil(rc.plant_steps / cfg.ppo_refine.batch_size)) if rc.plant_steps else 0
+    total_plant_updates = plant_updates_per_round * rc.rounds
+    rounds = []
+    for k in range(rc.rounds):
+        if st_s is not None:
+            ppo.run_phase(st_s, rc.k_surrogate_iters * cfg.ppo.batch_size, log_s)
+        n0 = len(log_p.curve)
+        ppo.run_phase(st_p, rc.plant_steps, log_p, total_updates=total_plant_updates)
+        seg = log_p.curve[n0:]
+        rounds.append({"round": k + 1, "plant_env_steps": log_p.env_steps,
+                       "plant_return": _mean_of(seg, "ep_return"), "plant_e_pos": _mean_of(seg, "ep_e_pos"),
+                       "plant_success": _mean_of(seg, "ep_success"),
+                       "surrogate_return": _tail_mean(log_s.curve, "ep_return", 2) if log_s.curve else None})
+        run.log(f"refine round {k + 1}/{rc.rounds}: plant return {rounds[-1]['plant_return']}, "
+                f"e_pos {rounds[-1]['plant_e_pos']}, success {rounds[-1]['plant_success']}, "
+                f"{time.perf_counter() - t0:.0f} s")
+    save_policy(run, ppo, "refine", "policy_refine.pt")
+    pre_report = run.report["stages"].get("pretrain", {})
+    r_sur = pre_report.get("return_final")
+    r_cfd0 = next((c["ep_return"] for c in log_p.curve if c.get("ep_return") is not None), None)
+    transfer = None
+    if r_sur is not None and r_cfd0 is not None and r_sur != 0:
+        transfer = {"R_sur": r_sur, "R_plant_first": r_cfd0, "drop": (r_sur - r_cfd0) / abs(r_sur),
+                    "R_plant_last": rounds[-1]["plant_return"] if rounds else None,
+                    "relative_first": r_cfd0 / r_sur if r_sur > 0 else None,
+                    "relative_last": (rounds[-1]["plant_return"] / r_sur) if rounds and r_sur > 0 and rounds[-1]["plant_return"] is not None else None}
+    return {"rounds": rounds, "transfer": transfer,
+            "plant_env_steps": log_p.env_steps, "surrogate_env_steps": log_s.env_steps,
+            "plant_seconds": round(log_p.seconds, 2), "surrogate_seconds": round(log_s.seconds, 2),
+            "seconds": round(time.perf_counter() - t0, 2), "plant_curve": log_p.curve,
+            "surrogate_curve": log_s.curve, "return_final": rounds[-1]["plant_return"] if rounds else None,
+            "episodes_summary_last_round": episode_summary([])}
+
+
+def _mean_of(seg, key):
+    vals = [c[key] for c in seg if c.get(key) is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def stage_export(run: Run) -> dict:
+    ck = run.need("policy_refine.pt", "refine")
+    try:
+        from pdfs_train.export.pipeline import ExportOptions, export
+    except ImportError as exc:
+        raise PipelineError(f"the export code is not available ({exc})",
+                            hint="pdfs_train.export is the export engineer's; update the checkout") from None
+    out = run.path("export")
+    rep = export(ck, ExportOptions(out_dir=out, seed=run.cfg.seed, command=f"pdfs train export --out {run.out}",
+                                   log=run.log))
+    for f in sorted(out.iterdir()):
+        if f.is_file():
+            run.artifact(f"export/{f.name}")
+    return {"export": rep}
+
+
+def stage_evaluate(run: Run) -> dict:
+    import torch
+
+    from pdfs_train.evaluate import evaluate_all
+
+    torch.set_num_threads(1)
+    name = "policy_refine.pt" if run.path("policy_refine.pt").exists() else "policy_pretrain.pt"
+    ppo = load_policy(run, name, "refine")
+    ds = run.path("dataset.npz")
+    res = evaluate_all(ppo, run.cfg, dataset_path=ds if ds.exists() else None, log=run.log)
+    res["policy"] = name
+    return res
+
+
+STAGES = {"dataset": stage_dataset, "surrogate": stage_surrogate, "pretrain": stage_pretrain,
+          "refine": stage_refine, "export": stage_export, "evaluate": stage_evaluate}
+
+
+def run_stage(stage: str, cfg: TrainConfig, out, log=print) -> dict:
+    from pdfs_train.seeding import seed_everything
+
+    if stage != "all" and stage not in STAGES:
+        raise PipelineError(f"unknown stage '{stage}'", hint=f"stages: {', '.join(STAGE_ORDER)}, all")
+    cfg.validate()
+    seed_everything(cfg.seed, threads=cfg.torch_threads)
+    run = Run(cfg, Path(out), log)
+    todo = list(STAGE_ORDER) if stage == "all" else [stage]
+    ran = []
+    for s in todo:
+        log(f"== stage {s} ({cfg.name}, seed {cfg.seed}) -> {run.out}")
+        t0 = time.perf_counter()
+        res = STAGES[s](run)
+        res["wall_s"] = round(time.perf_counter() - t0, 2)
+        run.report["stages"][s] = res
+        ran.append(s)
+        run.report["stages_run"] = ran
+        run.save()
+    return run.report
