@@ -83,6 +83,14 @@ def test_onboard_trial_logs_and_metrics_agree(capsys, make_peer, tmp_path, ext):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_trial_over_a_socket_url(capsys, make_peer, tmp_path):
+    peer = make_peer(transport="tcp", speed=5.0)
+    rc, out, err = run_trial(capsys, peer, tmp_path / "s.csv")
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["end_reason"] == "horizon" and s["samples"] >= 295 and s["lost_frames"] == 0
+
+
 def test_open_loop_sends_the_gait(capsys, make_peer, tmp_path):
     peer = make_peer(speed=5.0)
     rc, out, err = run_trial(capsys, peer, tmp_path / "o.csv", "--mode", "open-loop", "--gait", "2.5,25")
@@ -175,7 +183,7 @@ def test_board_reset_mid_trial_is_reported_and_the_log_is_intact(capsys, make_pe
 
 
 def test_silent_board_is_detected(capsys, make_peer, tmp_path):
-    peer = make_peer(speed=1.0, silent_at=1.5)
+    peer = make_peer(speed=4.0, silent_at=1.5)
     rc = main(["trial", "--port", peer.port, "--log", str(tmp_path / "q.csv"), "--target", "1", "--horizon", "20"])
     out, err = capsys.readouterr()
     assert rc == 3 and "went silent" in err
