@@ -23,6 +23,7 @@
 #include "pdfs/sim_api.h"
 
 #define H_MAX_FRAMES 16384u
+#define H_FN static __attribute__((unused))
 
 typedef struct {
     pdfs_frame_t frames[H_MAX_FRAMES];
@@ -35,7 +36,7 @@ typedef struct {
 
 static h_state_t H;
 
-static void h_drain(void)
+H_FN void h_drain(void)
 {
     uint8_t buf[4096];
     size_t n;
@@ -51,7 +52,7 @@ static void h_drain(void)
     }
 }
 
-static void h_run_us(uint64_t us)
+H_FN void h_run_us(uint64_t us)
 {
     /* in 1 ms slices so that frame receive times are known to 1 ms */
     while (us > 0u) {
@@ -62,17 +63,17 @@ static void h_run_us(uint64_t us)
     }
 }
 
-static void h_run_ms(uint32_t ms)
+H_FN void h_run_ms(uint32_t ms)
 {
     h_run_us((uint64_t)ms * 1000u);
 }
 
-static void h_clear(void)
+H_FN void h_clear(void)
 {
     H.n = 0;
 }
 
-static void h_boot_with(const char *flash_path)
+H_FN void h_boot_with(const char *flash_path)
 {
     memset(&H, 0, sizeof H);
     pdfs_frame_decoder_init(&H.dec);
@@ -80,13 +81,13 @@ static void h_boot_with(const char *flash_path)
     h_run_ms(20);
 }
 
-static void h_boot(void)
+H_FN void h_boot(void)
 {
     h_boot_with(NULL);
 }
 
 /* Send raw wire bytes into the line (retrying while the line FIFO is full). */
-static void h_send_wire(const uint8_t *wire, size_t n)
+H_FN void h_send_wire(const uint8_t *wire, size_t n)
 {
     size_t done = 0;
     int guard = 0;
@@ -126,7 +127,7 @@ static uint8_t h_send(uint8_t type, const void *payload, size_t len)
     return h_send_v(1u, type, payload, len);
 }
 
-static int h_is_reply_to(const pdfs_frame_t *f, uint8_t type, uint8_t seq)
+H_FN int h_is_reply_to(const pdfs_frame_t *f, uint8_t type, uint8_t seq)
 {
     switch (f->type) {
     case PDFS_MSG_ACK:
@@ -140,7 +141,7 @@ static int h_is_reply_to(const pdfs_frame_t *f, uint8_t type, uint8_t seq)
 }
 
 /* Run until the reply to (type, seq) arrives (at most max_ms); NULL if none. */
-static const pdfs_frame_t *h_wait_reply(uint8_t type, uint8_t seq, uint32_t max_ms)
+H_FN const pdfs_frame_t *h_wait_reply(uint8_t type, uint8_t seq, uint32_t max_ms)
 {
     size_t from = 0;
     for (uint32_t t = 0; t <= max_ms; t++) {
@@ -156,7 +157,7 @@ static const pdfs_frame_t *h_wait_reply(uint8_t type, uint8_t seq, uint32_t max_
 }
 
 /* Send and wait for the reply (fails the test if none within 200 ms). */
-static const pdfs_frame_t *h_request(uint8_t type, const void *payload, size_t len)
+H_FN const pdfs_frame_t *h_request(uint8_t type, const void *payload, size_t len)
 {
     const uint8_t seq = h_send(type, payload, len);
     const pdfs_frame_t *r = h_wait_reply(type, seq, 200);
@@ -164,7 +165,7 @@ static const pdfs_frame_t *h_request(uint8_t type, const void *payload, size_t l
     return r;
 }
 
-static void h_expect_ack(uint8_t type, const void *payload, size_t len)
+H_FN void h_expect_ack(uint8_t type, const void *payload, size_t len)
 {
     const pdfs_frame_t *r = h_request(type, payload, len);
     if (r->type != PDFS_MSG_ACK) {
@@ -184,7 +185,7 @@ static uint16_t h_expect_nack(uint8_t type, const void *payload, size_t len, int
     return pdfs_rd_u16(r->payload + 4);
 }
 
-static size_t h_count(uint8_t type, size_t from)
+H_FN size_t h_count(uint8_t type, size_t from)
 {
     size_t c = 0;
     for (size_t i = from; i < H.n; i++) {
@@ -195,7 +196,7 @@ static size_t h_count(uint8_t type, size_t from)
 
 /* index of the first frame of `type` at or after `from` (and event code if type is EVENT
  * and code >= 0), or -1 */
-static long h_find(uint8_t type, int event_code, size_t from)
+H_FN long h_find(uint8_t type, int event_code, size_t from)
 {
     for (size_t i = from; i < H.n; i++) {
         if (H.frames[i].type == type &&
@@ -206,7 +207,7 @@ static long h_find(uint8_t type, int event_code, size_t from)
     return -1;
 }
 
-static pdfs_msg_telemetry_t h_telemetry(size_t i)
+H_FN pdfs_msg_telemetry_t h_telemetry(size_t i)
 {
     pdfs_msg_telemetry_t t;
     assert_int_equal(H.frames[i].type, PDFS_MSG_TELEMETRY);
@@ -215,7 +216,7 @@ static pdfs_msg_telemetry_t h_telemetry(size_t i)
 }
 
 /* the last telemetry frame received */
-static pdfs_msg_telemetry_t h_last_telemetry(void)
+H_FN pdfs_msg_telemetry_t h_last_telemetry(void)
 {
     for (size_t i = H.n; i-- > 0u;) {
         if (H.frames[i].type == PDFS_MSG_TELEMETRY) {
@@ -228,7 +229,7 @@ static pdfs_msg_telemetry_t h_last_telemetry(void)
     return none;
 }
 
-static pdfs_msg_info_t h_hello(void)
+H_FN pdfs_msg_info_t h_hello(void)
 {
     const pdfs_frame_t *r = h_request(PDFS_MSG_HELLO, NULL, 0);
     assert_int_equal(r->type, PDFS_MSG_INFO);
@@ -239,7 +240,7 @@ static pdfs_msg_info_t h_hello(void)
 
 /* ---- message builders ---- */
 
-static size_t h_gait(uint8_t *p, uint16_t f_mhz, uint16_t a_cdeg, int16_t b_cdeg)
+H_FN size_t h_gait(uint8_t *p, uint16_t f_mhz, uint16_t a_cdeg, int16_t b_cdeg)
 {
     pdfs_wr_u16(p, f_mhz);
     pdfs_wr_u16(p + 2, a_cdeg);
@@ -247,7 +248,7 @@ static size_t h_gait(uint8_t *p, uint16_t f_mhz, uint16_t a_cdeg, int16_t b_cdeg
     return 6;
 }
 
-static size_t h_start(uint8_t *p, uint8_t mode, int32_t tx_mm, int32_t ty_mm, uint32_t horizon_ms,
+H_FN size_t h_start(uint8_t *p, uint8_t mode, int32_t tx_mm, int32_t ty_mm, uint32_t horizon_ms,
                       uint16_t f_mhz, uint16_t a_cdeg, int16_t b_cdeg)
 {
     p[0] = mode;
@@ -259,7 +260,7 @@ static size_t h_start(uint8_t *p, uint8_t mode, int32_t tx_mm, int32_t ty_mm, ui
     return 20;
 }
 
-static size_t h_posfix(uint8_t *p, double x_m, double y_m, double yaw, uint16_t age_ms)
+H_FN size_t h_posfix(uint8_t *p, double x_m, double y_m, double yaw, uint16_t age_ms)
 {
     pdfs_wr_i32(p, (int32_t)(x_m * 1e4));
     pdfs_wr_i32(p + 4, (int32_t)(y_m * 1e4));
@@ -268,7 +269,7 @@ static size_t h_posfix(uint8_t *p, double x_m, double y_m, double yaw, uint16_t 
     return 12;
 }
 
-static void h_send_posfix(double x_m, double y_m, double yaw)
+H_FN void h_send_posfix(double x_m, double y_m, double yaw)
 {
     uint8_t p[12];
     h_posfix(p, x_m, y_m, yaw, 0);

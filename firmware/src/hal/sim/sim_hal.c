@@ -38,6 +38,7 @@ static struct {
     int pending_reset; /* -1 none */
     uint32_t reset_counts[5];
     uint32_t seed;
+    uint32_t servo_frames;
     bool in_app;
 } S = {.pending_reset = -1, .loop_period_ns = 100000ull};
 
@@ -168,6 +169,7 @@ int pdfs_sim_init(const char *flash_path, uint32_t seed)
 {
     sim_flash_close();
     memset(S.reset_counts, 0, sizeof S.reset_counts);
+    S.servo_frames = 0;
     S.now_ns = 0;
     S.seed = seed;
     S.loop_period_ns = 100000ull;
@@ -238,6 +240,7 @@ void pdfs_sim_advance_us(uint32_t us)
         } else if (S.next_servo_ns <= S.now_ns) {
             S.next_servo_ns += S.servo_period_ns;
             memcpy(S.pwm_out, S.pwm_pending, sizeof S.pwm_out); /* latched at frame start */
+            S.servo_frames++;
             app_isr_servo_frame();
         } else if (S.next_sample_ns <= S.now_ns) {
             S.next_sample_ns += SAMPLE_NS;
@@ -280,6 +283,11 @@ void pdfs_sim_stall_ms(uint32_t ms)
 uint32_t pdfs_sim_reset_count(int reason)
 {
     return (reason >= 0 && reason <= 4) ? S.reset_counts[reason] : 0u;
+}
+
+uint32_t pdfs_sim_servo_frame_count(void)
+{
+    return S.servo_frames;
 }
 
 void pdfs_sim_set_loop_period_us(uint32_t us)

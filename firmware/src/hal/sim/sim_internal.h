@@ -73,6 +73,8 @@ void pdfs_sim_flash_fail_next(int program_ops, int erase_ops);
 void pdfs_sim_imu_nack_register(uint8_t reg, bool on);
 /* Main loop period of the simulated CPU (default 100 us). */
 void pdfs_sim_set_loop_period_us(uint32_t us);
+/* Servo frames started since pdfs_sim_init (follows servo_rate_hz). */
+uint32_t pdfs_sim_servo_frame_count(void);
 /* Count of bytes the host line dropped because pdfs_sim_uart_tx was not read. */
 uint32_t pdfs_sim_uart_tx_overflow(void);
 /* Bytes the firmware's RX ring lost (same as hal_uart_rx_lost). */

@@ -1,0 +1,318 @@
+/*
+ * The whole firmware on the simulation HAL, driven over its UART like the host does:
+ * HELLO/INFO, PING, SET_GAIT, START_TRIAL, PARAM_GET/SET, REBOOT; every NACK path with
+ * its error code and field index, and that a refused command changes nothing; the shared
+ * vectors' bad frames answered with the NACK they name.
+ */
+#include "../helpers/sim_harness.h"
+
+#include <math.h>
+#include <stdlib.h>
+
+#include "pdfs/policy.h"
+
+#include "../vectors/protocol_vectors.h"
+
+static int setup(void **state)
+{
+    (void)state;
+    h_boot();
+    return 0;
+}
+
+static void test_boot_events(void **state)
+{
+    (void)state;
+    const long boot = h_find(PDFS_MSG_EVENT, PDFS_EVT_BOOT, 0);
+    assert_true(boot >= 0);
+    assert_int_equal(pdfs_rd_i32(H.frames[boot].payload + 6), 0); /* power-on */
+    const long pol = h_find(PDFS_MSG_EVENT, PDFS_EVT_POLICY_ACTIVE, 0);
+    assert_true(pol >= 0);
+    assert_int_equal(pdfs_rd_i32(H.frames[pol].payload + 6), 0); /* compiled-in */
+}
+
+static void test_hello_info(void **state)
+{
+    (void)state;
+    h_run_ms(500);
+    const pdfs_msg_info_t info = h_hello();
+    assert_int_equal(info.req_type, PDFS_MSG_HELLO);
+    assert_int_equal(info.proto_version, 1);
+    assert_int_equal(info.fw_major, 1);
+    assert_int_equal(info.reset_reason, 0);
+    assert_int_equal(info.state, PDFS_STATE_IDLE);
+    assert_string_equal(info.build_id, "dev-sim");
+    assert_string_equal(info.spec_id, "obs_v1");
+    assert_int_equal(info.policy_source, 0);
+    assert_int_equal(info.n_layers, 3);
+    assert_int_equal(info.dims[0], 12);
+    assert_int_equal(info.dims[1], 64);
+    assert_int_equal(info.dims[2], 64);
+    assert_int_equal(info.dims[3], 3);
+    assert_int_equal(info.baud, 115200);
+    assert_int_equal(info.telemetry_hz, 100);
+    assert_int_equal(info.accel_lsb_per_g, 8192);
+    assert_int_equal(info.gyro_lsb_per_dps_x10, 655);
+    assert_int_equal(info.max_policy_bytes, 16384);
+    assert_true(info.uptime_ms >= 500 && info.uptime_ms <= 600);
+    /* the active policy's identity: the compiled-in blob's own CRC field */
+    const uint32_t n = pdfs_default_policy_blob_len;
+    assert_int_equal(info.policy_crc32, pdfs_rd_u32(pdfs_default_policy_blob + n - 4u));
+    assert_memory_equal(info.policy_hash, pdfs_default_policy_blob + 24, 8);
+}
+
+static void test_ping_echoes(void **state)
+{
+    (void)state;
+    for (int i = 0; i < 3; i++) {
+        const pdfs_frame_t *r = h_request(PDFS_MSG_PING, NULL, 0);
+        assert_int_equal(r->type, PDFS_MSG_ACK);
+        assert_int_equal(r->payload[0], PDFS_MSG_PING);
+        assert_int_equal(r->payload[1], (uint8_t)(H.seq - 1u));
+    }
+}
+
+static void test_set_gait_ranges(void **state)
+{
+    (void)state;
+    uint8_t p[6];
+    const pdfs_cpg_t before = g_pdfs_app.ctl.cpg;
+    h_gait(p, 999, 2000, 0);
+    assert_int_equal(h_expect_nack(PDFS_MSG_SET_GAIT, p, 6, 4), 0);
+    h_gait(p, 5001, 2000, 0);
+    assert_int_equal(h_expect_nack(PDFS_MSG_SET_GAIT, p, 6, 4), 0);
+    h_gait(p, 3000, 999, 0);
+    assert_int_equal(h_expect_nack(PDFS_MSG_SET_GAIT, p, 6, 4), 1);
+    h_gait(p, 3000, 3001, 0);
+    assert_int_equal(h_expect_nack(PDFS_MSG_SET_GAIT, p, 6, 4), 1);
+    h_gait(p, 3000, 2000, -1001);
+    assert_int_equal(h_expect_nack(PDFS_MSG_SET_GAIT, p, 6, 4), 2);
+    h_gait(p, 3000, 2000, 1001);
+    assert_int_equal(h_expect_nack(PDFS_MSG_SET_GAIT, p, 6, 4), 2);
+    (void)h_expect_nack(PDFS_MSG_SET_GAIT, p, 5, 3); /* bad length */
+    /* no effect: the CPG's targets did not move */
+    assert_true(g_pdfs_app.ctl.cpg.tgt_nu == before.tgt_nu && g_pdfs_app.ctl.cpg.tgt_r == before.tgt_r);
+    h_gait(p, 2500, 2000, -500);
+    h_expect_ack(PDFS_MSG_SET_GAIT, p, 6);
+    assert_true(fabsf(g_pdfs_app.ctl.cpg.tgt_nu - 2.5f) < 1e-6f);
+    /* the servos move: at 1 s the gait has converged and pulses swing around the centre */
+    uint16_t lo = 9999, hi = 0;
+    h_run_ms(1000);
+    for (int k = 0; k < 500; k++) {
+        uint16_t us[3];
+        h_run_ms(1);
+        pdfs_sim_servo_us(us);
+        lo = us[0] < lo ? us[0] : lo;
+        hi = us[0] > hi ? us[0] : hi;
+    }
+    /* +-20 deg around a -5 deg bias at 10.3 us/deg: 1243 .. 1655 us */
+    assert_true(abs((int)lo - 1243) <= 3 && abs((int)hi - 1655) <= 3);
+    const pdfs_msg_telemetry_t t = h_last_telemetry();
+    assert_true(abs((int)t.freq_mhz - 2500) <= 2 && abs((int)t.amp_cdeg - 2000) <= 2);
+    assert_true(abs((int)t.bias_cdeg + 500) <= 2);
+}
+
+static void test_generic_nacks(void **state)
+{
+    (void)state;
+    (void)h_expect_nack(0x3F, NULL, 0, 2);               /* unknown type */
+    (void)h_expect_nack(0x20, NULL, 0, 2);
+    (void)h_expect_nack(PDFS_MSG_HELLO, "x", 1, 3);      /* bad length */
+    (void)h_expect_nack(PDFS_MSG_PING, "xy", 2, 3);
+    (void)h_expect_nack(PDFS_MSG_POLICY_COMMIT, "x", 1, 3);
+    const uint8_t seq = h_send_v(2, PDFS_MSG_PING, NULL, 0); /* protocol version 2 */
+    const pdfs_frame_t *r = h_wait_reply(PDFS_MSG_PING, seq, 100);
+    assert_non_null(r);
+    assert_int_equal(r->type, PDFS_MSG_NACK);
+    assert_int_equal(r->payload[2], 18);
+    uint8_t a[6] = {0};
+    (void)h_expect_nack(PDFS_MSG_SET_ACTION, a, 6, 5);   /* no host-mode trial */
+    pdfs_wr_i16(a, 10001);
+    assert_int_equal(h_expect_nack(PDFS_MSG_SET_ACTION, a, 6, 4), 0);
+}
+
+static void test_pos_fix_has_no_reply(void **state)
+{
+    (void)state;
+    uint8_t p[12];
+    h_posfix(p, 1.0, 2.0, 0.5, 10);
+    const size_t mark = H.n;
+    const uint8_t seq = h_send(PDFS_MSG_POS_FIX, p, 12);
+    assert_null(h_wait_reply(PDFS_MSG_POS_FIX, seq, 50));
+    assert_true(h_count(PDFS_MSG_ACK, mark) == 0 && h_count(PDFS_MSG_NACK, mark) == 0);
+    assert_true(g_pdfs_app.ctl.obs.has_fix);
+    assert_true(fabsf(g_pdfs_app.ctl.obs.fix.x - 1.0f) < 1e-6f);
+    assert_true(fabsf(g_pdfs_app.ctl.obs.fix.yaw - 0.5f) < 1e-6f);
+}
+
+static void test_start_trial_checks(void **state)
+{
+    (void)state;
+    uint8_t p[20];
+    h_start(p, 3, 0, 0, 5000, 3000, 2000, 0);
+    assert_int_equal(h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 4), 0);
+    h_start(p, 0, 0, 0, 5000, 3000, 2000, 0);
+    p[1] = 1;
+    assert_int_equal(h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 4), 1);
+    h_start(p, 0, 0, 0, 999, 3000, 2000, 0);
+    assert_int_equal(h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 4), 4);
+    h_start(p, 0, 0, 0, 120001, 3000, 2000, 0);
+    assert_int_equal(h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 4), 4);
+    h_start(p, 0, 0, 0, 5000, 6000, 2000, 0);
+    assert_int_equal(h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 4), 5);
+    h_start(p, 0, 0, 0, 5000, 3000, 500, 0);
+    assert_int_equal(h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 4), 6);
+    h_start(p, 0, 0, 0, 5000, 3000, 2000, 2000);
+    assert_int_equal(h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 4), 7);
+    (void)h_expect_nack(PDFS_MSG_START_TRIAL, p, 19, 3);
+    assert_int_equal(g_pdfs_app.ctl.state, PDFS_STATE_IDLE); /* nothing started */
+    /* the gait fields are ignored outside open loop */
+    h_start(p, 2, 1000, 0, 5000, 0, 0, 0);
+    h_expect_ack(PDFS_MSG_START_TRIAL, p, 20);
+    assert_int_equal(g_pdfs_app.ctl.state, PDFS_STATE_TRIAL);
+    (void)h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 5); /* already running */
+    uint8_t g[6];
+    h_gait(g, 3000, 2000, 0);
+    (void)h_expect_nack(PDFS_MSG_SET_GAIT, g, 6, 5);     /* onboard trial */
+    uint8_t ps[6];
+    pdfs_wr_u16(ps, PDFS_PARAM_JOINT_LIMIT_DEG);
+    pdfs_wr_f32(ps + 2, 30.0f);
+    (void)h_expect_nack(PDFS_MSG_PARAM_SET, ps, 6, 5);
+    uint8_t pb[8];
+    pdfs_wr_u32(pb, 1000);
+    pdfs_wr_u32(pb + 4, 0);
+    (void)h_expect_nack(PDFS_MSG_POLICY_BEGIN, pb, 8, 5);
+    (void)h_expect_nack(PDFS_MSG_POLICY_REVERT, NULL, 0, 5);
+    uint8_t stop = 0;
+    h_expect_ack(PDFS_MSG_STOP, &stop, 1);
+    h_run_ms(400);
+    assert_int_equal(g_pdfs_app.ctl.state, PDFS_STATE_IDLE);
+    h_expect_ack(PDFS_MSG_STOP, &stop, 1); /* also when idle */
+}
+
+static void test_params_get_set(void **state)
+{
+    (void)state;
+    uint8_t p[6];
+    pdfs_wr_u16(p, PDFS_PARAM_SERVO_US_PER_DEG0);
+    const pdfs_frame_t *r = h_request(PDFS_MSG_PARAM_GET, p, 2);
+    assert_int_equal(r->type, PDFS_MSG_PARAM_VALUE);
+    assert_int_equal(pdfs_rd_u16(r->payload + 2), PDFS_PARAM_SERVO_US_PER_DEG0);
+    assert_true(fabsf(pdfs_rd_f32(r->payload + 4) - 10.3f) < 1e-6f);
+    assert_true(pdfs_rd_f32(r->payload + 8) == -20.0f && pdfs_rd_f32(r->payload + 12) == 20.0f);
+    pdfs_wr_u16(p, 0);
+    (void)h_expect_nack(PDFS_MSG_PARAM_GET, p, 2, 6);
+    pdfs_wr_u16(p, 20);
+    (void)h_expect_nack(PDFS_MSG_PARAM_GET, p, 2, 6);
+    (void)h_expect_nack(PDFS_MSG_PARAM_GET, p, 3, 3);
+
+    pdfs_wr_u16(p, PDFS_PARAM_HOST_TIMEOUT_MS);
+    pdfs_wr_f32(p + 2, 150.0f);
+    (void)h_expect_nack(PDFS_MSG_PARAM_SET, p, 6, 4);
+    pdfs_wr_f32(p + 2, NAN);
+    (void)h_expect_nack(PDFS_MSG_PARAM_SET, p, 6, 4);
+    pdfs_wr_u16(p, 77);
+    (void)h_expect_nack(PDFS_MSG_PARAM_SET, p, 6, 6);
+    /* the value in force comes back (rounded for integer parameters) */
+    pdfs_wr_u16(p, PDFS_PARAM_HOST_TIMEOUT_MS);
+    pdfs_wr_f32(p + 2, 1500.4f);
+    r = h_request(PDFS_MSG_PARAM_SET, p, 6);
+    assert_int_equal(r->type, PDFS_MSG_PARAM_VALUE);
+    assert_true(pdfs_rd_f32(r->payload + 4) == 1500.0f);
+    assert_true(pdfs_param(&g_pdfs_app.ctl.params, PDFS_PARAM_HOST_TIMEOUT_MS) == 1500.0f);
+}
+
+static void test_servo_rate_param(void **state)
+{
+    (void)state;
+    uint32_t f0 = pdfs_sim_servo_frame_count();
+    h_run_ms(1000);
+    assert_true(abs((int)(pdfs_sim_servo_frame_count() - f0) - 200) <= 1); /* default 200 Hz */
+    uint8_t p[6];
+    pdfs_wr_u16(p, PDFS_PARAM_SERVO_RATE_HZ);
+    pdfs_wr_f32(p + 2, 50.0f);
+    (void)h_request(PDFS_MSG_PARAM_SET, p, 6);
+    h_run_ms(100);
+    f0 = pdfs_sim_servo_frame_count();
+    h_run_ms(1000);
+    assert_true(abs((int)(pdfs_sim_servo_frame_count() - f0) - 50) <= 1);
+    pdfs_wr_f32(p + 2, 333.0f);
+    (void)h_request(PDFS_MSG_PARAM_SET, p, 6);
+    h_run_ms(100); /* the new period starts at the next frame (timer preload) */
+    f0 = pdfs_sim_servo_frame_count();
+    h_run_ms(1000);
+    assert_true(abs((int)(pdfs_sim_servo_frame_count() - f0) - 333) <= 1);
+    pdfs_wr_f32(p + 2, 334.0f);
+    (void)h_expect_nack(PDFS_MSG_PARAM_SET, p, 6, 4);
+}
+
+static void test_vector_bad_frames_nack(void **state)
+{
+    (void)state;
+    int checked = 0;
+    for (size_t i = 0; i < PV_N_BAD; i++) {
+        const pv_bad_t *b = &pv_bad[i];
+        if (b->kind != PV_BAD_NACK || b->n_frames != 1u || b->frames[0].type >= 0x80u) {
+            continue; /* device -> host frames are not the device's to answer */
+        }
+        h_send_wire(b->wire, b->wire_len);
+        const pdfs_frame_t *r = h_wait_reply(b->frames[0].type, b->frames[0].seq, 100);
+        assert_non_null(r);
+        if (r->type != PDFS_MSG_NACK || r->payload[2] != b->nack_error) {
+            print_error("%s: got type 0x%02X error %d, want NACK %d\n", b->name, r->type,
+                        r->payload[2], b->nack_error);
+        }
+        assert_int_equal(r->type, PDFS_MSG_NACK);
+        assert_int_equal(r->payload[2], b->nack_error);
+        checked++;
+    }
+    assert_true(checked >= 3);
+    /* and the bad frames that must not be answered at all */
+    for (size_t i = 0; i < PV_N_BAD; i++) {
+        if (pv_bad[i].kind == PV_BAD_CRC || pv_bad[i].kind == PV_BAD_FRAMING) {
+            const uint32_t crc0 = g_pdfs_app.link.rx.stats.crc_errors;
+            const uint32_t fr0 = g_pdfs_app.link.rx.stats.framing_errors;
+            h_send_wire(pv_bad[i].wire, pv_bad[i].wire_len);
+            h_run_ms(40);
+            if (g_pdfs_app.link.rx.stats.crc_errors - crc0 != pv_bad[i].crc_errors ||
+                g_pdfs_app.link.rx.stats.framing_errors - fr0 != pv_bad[i].framing_errors) {
+                print_error("%s: crc +%u framing +%u\n", pv_bad[i].name,
+                            g_pdfs_app.link.rx.stats.crc_errors - crc0,
+                            g_pdfs_app.link.rx.stats.framing_errors - fr0);
+            }
+            assert_int_equal(g_pdfs_app.link.rx.stats.crc_errors - crc0, pv_bad[i].crc_errors);
+            assert_int_equal(g_pdfs_app.link.rx.stats.framing_errors - fr0, pv_bad[i].framing_errors);
+        }
+    }
+}
+
+static void test_reboot(void **state)
+{
+    (void)state;
+    h_expect_ack(PDFS_MSG_REBOOT, NULL, 0);
+    h_run_ms(50);
+    assert_int_equal(pdfs_sim_reset_count(2), 1);
+    const pdfs_msg_info_t info = h_hello();
+    assert_int_equal(info.reset_reason, 2);
+    assert_true(info.uptime_ms < 200);
+    const long boot = h_find(PDFS_MSG_EVENT, PDFS_EVT_BOOT, 0);
+    assert_true(boot >= 0);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test_setup(test_boot_events, setup),
+        cmocka_unit_test_setup(test_hello_info, setup),
+        cmocka_unit_test_setup(test_ping_echoes, setup),
+        cmocka_unit_test_setup(test_set_gait_ranges, setup),
+        cmocka_unit_test_setup(test_generic_nacks, setup),
+        cmocka_unit_test_setup(test_pos_fix_has_no_reply, setup),
+        cmocka_unit_test_setup(test_start_trial_checks, setup),
+        cmocka_unit_test_setup(test_params_get_set, setup),
+        cmocka_unit_test_setup(test_servo_rate_param, setup),
+        cmocka_unit_test_setup(test_vector_bad_frames_nack, setup),
+        cmocka_unit_test_setup(test_reboot, setup),
+    };
+    return cmocka_run_group_tests_name("app_protocol", tests, NULL, NULL);
+}

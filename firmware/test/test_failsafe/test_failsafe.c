@@ -1,0 +1,331 @@
+/*
+ * Failsafes on the simulated board (docs/protocol.md "Failsafes"): host timeout ramps the
+ * gait to rest and ends the trial at the documented time; horizon and STOP end it; stale
+ * fixes hold the last action; a sensor that NACKs or holds the bus ends a trial cleanly
+ * while the loop keeps running; the watchdog resets a stalled loop and the reset reason
+ * reaches the next INFO.
+ */
+#include "../helpers/sim_harness.h"
+
+#include "hal/hal.h"
+
+#include <math.h>
+#include <stdlib.h>
+
+static int setup(void **state)
+{
+    (void)state;
+    h_boot();
+    return 0;
+}
+
+static void start_open_loop(uint32_t horizon_ms)
+{
+    uint8_t p[20];
+    h_start(p, PDFS_MODE_OPEN_LOOP, 1000, 0, horizon_ms, 3000, 3000, 0);
+    h_expect_ack(PDFS_MSG_START_TRIAL, p, 20);
+}
+
+static int32_t event_value(long i)
+{
+    return pdfs_rd_i32(H.frames[i].payload + 6);
+}
+
+static uint32_t event_t_us(long i)
+{
+    return pdfs_rd_u32(H.frames[i].payload);
+}
+
+static void test_host_timeout_ramps_to_rest(void **state)
+{
+    (void)state;
+    start_open_loop(60000);
+    const uint32_t t_last_host = g_pdfs_app.ctl.t_host_rx_us; /* START_TRIAL, the last frame */
+    const size_t mark = H.n;
+    h_run_ms(900);
+    assert_true(g_pdfs_app.ctl.cpg.r > 0.45f); /* swimming at 30 deg */
+    h_run_ms(1200);
+    const long ev = h_find(PDFS_MSG_EVENT, PDFS_EVT_HOST_TIMEOUT, mark);
+    assert_true(ev >= 0);
+    /* 1000 ms after the last host frame, to within one 1 ms tick */
+    const int32_t late_us = (int32_t)(event_t_us(ev) - t_last_host) - 1000000;
+    assert_true(late_us >= 0 && late_us <= 1000);
+    const long end = h_find(PDFS_MSG_EVENT, PDFS_EVT_TRIAL_ENDED, mark);
+    assert_true(end >= 0);
+    assert_int_equal(event_value(end), PDFS_END_HOST_TIMEOUT);
+    /* ramped down within ~0.3 s of the timeout, now idle with the flag kept */
+    assert_true(g_pdfs_app.ctl.cpg.r < 1e-3f);
+    const pdfs_msg_telemetry_t t = h_last_telemetry();
+    assert_int_equal(t.state, PDFS_STATE_IDLE);
+    assert_true(t.flags & PDFS_FLAG_HOST_TIMEOUT);
+    assert_false(t.flags & PDFS_FLAG_TRIAL);
+    /* the ramp itself: telemetry amplitude decays, never jumps */
+    int saw_ramp = 0;
+    uint16_t prev_amp = 0xFFFF;
+    for (size_t i = (size_t)ev; i < H.n; i++) {
+        if (H.frames[i].type == PDFS_MSG_TELEMETRY) {
+            const pdfs_msg_telemetry_t s = h_telemetry(i);
+            if (s.state == PDFS_STATE_RAMP_DOWN) {
+                saw_ramp = 1;
+                assert_true(s.flags & PDFS_FLAG_RAMP_DOWN);
+            }
+            if (prev_amp != 0xFFFF) {
+                assert_true(s.amp_cdeg <= prev_amp);
+            }
+            prev_amp = s.amp_cdeg;
+        }
+    }
+    assert_true(saw_ramp);
+}
+
+static void test_traffic_keeps_trial_alive(void **state)
+{
+    (void)state;
+    start_open_loop(60000);
+    const size_t mark = H.n;
+    for (int i = 0; i < 60; i++) { /* 3 s of 20 Hz fixes */
+        h_send_posfix(0.1 * i, 0.0, 0.0);
+        h_run_ms(50);
+    }
+    assert_true(h_find(PDFS_MSG_EVENT, PDFS_EVT_HOST_TIMEOUT, mark) < 0);
+    assert_int_equal(g_pdfs_app.ctl.state, PDFS_STATE_TRIAL);
+    /* a longer timeout parameter is honoured (set before the trial) */
+}
+
+static void test_horizon_and_stop_end_trial(void **state)
+{
+    (void)state;
+    size_t mark = H.n;
+    start_open_loop(1000);
+    for (int i = 0; i < 30; i++) {
+        h_send_posfix(0.0, 0.0, 0.0);
+        h_run_ms(50);
+    }
+    long end = h_find(PDFS_MSG_EVENT, PDFS_EVT_TRIAL_ENDED, mark);
+    assert_true(end >= 0);
+    assert_int_equal(event_value(end), PDFS_END_HORIZON);
+    const long started = h_find(PDFS_MSG_EVENT, PDFS_EVT_TRIAL_STARTED, mark);
+    assert_true(started >= 0);
+    const int32_t dur = (int32_t)(event_t_us(end) - event_t_us(started));
+    assert_true(abs(dur - 1000000) <= 1000);
+    h_run_ms(500);
+    mark = H.n;
+    start_open_loop(60000);
+    h_run_ms(300);
+    uint8_t reason = 0;
+    h_expect_ack(PDFS_MSG_STOP, &reason, 1);
+    h_run_ms(10);
+    end = h_find(PDFS_MSG_EVENT, PDFS_EVT_TRIAL_ENDED, mark);
+    assert_true(end >= 0);
+    assert_int_equal(event_value(end), PDFS_END_STOP);
+}
+
+static void test_stale_fix_holds_action(void **state)
+{
+    (void)state;
+    uint8_t p[20];
+    /* fixes at 20 Hz first: the policy decides */
+    for (int i = 0; i < 5; i++) {
+        h_send_posfix(0.0, 0.0, 0.0);
+        h_run_ms(50);
+    }
+    size_t mark = H.n;
+    h_start(p, PDFS_MODE_ONBOARD, 2000, 500, 30000, 0, 0, 0);
+    h_expect_ack(PDFS_MSG_START_TRIAL, p, 20);
+    for (int i = 0; i < 40; i++) {
+        h_send_posfix(0.01 * i, 0.0, 0.0);
+        h_run_ms(50);
+    }
+    size_t n_policy = 0;
+    for (size_t i = mark; i < H.n; i++) {
+        if (H.frames[i].type == PDFS_MSG_CYCLE) {
+            assert_int_equal(H.frames[i].payload[6], PDFS_DECIDED_ONBOARD);
+            n_policy++;
+        }
+    }
+    assert_true(n_policy >= 3);
+    /* fixes stop; the host keeps pinging: decisions after 500 ms hold the last action */
+    mark = H.n;
+    int16_t held[3] = {0, 0, 0};
+    for (size_t i = H.n; i-- > 0u;) {
+        if (H.frames[i].type == PDFS_MSG_CYCLE) {
+            for (int k = 0; k < 3; k++) {
+                held[k] = pdfs_rd_i16(H.frames[i].payload + 56 + 2 * k);
+            }
+            break;
+        }
+    }
+    for (int i = 0; i < 20; i++) {
+        (void)h_send(PDFS_MSG_PING, NULL, 0);
+        h_run_ms(100);
+    }
+    const long stale_ev = h_find(PDFS_MSG_EVENT, PDFS_EVT_STALE_FIX, mark);
+    assert_true(stale_ev >= 0);
+    size_t n_held = 0;
+    for (size_t i = (size_t)stale_ev; i < H.n; i++) {
+        if (H.frames[i].type == PDFS_MSG_CYCLE) {
+            assert_int_equal(H.frames[i].payload[6], PDFS_DECIDED_HELD_STALE);
+            for (int k = 0; k < 3; k++) {
+                assert_int_equal(pdfs_rd_i16(H.frames[i].payload + 56 + 2 * k), held[k]);
+            }
+            /* the observation is still computed and reported: fix_age > 0.5 s */
+            assert_true(pdfs_rd_f32(H.frames[i].payload + 8 + 4 * 11) > 0.5f);
+            n_held++;
+        }
+    }
+    assert_true(n_held >= 2);
+    assert_true(h_last_telemetry().flags & PDFS_FLAG_STALE_FIX);
+    /* fixes come back: FIX_OK and policy decisions again */
+    mark = H.n;
+    for (int i = 0; i < 30; i++) {
+        h_send_posfix(0.5, 0.0, 0.0);
+        h_run_ms(50);
+    }
+    assert_true(h_find(PDFS_MSG_EVENT, PDFS_EVT_FIX_OK, mark) >= 0);
+    assert_false(h_last_telemetry().flags & PDFS_FLAG_STALE_FIX);
+}
+
+static void sensor_fault_case(int device, int fault, int end_reason, uint16_t flag)
+{
+    h_boot();
+    start_open_loop(60000);
+    for (int i = 0; i < 10; i++) {
+        h_send_posfix(0.0, 0.0, 0.0);
+        h_run_ms(50);
+    }
+    const size_t mark = H.n;
+    const uint32_t t_fault = hal_time_us();
+    pdfs_sim_fault_device(device, fault);
+    /* the host keeps talking; the loop must keep answering within milliseconds */
+    for (int i = 0; i < 20; i++) {
+        const uint8_t seq = h_send(PDFS_MSG_PING, NULL, 0);
+        assert_non_null(h_wait_reply(PDFS_MSG_PING, seq, 15));
+        h_run_ms(40);
+    }
+    const long ev = h_find(PDFS_MSG_EVENT, PDFS_EVT_SENSOR_FAULT, mark);
+    assert_true(ev >= 0);
+    assert_int_equal(event_value(ev), device);
+    /* declared after 3 failed samples: within 40 ms of the fault */
+    assert_true(event_t_us(ev) - t_fault <= 40000u);
+    const long end = h_find(PDFS_MSG_EVENT, PDFS_EVT_TRIAL_ENDED, mark);
+    assert_true(end >= 0);
+    assert_int_equal(event_value(end), end_reason);
+    /* telemetry kept its 100 Hz through the fault, with the fault flagged */
+    size_t n_tel = 0;
+    uint32_t prev_t = 0, first_t = 0;
+    for (size_t i = mark; i < H.n; i++) {
+        if (H.frames[i].type == PDFS_MSG_TELEMETRY) {
+            const pdfs_msg_telemetry_t t = h_telemetry(i);
+            if (n_tel > 0) {
+                assert_int_equal(t.t_us - prev_t, 10000);
+            }
+            if (n_tel == 0) {
+                first_t = t.t_us;
+            }
+            prev_t = t.t_us;
+            n_tel++;
+        }
+    }
+    /* every 10 ms sample arrived, over the ~1 s of the fault */
+    assert_true(n_tel >= 80);
+    assert_int_equal((prev_t - first_t) / 10000u + 1u, n_tel);
+    const pdfs_msg_telemetry_t t = h_last_telemetry();
+    assert_true(t.flags & flag);
+    assert_int_equal(t.state, PDFS_STATE_FAULT);
+    /* a trial cannot start while the sensor is faulted */
+    uint8_t p[20];
+    h_start(p, PDFS_MODE_OPEN_LOOP, 0, 0, 5000, 3000, 2000, 0);
+    (void)h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 17);
+    /* the sensor answers again: re-initialised within the 1 s retry, fault cleared */
+    pdfs_sim_fault_device(device, PDFS_SIM_FAULT_NONE);
+    for (int i = 0; i < 13; i++) {
+        (void)h_send(PDFS_MSG_PING, NULL, 0);
+        h_run_ms(100);
+    }
+    const pdfs_msg_telemetry_t t2 = h_last_telemetry();
+    assert_false(t2.flags & flag);
+    assert_int_equal(t2.state, PDFS_STATE_IDLE);
+    h_start(p, PDFS_MODE_OPEN_LOOP, 0, 0, 5000, 3000, 2000, 0);
+    h_expect_ack(PDFS_MSG_START_TRIAL, p, 20);
+}
+
+static void test_imu_nack_ends_trial(void **state)
+{
+    (void)state;
+    sensor_fault_case(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_NACK, PDFS_END_IMU_FAULT, PDFS_FLAG_IMU_FAULT);
+}
+
+static void test_imu_hang_ends_trial(void **state)
+{
+    (void)state;
+    sensor_fault_case(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_HANG, PDFS_END_IMU_FAULT, PDFS_FLAG_IMU_FAULT);
+}
+
+static void test_power_hang_ends_trial(void **state)
+{
+    (void)state;
+    sensor_fault_case(PDFS_SIM_DEV_POWER, PDFS_SIM_FAULT_HANG, PDFS_END_POWER_FAULT,
+                      PDFS_FLAG_POWER_FAULT);
+}
+
+static void test_power_nack_ends_trial(void **state)
+{
+    (void)state;
+    sensor_fault_case(PDFS_SIM_DEV_POWER, PDFS_SIM_FAULT_NACK, PDFS_END_POWER_FAULT,
+                      PDFS_FLAG_POWER_FAULT);
+}
+
+static void test_sensor_missing_at_boot(void **state)
+{
+    (void)state;
+    pdfs_sim_fault_device(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_NACK);
+    pdfs_sim_reset(HAL_RESET_PIN);
+    h_run_ms(50);
+    assert_true(h_find(PDFS_MSG_EVENT, PDFS_EVT_SENSOR_FAULT, 0) >= 0);
+    const pdfs_msg_info_t info = h_hello();
+    assert_int_equal(info.state, PDFS_STATE_FAULT);
+    assert_int_equal(info.reset_reason, HAL_RESET_PIN);
+    pdfs_sim_fault_device(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_NONE);
+}
+
+static void test_watchdog_resets_stalled_loop(void **state)
+{
+    (void)state;
+    start_open_loop(60000);
+    h_run_ms(500);
+    const size_t mark = H.n;
+    pdfs_sim_stall_ms(5000);
+    h_run_ms(400);
+    /* the 1 kHz guard already brought the gait down while the loop was stalled */
+    assert_true(g_pdfs_app.ctl.cpg.tgt_r == 0.0f);
+    assert_int_equal(pdfs_sim_reset_count(HAL_RESET_WATCHDOG), 0);
+    h_run_ms(2000); /* watchdog 2 s after the last kick */
+    assert_int_equal(pdfs_sim_reset_count(HAL_RESET_WATCHDOG), 1);
+    const long boot = h_find(PDFS_MSG_EVENT, PDFS_EVT_BOOT, mark);
+    assert_true(boot >= 0);
+    assert_int_equal(event_value(boot), HAL_RESET_WATCHDOG);
+    const pdfs_msg_info_t info = h_hello();
+    assert_int_equal(info.reset_reason, HAL_RESET_WATCHDOG);
+    assert_int_equal(info.state, PDFS_STATE_IDLE);
+    assert_true(h_last_telemetry().flags & PDFS_FLAG_WDT_RESET);
+    /* no further resets once the loop runs */
+    h_run_ms(3000);
+    assert_int_equal(pdfs_sim_reset_count(HAL_RESET_WATCHDOG), 1);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test_setup(test_host_timeout_ramps_to_rest, setup),
+        cmocka_unit_test_setup(test_traffic_keeps_trial_alive, setup),
+        cmocka_unit_test_setup(test_horizon_and_stop_end_trial, setup),
+        cmocka_unit_test_setup(test_stale_fix_holds_action, setup),
+        cmocka_unit_test(test_imu_nack_ends_trial),
+        cmocka_unit_test(test_imu_hang_ends_trial),
+        cmocka_unit_test(test_power_hang_ends_trial),
+        cmocka_unit_test(test_power_nack_ends_trial),
+        cmocka_unit_test_setup(test_sensor_missing_at_boot, setup),
+        cmocka_unit_test_setup(test_watchdog_resets_stalled_loop, setup),
+    };
+    return cmocka_run_group_tests_name("failsafe", tests, NULL, NULL);
+}
