@@ -1,0 +1,541 @@
+"""The reference plant: MuJoCo does the rigid bodies, servos, drag and lift; this module adds
+the explicit tail force (wake.py), the medium velocity (flow.py) and the power model (power.py).
+
+`FishPlant` is one fish stepped inline (the emulator's lockstep plant); `PlantBatch` is n
+independent fish stepped together through `mujoco.rollout` on a thread pool (training). Both
+run the same engine, `_Engine`, and give bitwise the same trajectory for the same seed, flow
+and setpoints. Everything is numpy + mujoco: no torch.
+
+Timing within a physics step: MuJoCo evaluates the sensors (actuator torque, joint speed,
+accelerometer, gyro, velocimeters) at the state the step starts from; the plant integrates
+power over those per-step values (left Riemann sum, exact for the held setpoint), and the
+accessors that read sensors (`imu_truth`, `power_w`) report the last step's values. The tail
+force and medium velocity are updated on a fixed grid of every `force_update_steps` steps of
+the plant's own step count, from the latest sensor values, and held in between.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from .flow import FlowField, FlowSpec
+from .params import PlantParams
+from .power import PowerModel
+from .wake import TailForce
+
+__all__ = ["FishPlant", "PlantBatch", "load_model", "SENSOR_LAYOUT"]
+
+#: sensordata layout of fish.xml (checked at load)
+SENSOR_LAYOUT = {
+    "tau1": 0, "tau2": 1, "tau3": 2,  # actuator (commanded) torque, N m
+    "w1": 3, "w2": 4, "w3": 5,  # joint speed, rad/s
+    "acc": 6,  # head IMU site, linear acceleration (m/s^2, site frame), 3
+    "gyro": 9,  # head IMU site, angular velocity (rad/s, site frame), 3
+    "head_vel": 12,  # head IMU site, linear velocity over ground (site frame), 3
+    "te_vel": 15,  # fin trailing edge, linear velocity over ground (fin frame), 3
+    "acc1": 18, "acc2": 21, "acc3": 24,  # link COM accelerations (link frames), 3 each
+    "vel1": 27, "vel2": 30, "vel3": 33,  # link COM velocities over ground (link frames), 3 each
+}
+_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
+_ACC_X = [6, 18, 21, 24]  # sensordata: axial (x) acceleration of head, link1..3 COM
+_VEL_X = [12, 27, 30, 33]  # sensordata: x velocity of head, link1..3 COM (y follows)
+_VEL_Y = [13, 28, 31, 34]
+_G = 9.80665  # standard gravity for the IMU's specific force (the sensor sees true g)
+
+
+BODIES = ("head", "link1", "link2", "link3")
+
+
+def added_mass(spec: "mujoco.MjSpec", p: PlantParams) -> dict[str, tuple[float, float]]:
+    """Lateral added mass (kg) and its yaw inertia about the body's COM (kg m^2), per body.
+
+    Strip theory: a section of height h moving sideways carries pi rho (h/2)^2 per unit length
+    (the 2-D flat plate / ellipse value, independent of the width); over an ellipsoid geom of
+    half length a and half height c this integrates to (4/3) pi rho a c^2. Yaw inertia: a^2/5 of
+    it about the geom's centre plus the parallel-axis term to the body's COM.
+    """
+    out = {}
+    for name in BODIES:
+        b = spec.body(name)
+        ma = 0.0
+        iz = 0.0
+        for g in spec.geoms:
+            if g.parent.name != name:
+                continue
+            a, c = float(g.size[0]), float(g.size[2])
+            mg = p.added_mass_factor * (4.0 / 3.0) * math.pi * p.water_density * a * c * c
+            d = float(g.pos[0] - b.ipos[0])
+            ma += mg
+            iz += mg * (a * a / 5.0 + d * d)
+        out[name] = (ma, iz)
+    return out
+
+
+def load_model(p: PlantParams) -> mujoco.MjModel:
+    """fish.xml with PlantParams applied (timestep, water, servos, drag, added mass)."""
+    spec = mujoco.MjSpec.from_file(p.mjcf)
+    total = sum(spec.body(b).mass for b in BODIES)
+    if abs(total - p.mass_kg) > 1e-6:
+        raise ValueError(f"{p.mjcf}: body masses sum to {total} kg, PlantParams.mass_kg is {p.mass_kg}")
+    if p.added_mass_factor > 0:
+        for name, (ma, iz) in added_mass(spec, p).items():
+            b = spec.body(name)
+            b.mass = b.mass + ma  # at the body's COM; the axial part is cancelled (see _Engine)
+            b.inertia = b.inertia + np.array([iz, iz, iz])
+    m = spec.compile()
+    m.opt.timestep = p.dt
+    m.opt.density = p.water_density
+    m.opt.viscosity = p.water_viscosity
+    kp = p.servo_kp_nm_rad
+    m.actuator_gainprm[:, 0] = kp
+    m.actuator_biasprm[:, :3] = (0.0, -kp, 0.0)
+    m.actuator_forcelimited[:] = 1
+    m.actuator_forcerange[:] = (-p.servo_stall_torque_nm, p.servo_stall_torque_nm)
+    m.actuator_ctrllimited[:] = 1
+    m.actuator_ctrlrange[:] = (-p.joint_limit_rad, p.joint_limit_rad)
+    for j in ("j1", "j2", "j3"):
+        dof = m.joint(j).dofadr[0]
+        m.dof_damping[dof] = p.servo_damping
+        m.dof_armature[dof] = p.servo_armature_kgm2
+    m.geom_fluid[:, 1:3] *= p.drag_scale  # blunt and slender drag coefficients
+    if p.added_mass_factor > 0:
+        m.geom_fluid[:, 6:12] = 0.0  # MuJoCo's velocity-only virtual mass and inertia: replaced
+    for name, adr in SENSOR_LAYOUT.items():
+        if m.sensor(name).adr[0] != adr:
+            raise ValueError(f"{p.mjcf}: sensor {name} at {m.sensor(name).adr[0]}, expected {adr}")
+    return m
+
+
+def _as_rows(x, n: int, width: int, what: str) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.shape == (width,):
+        a = np.broadcast_to(a, (n, width))
+    if a.shape != (n, width):
+        raise ValueError(f"{what} must have shape ({n}, {width}) or ({width},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} must be finite, got {a}")
+    return a
+
+
+class _Engine:
+    """n fish. `inline` steps one MjData per fish in this thread; otherwise mujoco.rollout."""
+
+    def __init__(self, n: int, params: PlantParams, flow: FlowSpec | str | None, seed, inline: bool,
+                 nthread: int | None = None):
+        if n < 1:
+            raise ValueError(f"need at least one fish, got n={n}")
+        if params.force_update_steps < 1:
+            raise ValueError("force_update_steps must be >= 1")
+        self.p = params
+        self.n = n
+        self.flow_spec = flow if isinstance(flow, FlowSpec) else FlowSpec.parse(flow)
+        base = load_model(params)
+        self.models = [base] + [copy.copy(base) for _ in range(n - 1)]  # each its own opt.wind
+        self.nstate = mujoco.mj_stateSize(base, _STATE)
+        self.nsens = base.nsensordata
+        self.nbody = base.nbody
+        self.link3 = base.body("link3").id
+        self.body_ids = np.array([base.body(b).id for b in BODIES])
+        am = added_mass(mujoco.MjSpec.from_file(params.mjcf), params) if params.added_mass_factor > 0 else {}
+        self.ma = np.array([am.get(b, (0.0, 0.0))[0] for b in BODIES])  # lateral added mass, kg
+        self.m_phys = base.body_mass[self.body_ids] - self.ma  # the bodies' own (displaced) mass
+        self.lever = float(base.site("te").pos[0] - base.body_ipos[self.link3][0])  # COM -> edge
+        self.dt = params.dt
+        self.K = params.force_update_steps
+        self.power = PowerModel(params)
+        self.tail = TailForce(n, params)
+        self.inline = inline
+        self._scratch = mujoco.MjData(base)
+        if inline:
+            self.datas = [mujoco.MjData(mm) for mm in self.models]
+            self._buf = np.zeros((1, self.K, self.nsens))
+        else:
+            nt = min(os.cpu_count() or 1, n) if nthread is None else nthread
+            self._roll = mj_rollout.Rollout(nthread=nt)
+            self.datas = [mujoco.MjData(base) for _ in range(max(nt, 1))]
+        self.state = np.zeros((n, self.nstate))
+        self.sens = np.zeros((n, self.nsens))
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.energy = np.zeros(n)
+        self.p_last = np.zeros(n)
+        self.acc_sum = np.zeros((n, 4))  # axial accelerations summed since the last force update
+        self.cum = np.zeros((n, 3))  # integrals of gyro z (rad), head u, v (m)
+        self.xfrc = np.zeros((n, self.nbody, 6))  # applied forces (MuJoCo's xfrc_applied layout)
+        self.wind = np.zeros((n, 2))
+        self.ctrl = np.zeros((n, 3))
+        self._base_seed = seed
+        self._rngs = self._spawn(seed)
+        self.reset(None, None)
+
+    # ---- seeding -----------------------------------------------------------------------
+    def _spawn(self, seed):
+        ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        return [np.random.default_rng(c) for c in ss.spawn(self.n)]
+
+    def _episode_rngs(self):
+        return [np.random.default_rng(r.integers(0, 2**63)) for r in self._rngs]
+
+    # ---- reset -------------------------------------------------------------------------
+    def reset(self, seed, pose, velocity=None) -> None:
+        if seed is not None:
+            self._rngs = self._spawn(seed)
+        self.flow = FlowField(self.flow_spec, self._episode_rngs())
+        poses = np.zeros((self.n, 3)) if pose is None else _as_rows(pose, self.n, 3, "pose")
+        vels = np.zeros((self.n, 3)) if velocity is None else _as_rows(velocity, self.n, 3, "velocity")
+        d = self._scratch
+        all_ix = np.arange(self.n)
+        for i in range(self.n):
+            for dd in (d, self.datas[i]) if self.inline else (d,):
+                mujoco.mj_resetData(self.models[i], dd)
+                dd.qpos[:3] = poses[i]
+                cy, sy = math.cos(poses[i, 2]), math.sin(poses[i, 2])
+                u, v, r = vels[i]
+                dd.qvel[:3] = (cy * u - sy * v, sy * u + cy * v, r)
+                mujoco.mj_forward(self.models[i], dd)
+            mujoco.mj_getState(self.models[i], d, self.state[i], _STATE)
+            self.sens[i] = d.sensordata
+        self.steps[:] = 0
+        self.energy[:] = 0.0
+        self.cum[:] = 0.0
+        self.acc_sum[:] = 0.0
+        self.ctrl[:] = 0.0
+        self.tail.reset(all_ix)
+        self.p_last[:] = self.power.total_power(self.sens[:, 0:3], self.sens[:, 3:6])
+        self._update_force(all_ix)
+
+    # ---- stepping ----------------------------------------------------------------------
+    def step(self, idx: np.ndarray, setpoints: np.ndarray, nsteps) -> None:
+        """Advance fish idx by nsteps (int or per-fish array) with setpoints held."""
+        p = self.p
+        sp = np.clip(setpoints, -p.joint_limit_rad, p.joint_limit_rad)
+        if p.servo_slew_rad_s is not None:
+            lim = p.servo_slew_rad_s * self.dt * np.asarray(nsteps, dtype=float).reshape(-1, 1)
+            prev = self.ctrl[idx]
+            sp = prev + np.clip(sp - prev, -lim, lim)
+        self.ctrl[idx] = sp
+        remaining = np.broadcast_to(np.asarray(nsteps, dtype=np.int64), idx.shape).copy()
+        if np.any(remaining < 0):
+            raise ValueError("nsteps must be >= 0")
+        while True:
+            live = remaining > 0
+            if not live.any():
+                return
+            ix = idx[live]
+            k = np.minimum(remaining[live], self.K - self.steps[ix] % self.K)
+            for kk in np.unique(k):
+                self._advance(ix[k == kk], int(kk))
+            remaining[live] -= k
+
+    def _advance(self, ix: np.ndarray, k: int) -> None:
+        if self.inline:
+            sb = self._buf[:, :k] if len(ix) == 1 else np.empty((len(ix), k, self.nsens))
+            for row, i in enumerate(ix):
+                m, d = self.models[i], self.datas[i]
+                d.ctrl[:] = self.ctrl[i]
+                d.xfrc_applied[:] = self.xfrc[i]
+                out = sb[row]
+                for j in range(k):
+                    mujoco.mj_step(m, d)
+                    out[j] = d.sensordata
+                mujoco.mj_getState(m, d, self.state[i], _STATE)
+        else:
+            nb = len(ix)
+            ctrl = np.zeros((nb, 1, 3 + 6 * self.nbody))
+            ctrl[:, 0, 0:3] = self.ctrl[ix]
+            ctrl[:, 0, 3:] = self.xfrc[ix].reshape(nb, -1)
+            state = np.empty((nb, k, self.nstate))
+            sb = np.empty((nb, k, self.nsens))
+            self._roll.rollout(
+                [self.models[i] for i in ix], self.datas, self.state[ix], ctrl,
+                control_spec=_CONTROL, nstep=k, state=state, sensordata=sb,
+            )
+            self.state[ix] = state[:, -1]
+        self.sens[ix] = sb[:, -1]
+        pw = self.power.total_power(sb[:, :, 0:3], sb[:, :, 3:6])
+        self.energy[ix] += pw.sum(axis=1) * self.dt
+        self.p_last[ix] = pw[:, -1]
+        self.acc_sum[ix] += sb[:, :, _ACC_X].sum(axis=1)
+        self.cum[ix, 0] += sb[:, :, 11].sum(axis=1) * self.dt
+        self.cum[ix, 1] += sb[:, :, 12].sum(axis=1) * self.dt
+        self.cum[ix, 2] += sb[:, :, 13].sum(axis=1) * self.dt
+        self.steps[ix] += k
+        due = self.steps[ix] % self.K == 0
+        if due.all():
+            self._update_force(ix)
+        elif due.any():
+            self._update_force(ix[due])
+
+    def _update_force(self, ix: np.ndarray) -> None:
+        """Recompute the explicit forces of fish ix from their latest state and sensors."""
+        st = self.state[ix]
+        sens = self.sens[ix]
+        th = np.cumsum(st[:, 3:7], axis=1)  # headings of head, link1, link2, link3
+        c = np.cos(th)
+        s = np.sin(th)
+        c3, s3 = c[:, 3], s[:, 3]
+        t = self.steps[ix] * self.dt
+        still = self.flow_spec.is_still and self.flow_spec.gust_frac is None
+        # 1) added mass. The lateral added mass ma rides in the body mass (MuJoCo integrates it
+        #    implicitly); for a body with added mass (0, ma) along its (x, y) axes, Kirchhoff's
+        #    equations differ from the isotropic ma by F = (ma du/dt, ma r u) and the Munk moment
+        #    N = -ma u v (body frame, (u, v) the COM velocity relative to the water, r the yaw
+        #    rate, du/dt = a_x + r v). a_x is the accelerometer's mean over the last update
+        #    interval, one update late: (m + ma) a_k = F + ma a_(k-1) contracts to m a = F
+        #    (factor ma/(m+ma) < 1).
+        wind = self.wind[ix]
+        wx = wind[:, :1]
+        wy = wind[:, 1:]
+        u = sens[:, _VEL_X] - (c * wx + s * wy)
+        v = sens[:, _VEL_Y] - (-s * wx + c * wy)
+        r = np.cumsum(st[:, 9:13], axis=1)
+        ma = self.ma
+        acc = self.acc_sum[ix] * (1.0 / self.K)  # mean over the update interval: unbiased by
+        self.acc_sum[ix] = 0.0  #                   the ripple the held forces leave inside it
+        fbx = ma * (acc + r * v)
+        fby = ma * (r * u)
+        fx = c * fbx - s * fby
+        fy = s * fbx + c * fby
+        tz = -ma * u * v
+        if not still:
+            # 2) an accelerating medium pushes the fish (Froude-Krylov + lateral added mass)
+            h = 1e-3
+            tm = t + 0.5 * self.K * self.dt
+            du = (self.flow.velocity(tm + h, ix) - self.flow.velocity(tm - h, ix)) / (2 * h)
+            along = du[:, :1] * c + du[:, 1:2] * s
+            fx += (self.m_phys + self.ma) * du[:, :1] - self.ma * along * c
+            fy += (self.m_phys + self.ma) * du[:, 1:2] - self.ma * along * s
+        # 3) Lighthill's tail force at the trailing edge, with the Wagner lag and wake memory
+        vx = sens[:, 15] - (c3 * wind[:, 0] + s3 * wind[:, 1])  # edge velocity rel. water, fin frame
+        vy = sens[:, 16] - (-s3 * wind[:, 0] + c3 * wind[:, 1])
+        fxl, fyl = self.tail.update(ix, t, vx, vy)
+        tfx = c3 * fxl - s3 * fyl
+        tfy = s3 * fxl + c3 * fyl
+        fx[:, 3] += tfx
+        fy[:, 3] += tfy
+        xf = self.xfrc
+        b = self.body_ids
+        tz[:, 3] += self.lever * (c3 * tfy - s3 * tfx)  # r x F, r = lever (c3, s3)
+        for j in range(4):
+            xf[ix, b[j], 0] = fx[:, j]
+            xf[ix, b[j], 1] = fy[:, j]
+            xf[ix, b[j], 5] = tz[:, j]
+        if not still:
+            w = self.flow.velocity(t + 0.5 * self.K * self.dt, ix)
+            self.wind[ix] = w
+            for row, i in enumerate(ix):
+                self.models[i].opt.wind[0] = w[row, 0]
+                self.models[i].opt.wind[1] = w[row, 1]
+
+    # ---- read-outs (arrays over all fish) ----------------------------------------------
+    def t(self) -> np.ndarray:
+        return self.steps * self.dt
+
+    def pose(self) -> np.ndarray:
+        q = self.state[:, 1:4].copy()
+        q[:, 2] = _wrap(q[:, 2])
+        return q
+
+    def velocity_body(self) -> np.ndarray:
+        yaw = self.state[:, 3]
+        c, s = np.cos(yaw), np.sin(yaw)
+        xd, yd, r = self.state[:, 7], self.state[:, 8], self.state[:, 9]
+        return np.stack([c * xd + s * yd, -s * xd + c * yd, r], axis=1)
+
+    def joint_angles(self) -> np.ndarray:
+        return self.state[:, 4:7].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        return self.state[:, 10:13].copy()
+
+    def imu_truth(self) -> tuple[np.ndarray, np.ndarray]:
+        sf = self.sens[:, 6:9].copy()
+        sf[:, 2] += _G  # the model runs without gravity (neutral buoyancy); the IMU feels g
+        return sf, self.sens[:, 9:12].copy()
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Angles to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+def _norm_seed(seed):
+    if seed is None or isinstance(seed, (np.random.SeedSequence,)):
+        return seed
+    if isinstance(seed, (int, np.integer)) and seed >= 0:
+        return int(seed)
+    raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+
+
+class FishPlant:
+    """One fish, stepped inline: the emulator's plant (lockstep with its clock).
+
+    `step(setpoints, nsteps)` holds the three servo setpoints (rad) for nsteps physics steps
+    of `params.dt`. Deterministic: the same seed, flow and call sequence give bitwise the same
+    trajectory, however the steps are chunked.
+    """
+
+    def __init__(self, params: PlantParams | None = None, flow: FlowSpec | str | None = None,
+                 seed: int | None = 0):
+        self.params = params or PlantParams()
+        self._e = _Engine(1, self.params, flow, _norm_seed(seed), inline=True)
+        self._ix = np.zeros(1, dtype=np.int64)
+
+    @property
+    def flow(self) -> FlowSpec:
+        return self._e.flow_spec
+
+    def reset(self, seed: int | None = None, pose=(0.0, 0.0, 0.0), velocity=None) -> None:
+        """Back to rest at `pose` (x, y, yaw). seed None: the next flow realisation of the
+        current stream; an int: re-seed (the same seed gives the same run again).
+        velocity: optional initial body velocity (u, v, r), e.g. to start near cruise."""
+        self._e.reset(_norm_seed(seed), pose, velocity)
+
+    def step(self, setpoints_rad, nsteps: int = 1) -> None:
+        sp = _as_rows(setpoints_rad, 1, 3, "setpoints_rad")
+        n = int(nsteps)
+        if n != nsteps or n < 0:
+            raise ValueError(f"nsteps must be a non-negative integer, got {nsteps!r}")
+        self._e.step(self._ix, sp, n)
+
+    @property
+    def t(self) -> float:
+        return float(self._e.steps[0] * self._e.dt)
+
+    @property
+    def steps(self) -> int:
+        return int(self._e.steps[0])
+
+    @property
+    def energy_j(self) -> float:
+        return float(self._e.energy[0])
+
+    def pose(self) -> np.ndarray:
+        return self._e.pose()[0]
+
+    def velocity_body(self) -> np.ndarray:
+        return self._e.velocity_body()[0]
+
+    def joint_angles(self) -> np.ndarray:
+        return self._e.joint_angles()[0]
+
+    def joint_velocities(self) -> np.ndarray:
+        return self._e.joint_velocities()[0]
+
+    def setpoints(self) -> np.ndarray:
+        """The setpoints in force (after the joint limit and any slew limit), rad."""
+        return self._e.ctrl[0].copy()
+
+    def power_w(self) -> float:
+        return float(self._e.p_last[0])
+
+    def bus_voltage_v(self) -> float:
+        return float(self._e.power.bus(self._e.p_last[:1])[0][0])
+
+    def current_a(self) -> float:
+        return float(self._e.power.bus(self._e.p_last[:1])[1][0])
+
+    def imu_truth(self) -> tuple[np.ndarray, np.ndarray]:
+        sf, w = self._e.imu_truth()
+        return sf[0], w[0]
+
+    def medium_velocity(self) -> np.ndarray:
+        """The water's velocity (world x, y, m/s) in force now."""
+        return self._e.wind[0].copy()
+
+    def wake_state(self) -> dict:
+        """Diagnostics of the tail force: tail-beat and wake frequency (Hz), efficiency."""
+        tf = self._e.tail
+        return {"f_tail": float(tf.f_tail[0]), "f_wake": float(tf.f_wake[0]), "eta": float(tf.eta[0])}
+
+    def tail_force(self) -> np.ndarray:
+        """The explicit force on link3 in force now (tail force + added-mass terms): world
+        (Fx, Fy) N and torque z N m."""
+        x = self._e.xfrc[0, self._e.link3]
+        return np.array([x[0], x[1], x[5]])
+
+
+class PlantBatch:
+    """n independent fish stepped together (mujoco.rollout on a thread pool).
+
+    Fish i draws its randomness from child i of `np.random.SeedSequence(seed)`. Accessors
+    return arrays with a leading fish axis; `t`, `energy_j` are (n,) since fish stepped
+    through `step(..., idx=...)` or the CycleRunner can be at different times.
+    """
+
+    def __init__(self, n: int, params: PlantParams | None = None, flow: FlowSpec | str | None = None,
+                 seed: int | None = 0, nthread: int | None = None):
+        self.params = params or PlantParams()
+        self.n = int(n)
+        self._e = _Engine(self.n, self.params, flow, _norm_seed(seed), inline=False, nthread=nthread)
+        self._all = np.arange(self.n)
+
+    @property
+    def flow(self) -> FlowSpec:
+        return self._e.flow_spec
+
+    def reset(self, seed: int | None = None, pose=None, velocity=None) -> None:
+        """pose, velocity: (n, 3) or (3,) (x, y, yaw) and body (u, v, r); default rest at 0."""
+        self._e.reset(_norm_seed(seed), pose, velocity)
+
+    def step(self, setpoints_rad, nsteps=1, idx=None) -> None:
+        """Hold setpoints (n, 3) or (3,) for nsteps (int, or (len(idx),) per fish) steps.
+        idx: optional subset of fish (then setpoints have len(idx) rows)."""
+        ix = self._all if idx is None else np.asarray(idx, dtype=np.int64).reshape(-1)
+        sp = _as_rows(setpoints_rad, len(ix), 3, "setpoints_rad")
+        ns = np.asarray(nsteps)
+        if ns.dtype.kind not in "iu" and not np.all(ns == np.floor(ns)):
+            raise ValueError(f"nsteps must be integers, got {nsteps!r}")
+        self._e.step(ix, sp, ns.astype(np.int64))
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._e.t()
+
+    @property
+    def steps(self) -> np.ndarray:
+        return self._e.steps.copy()
+
+    @property
+    def energy_j(self) -> np.ndarray:
+        return self._e.energy.copy()
+
+    def pose(self) -> np.ndarray:
+        return self._e.pose()
+
+    def velocity_body(self) -> np.ndarray:
+        return self._e.velocity_body()
+
+    def joint_angles(self) -> np.ndarray:
+        return self._e.joint_angles()
+
+    def joint_velocities(self) -> np.ndarray:
+        return self._e.joint_velocities()
+
+    def setpoints(self) -> np.ndarray:
+        return self._e.ctrl.copy()
+
+    def power_w(self) -> np.ndarray:
+        return self._e.p_last.copy()
+
+    def bus_voltage_v(self) -> np.ndarray:
+        return self._e.power.bus(self._e.p_last)[0]
+
+    def current_a(self) -> np.ndarray:
+        return self._e.power.bus(self._e.p_last)[1]
+
+    def imu_truth(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._e.imu_truth()
+
+    def medium_velocity(self) -> np.ndarray:
+        return self._e.wind.copy()
+
+    def tail_force(self) -> np.ndarray:
+        x = self._e.xfrc[:, self._e.link3]
+        return np.stack([x[:, 0], x[:, 1], x[:, 5]], axis=1)
