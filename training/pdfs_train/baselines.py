@@ -7,8 +7,8 @@ speed (m/s). `SpeedMap.freq_for(u, a1)` inverts it on a grid of a0.
 
 - FixedGait: at trial start picks a0 so that u(a0, a1) = D / T (D, T from the first
   observation: distance to the target and t_left), a1 = `amp`, steering 0; never changes.
-- PID: steering a2 = clip(kp_h e_h + ki_h int e_h + kd_h de_h), e_h = atan2(tgt_lat, tgt_fwd)
-  the bearing of the target; speed: u_ref = distance / max(t_left, t_min), then
+- PID: desired yaw rate r_des = kp_h e_h + ki_h int e_h + kd_h de_h (e_h = atan2(tgt_lat,
+  tgt_fwd), the bearing of the target), steering a2 = clip(r_des / turn_gain); speed: u_ref = distance / max(t_left, t_min), then
   u_cmd = u_ref + kp_u (u_ref - u_cyc) + ki_u int (u_ref - u_cyc), a0 = SpeedMap inverse.
 """
 
@@ -29,6 +29,8 @@ class SpeedMap:
     coef: np.ndarray
     rmse: float
     n: int
+    turn_gain: float = -0.7
+    """steady yaw rate per unit steering command (rad/s), fitted: r_mean = turn_gain * a2"""
 
     @classmethod
     def fit(cls, ds) -> "SpeedMap":
@@ -46,7 +48,12 @@ class SpeedMap:
         X = _features(a[:, 0], a[:, 1])
         coef, *_ = np.linalg.lstsq(X, u, rcond=None)
         rmse = float(np.sqrt(np.mean((X @ coef - u) ** 2)))
-        return cls(coef, rmse, int(len(u)))
+        ir = list(ds.state_fields).index("r_mean")
+        a_all, r_all = A[:, 2:][same], S[:, 3:, ir][same]
+        turn = float(np.dot(a_all[:, 2], r_all) / max(np.dot(a_all[:, 2], a_all[:, 2]), 1e-9))
+        if abs(turn) < 1e-3:
+            raise ValueError("the dataset shows no response of the yaw rate to steering")
+        return cls(coef, rmse, int(len(u)), turn)
 
     def speed(self, a0, a1) -> np.ndarray:
         return _features(a0, a1) @ self.coef
@@ -60,7 +67,7 @@ class SpeedMap:
         return grid[np.argmin(np.abs(sp - u[:, None]), axis=1)]
 
     def to_dict(self) -> dict:
-        return {"coef": self.coef.tolist(), "rmse": self.rmse, "n": self.n,
+        return {"coef": self.coef.tolist(), "rmse": self.rmse, "n": self.n, "turn_gain": self.turn_gain,
                 "features": ["1", "a0", "a1", "a0^2", "a0*a1", "a1^2"]}
 
 
@@ -90,8 +97,8 @@ class FixedGait:
 class PID:
     name = "pid"
 
-    def __init__(self, speed_map: SpeedMap, amp: float = 0.0, kp_h: float = 1.2, ki_h: float = 0.1,
-                 kd_h: float = 0.2, kp_u: float = 0.5, ki_u: float = 0.2, t_min: float = 1.0):
+    def __init__(self, speed_map: SpeedMap, amp: float = 0.0, kp_h: float = 1.0, ki_h: float = 0.1,
+                 kd_h: float = 0.1, kp_u: float = 0.5, ki_u: float = 0.2, t_min: float = 1.0):
         self.sm, self.amp = speed_map, amp
         self.kp_h, self.ki_h, self.kd_h, self.kp_u, self.ki_u, self.t_min = kp_h, ki_h, kd_h, kp_u, ki_u, t_min
 
@@ -106,7 +113,7 @@ class PID:
         self.ih = np.clip(self.ih + eh * dt, -1.0, 1.0)
         deh = np.where(dt > 0, (eh - self.eh_prev) / np.maximum(dt, 1e-3), 0.0)
         self.eh_prev = eh
-        steer = np.clip(self.kp_h * eh + self.ki_h * self.ih + self.kd_h * deh, -1, 1)
+        steer = np.clip((self.kp_h * eh + self.ki_h * self.ih + self.kd_h * deh) / self.sm.turn_gain, -1, 1)
         dist = np.hypot(fwd, lat) * np.cos(np.clip(eh, -np.pi / 2, np.pi / 2))
         u_ref = np.maximum(dist, 0.0) / np.maximum(t_left, self.t_min)
         err = np.where(new, 0.0, u_ref - u)

@@ -224,6 +224,20 @@ class EvalConfig:
 
 
 @dataclass
+class CompareConfig:
+    """The Table 2 question: PPO on the reference plant alone, to the same success criterion."""
+
+    criterion_success: float = 0.5
+    """success rate (finished training episodes of one update, stochastic policy) that counts
+    as reaching the task"""
+    plant_only_steps: int = 200_000
+    """budget of plant cycles for PPO from scratch on the plant"""
+    plant_only_envs: int = 16
+    """plant fish stepped together; steps per update = plant_only_envs * ppo.num_steps * 2048 /
+    (ppo.num_envs * ppo.num_steps), i.e. the stage-1 batch of 2048"""
+
+
+@dataclass
 class TrainConfig:
     name: str = "full"
     seed: int = 0
@@ -237,6 +251,7 @@ class TrainConfig:
     task: TaskConfig = field(default_factory=TaskConfig)
     obs_noise: ObsNoiseConfig = field(default_factory=ObsNoiseConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    compare: CompareConfig = field(default_factory=CompareConfig)
     torch_threads: int = 2
 
     # ---- serialisation -------------------------------------------------------------
@@ -358,8 +373,16 @@ def _check(c: TrainConfig) -> None:
 # ---- presets ---------------------------------------------------------------------------
 
 def full_config() -> TrainConfig:
-    """What produced the shipped policy (about an hour on 2 cores)."""
-    return TrainConfig(name="full").validate()
+    """What produced the shipped policy (about an hour on a shared 2-core machine)."""
+    return TrainConfig(
+        name="full",
+        dataset=DatasetConfig(n_episodes=960, cycles_per_episode=48, n_fish=32, flow_fraction=0.25),
+        surrogate=SurrogateConfig(max_epochs=300),
+        ppo=PPOConfig.surrogate(total_steps=3_000_000),
+        ppo_refine=PPOConfig.cfd(num_envs=16, num_steps=32),
+        refine=RefineConfig(rounds=8, k_surrogate_iters=2, plant_steps=4096),
+        eval=EvalConfig(episodes=64),
+    ).validate()
 
 
 def quick_config() -> TrainConfig:

@@ -259,12 +259,14 @@ def stage_refine(run: Run) -> dict:
         if st_s is not None:
             ppo.run_phase(st_s, rc.k_surrogate_iters * cfg.ppo.batch_size, log_s)
         n0 = len(log_p.curve)
-        ppo.run_phase(st_p, rc.plant_steps, log_p, total_updates=total_plant_updates)
+        ppo.run_phase(st_p, rc.plant_steps, log_p, total_updates=total_plant_updates,
+                      callback=lambda e: e.update(wall_s=round(time.perf_counter() - t0, 2)))
         seg = log_p.curve[n0:]
         rounds.append({"round": k + 1, "plant_env_steps": log_p.env_steps,
                        "plant_return": _mean_of(seg, "ep_return"), "plant_e_pos": _mean_of(seg, "ep_e_pos"),
                        "plant_success": _mean_of(seg, "ep_success"),
-                       "surrogate_return": _tail_mean(log_s.curve, "ep_return", 2) if log_s.curve else None})
+                       "surrogate_return": _tail_mean(log_s.curve, "ep_return", 2) if log_s.curve else None,
+                       "wall_s": round(time.perf_counter() - t0, 2)})
         run.log(f"refine round {k + 1}/{rc.rounds}: plant return {rounds[-1]['plant_return']}, "
                 f"e_pos {rounds[-1]['plant_e_pos']}, success {rounds[-1]['plant_success']}, "
                 f"{time.perf_counter() - t0:.0f} s")
@@ -289,6 +291,70 @@ def stage_refine(run: Run) -> dict:
 def _mean_of(seg, key):
     vals = [c[key] for c in seg if c.get(key) is not None]
     return float(np.mean(vals)) if vals else None
+
+
+def first_reaching(curve: list[dict], criterion: float, min_episodes: int = 8):
+    """The first update whose finished episodes reach the success criterion."""
+    for c in curve:
+        if c.get("ep_success") is not None and c.get("episodes", 0) >= min_episodes and c["ep_success"] >= criterion:
+            return c
+    return None
+
+
+def pdfs_time_to_criterion(report: dict, criterion: float) -> dict:
+    st = report["stages"]
+    before = sum(st[s]["wall_s"] for s in ("dataset", "surrogate", "pretrain") if s in st)
+    hit = first_reaching(st.get("refine", {}).get("plant_curve", []), criterion)
+    plant_steps = st.get("dataset", {}).get("transitions", 0)
+    out = {"criterion_success": criterion, "reached": hit is not None,
+           "surrogate_env_steps": st.get("pretrain", {}).get("env_steps", 0),
+           "dataset_plant_cycles": plant_steps, "wall_s_before_refine": round(before, 1)}
+    if hit is not None:
+        out.update(wall_s=round(before + hit["wall_s"], 1), plant_env_steps=plant_steps + hit["env_steps"],
+                   refine_plant_steps=hit["env_steps"])
+    return out
+
+
+def stage_plant_only(run: Run) -> dict:
+    """PPO from scratch on the reference plant (stage-1 hyperparameters, 2048 steps per
+    update), until the success criterion or the step budget: the CFD-only column of Table 2."""
+    import dataclasses
+
+    import torch
+
+    from pdfs_train.envs.plant_env import PlantVecEnv
+    from pdfs_train.ppo.trainer import PPO, PhaseLog
+    from pdfs_train.seeding import derive_seed, torch_gen
+
+    cfg, cc = run.cfg, run.cfg.compare
+    torch.set_num_threads(1)
+    n_env = cc.plant_only_envs
+    pcfg = dataclasses.replace(cfg.ppo, num_envs=n_env, num_steps=max(1, cfg.ppo.batch_size // n_env),
+                               total_steps=cc.plant_only_steps)
+    env = PlantVecEnv(n_env, cfg.task, seed=derive_seed(cfg.seed, "plant-only-env"))
+    ppo = PPO(12, 3, pcfg, torch_gen(cfg.seed, "plant-only-ppo"))
+    st = ppo.phase(env, pcfg)
+    log = PhaseLog("plant-only")
+    t0 = time.perf_counter()
+    n_up = max(1, math.ceil(cc.plant_only_steps / pcfg.batch_size))
+    hit = None
+    for _ in range(n_up):
+        ppo.run_phase(st, pcfg.batch_size, log, total_updates=n_up,
+                      callback=lambda e: e.update(wall_s=round(time.perf_counter() - t0, 2)))
+        e = log.curve[-1]
+        run.log(f"plant-only: {e['env_steps']} steps, {e['wall_s']:.0f} s, return {e['ep_return']}, success {e['ep_success']}")
+        if hit is None and first_reaching([e], cc.criterion_success):
+            hit = e
+            break
+    save_policy(run, ppo, "plant_only", "policy_plant_only.pt")
+    res = {"criterion_success": cc.criterion_success, "reached": hit is not None, "budget_steps": cc.plant_only_steps,
+           "env_steps": log.env_steps, "seconds": round(time.perf_counter() - t0, 2), "curve": log.curve,
+           "ppo": dataclasses.asdict(pcfg)}
+    if hit is not None:
+        res.update(wall_s_to_criterion=hit["wall_s"], env_steps_to_criterion=hit["env_steps"])
+    if "refine" in run.report["stages"]:
+        res["pdfs"] = pdfs_time_to_criterion(run.report, cc.criterion_success)
+    return res
 
 
 def stage_export(run: Run) -> dict:
@@ -322,7 +388,8 @@ def stage_evaluate(run: Run) -> dict:
 
 
 STAGES = {"dataset": stage_dataset, "surrogate": stage_surrogate, "pretrain": stage_pretrain,
-          "refine": stage_refine, "export": stage_export, "evaluate": stage_evaluate}
+          "refine": stage_refine, "export": stage_export, "evaluate": stage_evaluate,
+          "plant_only": stage_plant_only}
 
 
 def run_stage(stage: str, cfg: TrainConfig, out, log=print) -> dict:
@@ -341,6 +408,8 @@ def run_stage(stage: str, cfg: TrainConfig, out, log=print) -> dict:
         res = STAGES[s](run)
         res["wall_s"] = round(time.perf_counter() - t0, 2)
         run.report["stages"][s] = res
+        if s == "refine":
+            run.report["pdfs_time_to_criterion"] = pdfs_time_to_criterion(run.report, cfg.compare.criterion_success)
         ran.append(s)
         run.report["stages_run"] = ran
         run.save()

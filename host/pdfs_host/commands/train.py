@@ -3,7 +3,8 @@
 Stages (docs/training.md): `dataset` (record plant transitions), `surrogate` (partitioned and
 global surrogates + accuracy), `pretrain` (PPO stage 1 on the surrogate), `refine` (stage 2 on
 the reference plant, Algorithm 2), `export` (policy artifacts via `pdfs_train.export`),
-`evaluate` (the plant task distribution, with baselines), `all` (every stage in order).
+`evaluate` (the plant task distribution, with baselines), `all` (those in order), and
+`plant_only` (PPO on the plant alone to the success criterion, the Table 2 comparison).
 Each run writes DIR/report.json. Needs the training extra (torch): pip install -e '.[train]'.
 """
 
@@ -14,7 +15,7 @@ from pathlib import Path
 
 from pdfs_host.errors import PdfsError
 
-STAGES = ("dataset", "surrogate", "pretrain", "refine", "export", "evaluate", "all")
+STAGES = ("dataset", "surrogate", "pretrain", "refine", "export", "evaluate", "plant_only", "all")
 
 
 def register(subparsers) -> None:

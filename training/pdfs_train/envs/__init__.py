@@ -1,1 +1,29 @@
-"""Environments: obs_v1 features, the task and reward, the surrogate and plant vector envs."""
+"""Environments: obs_v1 features, the task and reward, the surrogate and plant vector envs.
+
+`rollout_observations(policy, n, seed)` is what the exporter calibrates the int8 model on:
+raw obs_v1 rows from trials of `policy` on the reference plant (task distribution of the
+default TaskConfig, still water).
+"""
+
+from __future__ import annotations
+
+
+def rollout_observations(policy, n: int, seed: int, num_envs: int = 64):
+    """n raw observations [n, 12] float32 from plant trials driven by policy (a callable
+    raw obs [B, 12] -> action [B, 3])."""
+    import numpy as np
+
+    from pdfs_train.config import TaskConfig
+    from pdfs_train.envs.plant_env import PlantVecEnv
+
+    if n < 1:
+        raise ValueError(f"need at least one observation, got n={n}")
+    env = PlantVecEnv(min(num_envs, n), TaskConfig(), seed=seed)
+    obs, _ = env.reset()
+    rows = [obs]
+    got = len(obs)
+    while got < n:
+        obs, *_ = env.step(np.clip(np.asarray(policy(obs.astype(np.float32)), np.float64), -1, 1))
+        rows.append(obs)
+        got += len(obs)
+    return np.concatenate(rows)[:n].astype(np.float32)
