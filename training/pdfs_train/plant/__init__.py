@@ -1,4 +1,11 @@
-"""The reference plant (issue #4): the paper's 3-joint fish in MuJoCo, numpy + mujoco only."""
+"""The reference plant (issue #4): the paper's 3-joint fish in MuJoCo, numpy + mujoco only.
+
+    from pdfs_train.plant import PlantParams, FishPlant, PlantBatch, FlowSpec, Cpg
+"""
+from .cpg import Cpg, action_to_gait, clamp_gait
 from .flow import FlowSpec, FlowSpecError
 from .model import FishPlant, PlantBatch, load_model
 from .params import PlantParams
+
+__all__ = ["Cpg", "FishPlant", "FlowSpec", "FlowSpecError", "PlantBatch", "PlantParams",
+           "action_to_gait", "clamp_gait", "load_model"]
