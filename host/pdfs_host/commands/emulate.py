@@ -104,6 +104,15 @@ def run(args) -> int:
     if args.tcp is not None and not 0 <= args.tcp <= 65535:
         raise PdfsError(f"--tcp {args.tcp}: not a TCP port number")
 
+    if args.port_file:
+        # a stale FILE from an earlier run must not look like "ready" while this one starts
+        try:
+            args.port_file.unlink()
+        except FileNotFoundError:
+            pass
+        except OSError as exc:
+            raise PdfsError(f"cannot replace --port-file {args.port_file}: {exc.strerror}") from None
+
     stop = {"flag": False}
 
     def _stop(signum, frame):
@@ -145,7 +154,7 @@ def run(args) -> int:
         emu.run(lambda: stop["flag"], status_cb=emu.write_status)
     finally:
         for port in registered:
-            registry.unregister(port)
+            _unregister_mine(registry, port)
         try:
             emu.write_status()
         finally:
@@ -157,3 +166,11 @@ def run(args) -> int:
                         f"board sent {st['link']['board_tx_bytes']} bytes, host {st['link']['host_rx_bytes']}")
         print(f"pdfs emulate: faults injected: {emu.counts.summary()}", file=sys.stderr, flush=True)
     return 0
+
+
+def _unregister_mine(registry, port: str) -> None:
+    """Removes the registry entry of `port` only if this process wrote it: a pty number is
+    reused at once, and a newer emulator may already have registered the same path."""
+    entry = registry.lookup(port)
+    if entry is not None and entry.get("pid") == os.getpid():
+        registry.unregister(port)

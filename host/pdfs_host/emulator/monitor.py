@@ -31,7 +31,7 @@ class TrialState:
 @dataclass
 class Notice:
     kind: str          # "trial_started" | "trial_ended" | "boot" | "cycle_host" | "set_action"
-    value: int = 0
+    value: int = 0     # trial_started: mode; trial_ended: end reason (-1 seen from telemetry, -2 reset); boot: reason
 
 
 @dataclass

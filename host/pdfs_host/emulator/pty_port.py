@@ -48,6 +48,9 @@ class PtyPort:
     def fileno(self) -> int:
         return self._master
 
+    def write_fileno(self) -> int:
+        return self._master
+
     def read(self, max_bytes: int) -> bytes:
         """Bytes the host wrote, up to max_bytes; b"" when there are none."""
         if max_bytes <= 0 or self.closed:
@@ -111,6 +114,9 @@ class TcpPort:
         if self._client is not None:
             fds.append(self._client.fileno())
         return fds
+
+    def write_fileno(self) -> int | None:
+        return self._client.fileno() if self._client is not None else None
 
     @property
     def connected(self) -> bool:

@@ -96,19 +96,37 @@ class EmulatorOptions:
 
 
 class _Output:
-    """Bytes for one port, written as the port accepts them."""
+    """Bytes for one port, written as the port accepts them.
+
+    A port whose reader makes no progress for UNATTENDED_S of wall time (nobody has the pty
+    open, or a client that stopped reading) is *unattended*: it exerts no backpressure and
+    its queue is capped (bytes beyond are lost, counted as host_overrun_bytes), as a board's
+    output into an unread port would be lost.
+    """
+
+    UNATTENDED_S = 0.1
 
     def __init__(self, port) -> None:
         self.port = port
         self.queue = bytearray()
         self.overrun = 0
+        self.last_progress = time.monotonic()
 
-    def flush(self) -> None:
+    def flush(self, now: float) -> None:
         while self.queue:
             n = self.port.write(bytes(self.queue[:65536]))
             if n <= 0:
                 return
             del self.queue[:n]
+            self.last_progress = now
+        self.last_progress = now
+
+    def attended(self, now: float) -> bool:
+        return now - self.last_progress < self.UNATTENDED_S
+
+    def write_fd(self) -> int | None:
+        fd = getattr(self.port, "write_fileno", None)
+        return fd() if fd is not None else None
 
 
 class Emulator:
@@ -160,10 +178,13 @@ class Emulator:
         self.link_stats = {"board_tx_bytes": 0, "delivered_tx_bytes": 0, "host_rx_bytes": 0,
                            "fed_rx_bytes": 0, "host_overrun_bytes": 0}
         self.realtime_slips = 0
-        self.paced_wall_s = 0.0
+        self.paced_wall_s = 0.0           # wall time spent waiting for the clock (paced/sync/realtime)
+        self.backpressure_wall_s = 0.0    # wall time spent waiting for the host to read
+        self.busy_wall_s = 0.0            # wall time spent in lockstep chunks
         self.wall_started = time.monotonic()
         self.wall_running_s = 0.0
         self.status_info: dict = {}
+        self.trial_truth: list[dict] = []   # the plant's truth at each trial's start and end (last 8)
         self._last_status = 0.0
 
     # ------------------------------------------------------------------ attachment
@@ -290,9 +311,14 @@ class Emulator:
     def _notice(self, notice) -> None:
         if notice.kind == "trial_started":
             self.timed.arm()
+            self.trial_truth.append({"mode": notice.value, "start": self.plant.truth(), "end": None})
+            del self.trial_truth[:-8]
             self._event(f"trial started (mode {notice.value})")
         elif notice.kind == "trial_ended":
             self.timed.disarm()
+            if self.trial_truth and self.trial_truth[-1]["end"] is None:
+                self.trial_truth[-1]["end"] = self.plant.truth()
+                self.trial_truth[-1]["end_reason"] = notice.value
             self._sync_until_us = None
             self._event(f"trial ended (reason {notice.value})")
         elif notice.kind == "boot":
@@ -324,16 +350,18 @@ class Emulator:
                 self._host_bytes(data)
 
     def _flush_output(self, paced: bool) -> None:
+        now = time.monotonic()
         for out in self._outputs:
-            out.flush()
-            if paced and len(out.queue) > TX_QUEUE_CAP:
+            out.flush(now)
+            if len(out.queue) > TX_QUEUE_CAP and (paced or not out.attended(now)):
                 lost = len(out.queue) - TX_QUEUE_CAP
                 del out.queue[TX_QUEUE_CAP:]
                 out.overrun += lost
                 self.link_stats["host_overrun_bytes"] += lost
 
     def _backpressured(self) -> bool:
-        return any(len(out.queue) > TX_QUEUE_SOFT for out in self._outputs)
+        now = time.monotonic()
+        return any(len(out.queue) > TX_QUEUE_SOFT and out.attended(now) for out in self._outputs)
 
     # ------------------------------------------------------------------ pacing
     def _limit_us(self, now: float) -> float:
@@ -370,8 +398,10 @@ class Emulator:
             paced = self.regime != "fast"
             self._flush_output(paced)
             if self.v_us + self.chunk_us <= limit and (paced or not self._backpressured()):
+                t0 = time.monotonic()
                 self.step_chunk()
                 self._flush_output(paced)
+                self.busy_wall_s += time.monotonic() - t0
             else:
                 if math.isinf(limit):
                     wait = 0.005                     # backpressure: until the host reads
@@ -381,7 +411,7 @@ class Emulator:
                 for p in self._inputs:
                     if hasattr(p, "filenos"):
                         rfds.extend(p.filenos())
-                wfds = [o.port.fileno() for o in self._outputs if o.queue and hasattr(o.port, "fileno")]
+                wfds = [fd for o in self._outputs if o.queue for fd in [o.write_fd()] if fd is not None]
                 t0 = time.monotonic()
                 try:
                     select.select(rfds, wfds, [], wait)
@@ -389,6 +419,8 @@ class Emulator:
                     pass
                 if paced:
                     self.paced_wall_s += time.monotonic() - t0
+                else:
+                    self.backpressure_wall_s += time.monotonic() - t0
             if now - self._last_status >= STATUS_EVERY_S:
                 self._last_status = now
                 self.wall_running_s = time.monotonic() - start
@@ -417,6 +449,8 @@ class Emulator:
             "wall_s": round(wall, 3),
             "x_realtime": round(self.v_s / wall, 3) if wall > 0 else None,
             "paced_wall_s": round(self.paced_wall_s, 3),
+            "backpressure_wall_s": round(self.backpressure_wall_s, 3),
+            "busy_wall_s": round(self.busy_wall_s, 3),
             "realtime_slips": self.realtime_slips,
             "trial": {"running": tr.running, "mode": tr.mode, "start_virtual_s": tr.start_v_s,
                       "started": tr.started, "ended": tr.ended, "last_end_reason": tr.last_end_reason},
@@ -426,10 +460,12 @@ class Emulator:
                      "board_frames": self.monitor.stats.tx_frames,
                      "telemetry_frames": self.monitor.stats.telemetry_frames,
                      "host_frames": self.monitor.stats.rx_frames,
-                     "rx_pending": len(self._rx_pending)},
+                     "rx_pending": len(self._rx_pending),
+                     "last_host_rx_virtual_s": round(self._last_rx_us * 1e-6, 6) if self._last_rx_us >= 0 else None},
             "tracker": None if self.tracker is None else {"url": self.tracker.url, "fixes_sent": self.tracker.sent,
                                                           "send_errors": self.tracker.send_errors,
                                                           "relay_lag": self.monitor.relay_lag_summary()},
+            "trial_truth": self.trial_truth,
             "resets": resets,
             "boots_seen": self.monitor.stats.boots,
             "plant": self.plant.truth(),
