@@ -101,7 +101,7 @@ H_FN void h_send_wire(const uint8_t *wire, size_t n)
 }
 
 /* Send one host frame; returns its seq. */
-static uint8_t h_send_v(uint8_t ver, uint8_t type, const void *payload, size_t len)
+H_FN uint8_t h_send_v(uint8_t ver, uint8_t type, const void *payload, size_t len)
 {
     uint8_t body[PDFS_FRAME_MAX_BODY];
     uint8_t wire[PDFS_FRAME_MAX_WIRE];
@@ -122,7 +122,7 @@ static uint8_t h_send_v(uint8_t ver, uint8_t type, const void *payload, size_t l
     return seq;
 }
 
-static uint8_t h_send(uint8_t type, const void *payload, size_t len)
+H_FN uint8_t h_send(uint8_t type, const void *payload, size_t len)
 {
     return h_send_v(1u, type, payload, len);
 }
@@ -177,7 +177,7 @@ H_FN void h_expect_ack(uint8_t type, const void *payload, size_t len)
 }
 
 /* NACK with this error code; returns the detail field. */
-static uint16_t h_expect_nack(uint8_t type, const void *payload, size_t len, int error)
+H_FN uint16_t h_expect_nack(uint8_t type, const void *payload, size_t len, int error)
 {
     const pdfs_frame_t *r = h_request(type, payload, len);
     assert_int_equal(r->type, PDFS_MSG_NACK);

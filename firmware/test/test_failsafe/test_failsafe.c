@@ -146,21 +146,22 @@ static void test_stale_fix_holds_action(void **state)
     assert_true(n_policy >= 3);
     /* fixes stop; the host keeps pinging: decisions after 500 ms hold the last action */
     mark = H.n;
-    int16_t held[3] = {0, 0, 0};
-    for (size_t i = H.n; i-- > 0u;) {
-        if (H.frames[i].type == PDFS_MSG_CYCLE) {
-            for (int k = 0; k < 3; k++) {
-                held[k] = pdfs_rd_i16(H.frames[i].payload + 56 + 2 * k);
-            }
-            break;
-        }
-    }
     for (int i = 0; i < 20; i++) {
         (void)h_send(PDFS_MSG_PING, NULL, 0);
         h_run_ms(100);
     }
     const long stale_ev = h_find(PDFS_MSG_EVENT, PDFS_EVT_STALE_FIX, mark);
     assert_true(stale_ev >= 0);
+    /* the action of the last policy decision before the fix went stale */
+    int16_t held[3] = {0, 0, 0};
+    for (long i = stale_ev; i-- > 0;) {
+        if (H.frames[i].type == PDFS_MSG_CYCLE && H.frames[i].payload[6] == PDFS_DECIDED_ONBOARD) {
+            for (int k = 0; k < 3; k++) {
+                held[k] = pdfs_rd_i16(H.frames[i].payload + 56 + 2 * k);
+            }
+            break;
+        }
+    }
     size_t n_held = 0;
     for (size_t i = (size_t)stale_ev; i < H.n; i++) {
         if (H.frames[i].type == PDFS_MSG_CYCLE) {
