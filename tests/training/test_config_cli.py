@@ -1,0 +1,68 @@
+"""Configuration presets, files, errors; the `pdfs train` command."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from pdfs_train.config import ConfigError, TrainConfig, full_config, load_config, quick_config
+
+
+def test_presets_are_table3_and_round_trip():
+    for cfg in (quick_config(), full_config()):
+        assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    f = full_config()
+    s, c = f.ppo, f.ppo_refine
+    assert (s.batch_size, s.minibatch_size, s.lr, s.clip_coef, s.ent_coef, s.gamma, s.gae_lambda, s.vf_coef) == \
+        (2048, 64, 3e-4, 0.20, 0.01, 0.995, 0.98, 0.5)
+    assert (c.batch_size, c.minibatch_size, c.lr, c.clip_coef, c.ent_coef, c.gamma, c.gae_lambda, c.vf_coef) == \
+        (512, 32, 1e-4, 0.15, 0.005, 0.995, 0.95, 0.5)
+    sc = f.surrogate
+    assert (sc.depth, sc.hidden, sc.dropout, sc.lr, sc.weight_decay, sc.batch_size, sc.patience) == (3, 256, 0.1, 1e-3, 1e-5, 64, 30)
+
+
+def test_config_files_json_and_toml(tmp_path):
+    (tmp_path / "a.toml").write_text('base = "quick"\nseed = 7\n[task]\nswim_mode = "II"\n[ppo]\ntotal_steps = 1000\n')
+    c = load_config(tmp_path / "a.toml")
+    assert c.seed == 7 and c.task.swim_mode == "II" and c.ppo.total_steps == 1000 and c.dataset.n_episodes == 60
+    (tmp_path / "b.json").write_text(json.dumps({"dataset": {"n_episodes": 100}}))
+    assert load_config(tmp_path / "b.json").dataset.n_episodes == 100        # base full
+
+
+@pytest.mark.parametrize("text,msg", [
+    ('{"ppo": {"nope": 1}}', "unknown config field"),
+    ('{"ppo": {"minibatch_size": 100}}', "divide"),
+    ('{"task": {"swim_mode": "III"}}', "swim_mode"),
+    ('{"seed": "x"}', "integer"),
+    ('{"base": "huge"}', "base"),
+])
+def test_bad_config_files_name_the_field(tmp_path, text, msg):
+    p = tmp_path / "c.json"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=msg):
+        load_config(p)
+
+
+def test_missing_config_is_explained():
+    with pytest.raises(ConfigError, match="neither a preset"):
+        load_config("nonexistent-config")
+
+
+def _pdfs(*args, env_extra=None):
+    code = "import sys; from pdfs_host.cli import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120)
+
+
+def test_cli_reports_errors_in_one_line(tmp_path):
+    r = _pdfs("train", "surrogate", "--config", "quick", "--out", str(tmp_path))
+    assert r.returncode == 1 and "dataset.npz is missing" in r.stderr and "pdfs train dataset" in r.stderr
+    r = _pdfs("train", "dataset", "--config", str(tmp_path / "x.toml"), "--out", str(tmp_path))
+    assert r.returncode == 1 and "neither a preset" in r.stderr
+
+
+def test_cli_without_torch_says_how_to_install(tmp_path):
+    code = ("import sys; sys.modules['torch'] = None; from pdfs_host.cli import main; "
+            f"sys.exit(main(['train', 'dataset', '--out', {str(tmp_path)!r}]))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and "pip install -e '.[train]'" in r.stderr
