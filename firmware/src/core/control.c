@@ -630,8 +630,8 @@ int pdfs_ctl_start_trial(pdfs_ctl_t *c, const pdfs_msg_start_trial_t *m, uint32_
     c->t_host_rx_us = now_us;
     memset(c->action, 0, sizeof c->action);
     gait_from_msg(&m->gait, &c->open_loop_gait);
-    pdfs_obs_start(&c->obs, (float)m->target_x_mm * 1e-3f, (float)m->target_y_mm * 1e-3f,
-                   (float)m->horizon_ms * 1e-3f, now_us);
+    pdfs_obs_start(&c->obs, (float)m->target_x_mm / 1000.0f, (float)m->target_y_mm / 1000.0f,
+                   (float)m->horizon_ms / 1000.0f, now_us);
     pdfs_ctl_event(c, PDFS_EVT_TRIAL_STARTED, m->mode, now_us);
     decide(c, now_us, true);
     hal_irq_restore(irq);
@@ -651,9 +651,9 @@ void pdfs_ctl_stop(pdfs_ctl_t *c, uint32_t now_us)
 
 void pdfs_ctl_pos_fix(pdfs_ctl_t *c, const pdfs_msg_pos_fix_t *m, uint32_t now_us)
 {
-    const float x = (float)m->x_0p1mm * 1e-4f;
-    const float y = (float)m->y_0p1mm * 1e-4f;
-    const float yaw = (float)m->yaw_1e4rad * 1e-4f;
+    const float x = (float)m->x_0p1mm / 10000.0f;
+    const float y = (float)m->y_0p1mm / 10000.0f;
+    const float yaw = (float)m->yaw_1e4rad / 10000.0f;
     const uint32_t valid_us = now_us - (uint32_t)m->age_ms * 1000u;
     const uint32_t irq = hal_irq_save();
     pdfs_obs_fix(&c->obs, x, y, yaw, valid_us);
