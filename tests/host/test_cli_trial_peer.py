@@ -156,6 +156,16 @@ def test_lost_start_and_end_events_do_not_hang_the_trial(capsys, make_peer, tmp_
     assert again["energy_j"] == s["energy_j"] and again["samples"] == s["samples"]
 
 
+def test_no_tracker_fix_is_one_clear_error(capsys, make_peer, tmp_path):
+    peer = make_peer(speed=5.0, register=False)
+    rc = main(["trial", "--port", peer.port, "--log", str(tmp_path / "n.csv"), "--target", "1", "--horizon", "2",
+               "--tracker", "udp://127.0.0.1:0"])   # nothing sends there
+    err = capsys.readouterr().err
+    assert rc == 1 and "no tracker fix arrived" in err.strip().splitlines()[-1]
+    assert read_log(tmp_path / "n.csv").of_kind("tel")   # what arrived is logged
+    assert not any(isinstance(x, m.StartTrial) for x in peer.log.received)
+
+
 def test_sensor_fault_ends_with_a_clear_report(capsys, make_peer, tmp_path):
     peer = make_peer(speed=5.0, sensor_fault_at=2.0)
     rc = main(["trial", "--port", peer.port, "--log", str(tmp_path / "s.csv"), "--target", "1", "--horizon", "10",

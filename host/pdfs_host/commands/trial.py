@@ -159,8 +159,17 @@ def run(args) -> int:
     finally:
         dev.close()
 
-    log = read_log(ta.log)
-    summary = summarize(log)
+    try:
+        summary = summarize(read_log(ta.log))
+    except PdfsError:
+        # no trial in the log (it failed or was interrupted before the start): say why
+        if outcome.interrupted:
+            print(f"pdfs: interrupted before the trial started; the log {ta.log} holds what arrived",
+                  file=sys.stderr)
+            return EXIT_INTERRUPTED
+        if outcome.failure:
+            raise PdfsError(outcome.failure, hint=outcome.hint) from None
+        raise
     summary["log"] = ta.log
     if summary["fixes"] and summary["duration_s"] > 0:
         fix_rate = summary["fixes"] / summary["duration_s"]
