@@ -23,8 +23,13 @@ REPO = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.slow
 
 
+_FW_LIB: Path | None = None     # the session's copy of libpdfs_fw.so (see firmware_built)
+
+
 def _env() -> dict:
     env = dict(os.environ)
+    if _FW_LIB is not None:
+        env["PDFS_FW_LIB"] = str(_FW_LIB)
     extra = [str(REPO / "host"), str(REPO / "training")]
     env["PYTHONPATH"] = os.pathsep.join(extra + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     env.setdefault("OMP_NUM_THREADS", "1")
@@ -97,9 +102,17 @@ class EmulatorProcess:
 
 
 @pytest.fixture(scope="session")
-def firmware_built() -> Path:
-    """Builds libpdfs_fw.so once (if stale) before any emulator starts."""
-    return firmware_lib.locate_library(quiet=False)
+def firmware_built(tmp_path_factory) -> Path:
+    """Builds libpdfs_fw.so once (if stale) and gives every emulator of the session the same
+    copy of it (PDFS_FW_LIB), so that a rebuild in the tree meanwhile changes nothing here."""
+    global _FW_LIB
+    import shutil
+
+    lib = firmware_lib.locate_library(quiet=False)
+    copy = tmp_path_factory.mktemp("fw") / lib.name
+    shutil.copy2(lib, copy)
+    _FW_LIB = copy
+    return copy
 
 
 @pytest.fixture

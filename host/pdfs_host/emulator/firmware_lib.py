@@ -19,6 +19,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from pdfs_host.errors import PdfsError
@@ -114,6 +115,10 @@ def build_library(root: Path | None = None, *, baud: int | None = None, quiet: b
         if not quiet:
             print(f"pdfs: building the emulator firmware: {shown}", file=sys.stderr, flush=True)
         proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, env=env)
+        if proc.returncode != 0 and "sconsign" in proc.stdout + proc.stderr:
+            # another build of the same folder (outside this lock) raced ours: once more
+            time.sleep(1.0)
+            proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, env=env)
         if proc.returncode != 0 or not lib.is_file():
             tail = "\n".join((proc.stdout + proc.stderr).strip().splitlines()[-15:])
             raise PdfsError(f"building the emulator firmware failed (`{shown}` exit {proc.returncode}):\n{tail}",
