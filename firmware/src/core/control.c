@@ -383,8 +383,8 @@ static int sample_pwr(pdfs_ctl_t *c, pdfs_power_raw_t *raw)
 
 void pdfs_ctl_sample_100hz(pdfs_ctl_t *c, uint32_t now_us)
 {
-    pdfs_imu_raw_t imu;
-    pdfs_power_raw_t pwr;
+    pdfs_imu_raw_t imu = {0};
+    pdfs_power_raw_t pwr = {0};
     const int rc_imu = sample_imu(c, &imu);
     const int rc_pwr = sample_pwr(c, &pwr);
     const bool was_faulted = c->imu.fault || c->pwr.fault;
@@ -394,6 +394,9 @@ void pdfs_ctl_sample_100hz(pdfs_ctl_t *c, uint32_t now_us)
     if (rc_pwr == 0) {
         c->pwr_last = pwr;
     }
+    /* the sampling interrupt has the lowest priority: what the 1 kHz tick also touches
+     * (trial state, CPG targets, obs accumulators) is changed with interrupts masked */
+    uint32_t irq = hal_irq_save();
     if (rc_imu != PDFS_E_SENSOR && health_update(&c->imu, rc_imu)) {
         pdfs_ctl_event(c, PDFS_EVT_SENSOR_FAULT, 0, now_us);
         end_trial(c, PDFS_END_IMU_FAULT, now_us);
@@ -410,6 +413,7 @@ void pdfs_ctl_sample_100hz(pdfs_ctl_t *c, uint32_t now_us)
     }
     pdfs_obs_sample(&c->obs, rc_imu == 0, (float)imu.gyro[2] * GYRO_RAD_PER_LSB, rc_pwr == 0,
                     (float)pwr.power_mw * 1e-3f);
+    hal_irq_restore(irq);
 
     /* the telemetry sample: everything at this instant; tx_dropped is filled when sent */
     const uint32_t seq = c->tel_seq++;

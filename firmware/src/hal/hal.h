@@ -83,7 +83,7 @@ PDFS_MUST_CHECK int hal_i2c_write_read(uint8_t addr7, const uint8_t *w, size_t w
 #define HAL_UART_RX_RING 512u
 #endif
 #ifndef HAL_UART_TX_RING
-#define HAL_UART_TX_RING 1024u
+#define HAL_UART_TX_RING 512u
 #endif
 
 /* Bytes received so far (from the RX interrupt's ring), up to max. Never blocks. */
