@@ -31,7 +31,7 @@ def derive_seed(seed: int, purpose: str) -> int:
 
 
 class PlantCoupling:
-    def __init__(self, *, seed: int, flow: str | None = None, start_pose=START_POSE,
+    def __init__(self, *, seed: int, flow: str | None = None, start_pose=START_POSE, chunk_us: int = 5000,
                  mount: ImuMount | None = None, servos: ServoBank | None = None, tracker_kwargs: dict | None = None) -> None:
         from pdfs_train.plant import FishPlant, FlowSpec, ImuModel, PlantParams, Tracker
         from pdfs_train.plant.power import PowerModel
@@ -41,7 +41,8 @@ class PlantCoupling:
         self.plant = FishPlant(params=self.params, flow=flow_spec, seed=derive_seed(seed, "plant"))
         self.plant.reset(seed=derive_seed(seed, "plant.reset"), pose=tuple(float(v) for v in start_pose))
         self.dt = float(self.params.dt)
-        self.imu_model = ImuModel(seed=derive_seed(seed, "imu"))
+        # measured once per lockstep chunk: the model's bias walk is per call, so it runs at that rate
+        self.imu_model = ImuModel(seed=derive_seed(seed, "imu"), rate_hz=1e6 / chunk_us)
         self.tracker = Tracker(seed=derive_seed(seed, "tracker"), **(tracker_kwargs or {}))
         self.servos = servos or ServoBank()
         self.mount = mount or ImuMount()
