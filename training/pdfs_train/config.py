@@ -52,7 +52,7 @@ class DatasetConfig:
     """steering draws are uniform in [-steer_scale, steer_scale] (act_v1 units)"""
     flow_fraction: float = 0.0
     """fraction of episodes run under a flow perturbation drawn from `flow_specs`"""
-    flow_specs: tuple[str, ...] = ("lateral=0.2", "gust=0.2", "jet=3:1.5")
+    flow_specs: tuple[str, ...] = ("lateral=0.2", "inflow=0.05,gust=0.2", "jet=3:1.5")
     """FlowSpec strings (docs/plant.md) for the perturbed episodes"""
     split: tuple[float, float, float] = (0.70, 0.15, 0.15)
     """train / validation / test fractions of the episodes"""
@@ -217,7 +217,7 @@ class RefineConfig:
 class EvalConfig:
     episodes: int = 64
     """task draws per evaluation condition"""
-    flows: tuple[str, ...] = ("", "lateral=0.2", "gust=0.2", "jet=3:1.5")
+    flows: tuple[str, ...] = ("", "lateral=0.2", "inflow=0.05,gust=0.2", "jet=3:1.5")
     """conditions: still water and the paper's three perturbations"""
     seed_offset: int = 10_000
     """evaluation tasks use seed + seed_offset (never the training draws)"""

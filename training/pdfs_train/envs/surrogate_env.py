@@ -20,8 +20,6 @@ is in the observation, so the end is part of the MDP) and with `truncated` at ta
 
 from __future__ import annotations
 
-import math
-
 import gymnasium as gym
 import numpy as np
 import torch
@@ -58,6 +56,7 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         self.lo = surrogate.state_lo.float() if surrogate.state_lo is not None else None
         self.hi = surrogate.state_hi.float() if surrogate.state_hi is not None else None
         self._seed(seed)
+        self._fix_sd = torch.tensor([self.noise.tracker_noise_m, self.noise.tracker_noise_m, self.noise.tracker_noise_yaw])
         n = self.num_envs
         self.s = self.s0.repeat(n, 1)
         self.a_prev = torch.zeros(n, 3)
@@ -173,17 +172,18 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         self.ep_energy += p_mean * t_cyc
         # observation at the new decision
         age = torch.rand(n, generator=g) / nz.tracker_rate_hz
+        eps = torch.randn(n, 5, generator=g)
         back = (nz.tracker_latency_s + age) / t_cyc
         fix = pose_new - back[:, None] * torch.stack([pose_new[:, 0] - pose_old[:, 0], pose_new[:, 1] - pose_old[:, 1],
                                                       torch.atan2(torch.sin(pose_new[:, 2] - pose_old[:, 2]),
                                                                   torch.cos(pose_new[:, 2] - pose_old[:, 2]))], 1)
-        fix = fix + torch.randn(n, 3, generator=g) * torch.tensor([nz.tracker_noise_m, nz.tracker_noise_m, nz.tracker_noise_yaw])
+        fix = fix + eps[:, :3] * self._fix_sd
         fix_t = t_new - age
         u, v = O.fix_velocity(fix[:, 0], fix[:, 1], fix[:, 2], self.fix[:, 0], self.fix[:, 1], fix_t, self.fix_t,
                               torch.ones(n, dtype=torch.bool))
         fwd, lat = O.target_body(self.target[:, 0], self.target[:, 1], fix[:, 0], fix[:, 1], fix[:, 2])
-        r_obs = s_new[:, self.i_r] + nz.gyro_noise * torch.randn(n, generator=g)
-        p_obs = p_mean * (1 + nz.power_noise_frac * torch.randn(n, generator=g))
+        r_obs = s_new[:, self.i_r] + nz.gyro_noise * eps[:, 3]
+        p_obs = p_mean * (1 + nz.power_noise_frac * eps[:, 4])
         obs = O.assemble(fwd, lat, u, v, r_obs, O.time_left(self.horizon, t_new), p_obs, a, t_cyc, age)
         # commit
         self.s, self.pose, self.t, self.a_prev, self.dist = s_new, pose_new, t_new, a, dist_new
@@ -193,11 +193,12 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         final_obs = obs
         if bool(done.any()):
             idx = done.nonzero(as_tuple=True)[0]
-            for i in idx.tolist():
-                self.episodes.append({"return": float(self.ep_ret[i]), "length": int(self.ep_len[i]),
-                                      "e_pos": float(e_pos[i]), "success": bool(term[i] and e_pos[i] < c.success_radius),
-                                      "terminated": bool(term[i]), "energy_j": float(self.ep_energy[i]),
-                                      "horizon": float(self.horizon[i]), "d0": float(self.d0[i])})
+            cols = torch.stack([self.ep_ret[idx], self.ep_len[idx].float(), e_pos[idx], term[idx].float(),
+                                self.ep_energy[idx], self.horizon[idx], self.d0[idx]], 1).tolist()
+            for ret, ln, ep, te, en, hz, d0 in cols:
+                self.episodes.append({"return": ret, "length": int(ln), "e_pos": ep,
+                                      "success": bool(te and ep < c.success_radius), "terminated": bool(te),
+                                      "energy_j": en, "horizon": hz, "d0": d0})
             final_obs = obs.clone()
             self._new_tasks(idx)
             obs[idx] = self._first_obs(idx)
@@ -208,8 +209,4 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         return out
 
 
-def rest_state(state_fields) -> np.ndarray:  # pragma: no cover - convenience
-    return np.zeros(len(state_fields), np.float32)
-
-
-__all__ = ["SurrogateVecEnv", "T_CYC_RANGE", "math"]
+__all__ = ["SurrogateVecEnv", "T_CYC_RANGE"]
