@@ -9,9 +9,9 @@ import pytest
 
 from pdfs_host.emulator import firmware_lib as fwl
 from pdfs_host.emulator.faults import FaultSpec
+from pdfs_host.emulator.inprocess import InProcessHost
 from pdfs_host.emulator.runner import Emulator, EmulatorOptions
-from pdfs_host.protocol import (EventCode, FrameDecoder, Hello, Info, Mode, PosFix, SetGait,
-                                StartTrial, Telemetry, decode_message)
+from pdfs_host.protocol import EventCode, Hello, Info, Telemetry
 
 pytestmark = pytest.mark.slow
 
@@ -21,37 +21,6 @@ def library():
     return fwl.locate_library(quiet=False)
 
 
-class ScriptedHost:
-    """Sends frames into the emulator and decodes what comes back (host protocol module)."""
-
-    def __init__(self, emu: Emulator) -> None:
-        self.emu = emu
-        self.dec = FrameDecoder()
-        self.seq = 0
-        self.messages: list = []
-        self.fixes_relayed = 0
-
-    def send(self, msg) -> None:
-        self.emu.feed_host_bytes(msg.encode(self.seq))
-        self.seq = (self.seq + 1) % 256
-
-    def run(self, seconds: float, relay_fixes: bool = False) -> None:
-        end = self.emu.v_us + round(seconds * 1e6)
-        last_fix = -1.0
-        while self.emu.v_us < end:
-            self.emu.step_chunk()
-            if relay_fixes and self.emu.v_s - last_fix >= 0.02:       # 50 Hz, the host's relay
-                x, y, yaw = self.emu.plant.pose()
-                self.send(PosFix(x_0p1mm=round(x * 1e4), y_0p1mm=round(y * 1e4),
-                                 yaw_1e4rad=round(yaw * 1e4), age_ms=0))
-                last_fix = self.emu.v_s
-            for frame in self.dec.feed(self.emu.take_output()):
-                self.messages.append(decode_message(frame))
-
-    def of(self, cls):
-        return [m for m in self.messages if isinstance(m, cls)]
-
-
 def _emulator(library, seed=0, faults="", **kw) -> Emulator:
     return Emulator(EmulatorOptions(seed=seed, faults=FaultSpec.parse(faults), volatile_flash=True,
                                     library=library, **kw))
@@ -59,7 +28,7 @@ def _emulator(library, seed=0, faults="", **kw) -> Emulator:
 
 def test_boots_answers_hello_and_streams_telemetry(library):
     emu = _emulator(library)
-    host = ScriptedHost(emu)
+    host = InProcessHost(emu)
     host.run(0.2)
     host.send(Hello())
     host.run(2.0)
@@ -78,7 +47,7 @@ def test_boots_answers_hello_and_streams_telemetry(library):
 
 def test_link_budget_matches_protocol(library):
     emu = _emulator(library)
-    host = ScriptedHost(emu)
+    host = InProcessHost(emu)
     host.run(3.0)
     bytes_per_s = emu.link_stats["board_tx_bytes"] / emu.v_s
     assert abs(bytes_per_s - 5500) < 120                       # 55 B x 100 Hz (protocol.md)
@@ -102,22 +71,11 @@ def test_same_seed_same_bytes_other_seed_other_bytes(library):
     assert a != c                                              # sensor noise differs
 
 
-def _start_open_loop(host, horizon_s=3.0, freq_hz=3.0, amp_deg=25.0):
-    host.send(Hello())
-    host.run(0.1, relay_fixes=True)
-    x0, y0, yaw0 = host.emu.plant.pose()
-    tx, ty = x0 + math.cos(yaw0), y0 + math.sin(yaw0)
-    host.send(StartTrial(mode=Mode.OPEN_LOOP, flags=0, target_x_mm=round(tx * 1000), target_y_mm=round(ty * 1000),
-                         horizon_ms=round(horizon_s * 1000), freq_mhz=round(freq_hz * 1000),
-                         amp_cdeg=round(amp_deg * 100), bias_cdeg=0))
-    return x0, y0, yaw0
-
-
 def test_open_loop_trial_swims_forward_from_the_start_pose(library):
     emu = _emulator(library)
-    host = ScriptedHost(emu)
+    host = InProcessHost(emu)
     host.run(0.2)
-    x0, y0, yaw0 = _start_open_loop(host)
+    x0, y0, yaw0 = host.start_open_loop()
     assert (round(x0, 3), round(y0, 3), round(yaw0, 3)) == (1.0, 0.5, 0.3)    # not the origin
     host.run(3.5, relay_fixes=True)
     ends = [e for e in host.messages if getattr(e, "code", None) == EventCode.TRIAL_ENDED]
@@ -133,9 +91,9 @@ def test_open_loop_trial_swims_forward_from_the_start_pose(library):
 
 def test_sensor_failure_ends_the_trial(library):
     emu = _emulator(library, faults="imu_fail=1")
-    host = ScriptedHost(emu)
+    host = InProcessHost(emu)
     host.run(0.2)
-    _start_open_loop(host, horizon_s=5.0)
+    host.start_open_loop(horizon_s=5.0)
     host.run(2.0, relay_fixes=True)
     events = [(e.code, e.value) for e in host.messages if hasattr(e, "code") and hasattr(e, "value")]
     assert (EventCode.SENSOR_FAULT, 0) in events
@@ -147,9 +105,9 @@ def test_sensor_failure_ends_the_trial(library):
 
 def test_board_reset_fault_reboots_with_reason_pin(library):
     emu = _emulator(library, faults="reset=1")
-    host = ScriptedHost(emu)
+    host = InProcessHost(emu)
     host.run(0.2)
-    _start_open_loop(host, horizon_s=5.0)
+    host.start_open_loop(horizon_s=5.0)
     host.run(1.5, relay_fixes=True)
     boots = [e.value for e in host.messages if getattr(e, "code", None) == EventCode.BOOT]
     assert boots[-1] == 3 and emu.fw.reset_count(3) == 1 and emu.counts.resets == 1
@@ -158,9 +116,9 @@ def test_board_reset_fault_reboots_with_reason_pin(library):
 
 def test_main_loop_stall_trips_the_watchdog(library):
     emu = _emulator(library, faults="fw_stall=0.5:3")
-    host = ScriptedHost(emu)
+    host = InProcessHost(emu)
     host.run(0.2)
-    _start_open_loop(host, horizon_s=5.0)
+    host.start_open_loop(horizon_s=5.0)
     host.run(3.5, relay_fixes=True)
     boots = [e.value for e in host.messages if getattr(e, "code", None) == EventCode.BOOT]
     assert boots[-1] == 1 and emu.fw.reset_count(1) == 1     # watchdog

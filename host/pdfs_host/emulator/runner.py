@@ -110,6 +110,7 @@ class _Output:
         self.port = port
         self.queue = bytearray()
         self.overrun = 0
+        self.written = 0              # bytes the port took (what the host could read)
         self.last_progress = time.monotonic()
 
     def flush(self, now: float) -> None:
@@ -118,6 +119,7 @@ class _Output:
             if n <= 0:
                 return
             del self.queue[:n]
+            self.written += n
             self.last_progress = now
         self.last_progress = now
 
@@ -462,6 +464,8 @@ class Emulator:
                      "telemetry_frames": self.monitor.stats.telemetry_frames,
                      "host_frames": self.monitor.stats.rx_frames,
                      "rx_pending": len(self._rx_pending),
+                     "port_written_bytes": {getattr(o.port, "path", None) or getattr(o.port, "url", "?"): o.written
+                                            for o in self._outputs},
                      "last_host_rx_virtual_s": round(self._last_rx_us * 1e-6, 6) if self._last_rx_us >= 0 else None},
             "tracker": None if self.tracker is None else {"url": self.tracker.url, "fixes_sent": self.tracker.sent,
                                                           "send_errors": self.tracker.send_errors,

@@ -1,0 +1,226 @@
+"""Emulator speed and link use, with baselines measured in the same run.
+
+    .venv/bin/python bench/emulator_speed.py [--json] [--runs N] [--seconds S]
+
+Measures (medians over --runs repeats of --seconds of virtual time each):
+
+- x_realtime: one fish, the emulator's lockstep loop (firmware library + reference plant +
+  sensor models + link monitor + tracker to UDP) during an open-loop trial, in process
+  (pdfs_host.emulator.inprocess: a scripted host relays the pose at 50 Hz), no pacing:
+  virtual seconds per wall second. Target >= 20.
+- baselines, same process, same chunking (5 ms): plant_alone_x (FishPlant.step with a
+  3 Hz travelling wave, nothing else), firmware_alone_x (the firmware library running an
+  open-loop trial with the same fake sensor values every chunk, no plant); and
+  emulator_vs_plant = x_realtime / plant_alone_x (what the coupling costs on top of the plant).
+- end to end: `pdfs emulate` and `pdfs trial --mode open-loop` as two processes on this
+  machine (the host's latencies bound the emulator: docs/emulator.md, co-simulation):
+  x_realtime_e2e = the trial's virtual duration / its wall duration (from the emulator's
+  status file), link_utilisation = bytes the emulator actually wrote to the pty per second
+  of virtual time during the trial / (baud / 10) (8N1: 10 bit times per byte), and
+  link_utilisation_idle = the same with no trial (telemetry only, no CYCLE frames).
+
+The machine is shared: the JSON records the CPU count and the load average before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+for sub in ("host", "training"):
+    if str(ROOT / sub) not in sys.path:
+        sys.path.insert(0, str(ROOT / sub))
+
+from pdfs_host.emulator import firmware_lib as fwl  # noqa: E402
+from pdfs_host.emulator.inprocess import InProcessHost  # noqa: E402
+from pdfs_host.emulator.runner import Emulator, EmulatorOptions  # noqa: E402
+from pdfs_host.emulator.tracker_out import TrackerOut, free_udp_port  # noqa: E402
+
+CHUNK_US = 5000
+
+
+def plant_alone(seconds: float) -> float:
+    from pdfs_train.plant import FishPlant
+
+    p = FishPlant(seed=0)
+    p.reset(pose=(1.0, 0.5, 0.3))
+    sp = np.zeros(3)
+    phase = -np.arange(3) * np.pi / 3
+    n = round(seconds * 1e6 / CHUNK_US)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        sp[:] = np.radians(25.0) * np.sin(2 * np.pi * 3.0 * p.t + phase)
+        p.step(sp, CHUNK_US // 1000)
+    return seconds / (time.perf_counter() - t0)
+
+
+def firmware_alone(lib: Path, seconds: float) -> float:
+    from pdfs_host.protocol import Hello, Mode, PosFix, StartTrial
+
+    fw = fwl.FirmwareLib(lib, private_copy=True)
+    fw.init(None, 1)
+    seq = 0
+
+    def send(msg):
+        nonlocal seq
+        fw.uart_rx(msg.encode(seq))
+        seq = (seq + 1) % 256
+
+    send(Hello())
+    send(StartTrial(mode=Mode.OPEN_LOOP, flags=0, target_x_mm=2000, target_y_mm=500, horizon_ms=120000,
+                    freq_mhz=3000, amp_cdeg=2500, bias_cdeg=0))
+    n = round(seconds * 1e6 / CHUNK_US)
+    t0 = time.perf_counter()
+    for i in range(n):
+        fw.set_imu((0.0, 0.0, 9.81), (0.0, 0.0, 0.1), 24.0)
+        fw.set_power(7.4, 0.8)
+        if i % 4 == 0:
+            send(PosFix(x_0p1mm=10000, y_0p1mm=5000, yaw_1e4rad=3000, age_ms=0))
+        fw.servo_us()
+        fw.advance_us(CHUNK_US)
+        fw.uart_tx()
+    dt = time.perf_counter() - t0
+    fw.close()
+    return seconds / dt
+
+
+def emulator_inprocess(lib: Path, seconds: float) -> float:
+    emu = Emulator(EmulatorOptions(volatile_flash=True, library=lib, chunk_us=CHUNK_US))
+    emu.attach_tracker(TrackerOut(emu.plant.tracker, f"udp://127.0.0.1:{free_udp_port()}"))
+    host = InProcessHost(emu)
+    host.keep_messages = False
+    host.run(0.2)
+    host.start_open_loop(horizon_s=seconds + 5.0)
+    t0 = time.perf_counter()
+    host.run(seconds, relay_fixes=True)
+    dt = time.perf_counter() - t0
+    if not emu.monitor.trial.running:
+        raise SystemExit("bench: the open-loop trial did not run through the measurement")
+    emu.close()
+    return seconds / dt
+
+
+def _status(path: Path) -> dict:
+    for _ in range(100):
+        try:
+            return json.loads(path.read_text())
+        except (FileNotFoundError, ValueError):
+            time.sleep(0.02)
+    raise SystemExit(f"bench: no status file {path}")
+
+
+def end_to_end(lib: Path, horizon: float, tmp: Path) -> dict:
+    env = dict(os.environ, PDFS_FW_LIB=str(lib), OMP_NUM_THREADS="1")
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "host"), str(ROOT / "training"), env.get("PYTHONPATH", "")])
+    port_file, status = tmp / "port", tmp / "status.json"
+    emu = subprocess.Popen([sys.executable, "-m", "pdfs_host", "emulate", "--port-file", str(port_file),
+                            "--status", str(status), "--volatile-flash", "--quiet"],
+                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not port_file.exists():
+            if emu.poll() is not None or time.monotonic() > deadline:
+                raise SystemExit(f"bench: pdfs emulate did not start: {emu.stderr.read() if emu.poll() is not None else ''}")
+            time.sleep(0.05)
+        port = port_file.read_text().strip()
+        # idle: telemetry only, read by a host that keeps the port open
+        import serial
+
+        with serial.Serial(port, 115200, timeout=0) as reader:
+            reader.read(65536)
+            a = _status(status)
+            time.sleep(2.1)
+            while reader.read(65536):
+                pass
+            b = _status(status)
+        baud = a["baud"]
+        written = lambda st: st["link"]["port_written_bytes"][port]  # noqa: E731
+        idle_util = (written(b) - written(a)) / (b["virtual_s"] - a["virtual_s"]) / (baud / 10)
+
+        log = tmp / "bench.csv"
+        trial = subprocess.Popen([sys.executable, "-m", "pdfs_host", "trial", "--port", port, "--log", str(log),
+                                  "--target", "1.0", "--horizon", str(horizon), "--mode", "open-loop",
+                                  "--gait", "3,25", "--json"],
+                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        snaps = []
+        while trial.poll() is None:
+            snaps.append(_status(status))
+            time.sleep(0.05)
+        out, err = trial.communicate()
+        if trial.returncode != 0:
+            raise SystemExit(f"bench: pdfs trial failed: {err.strip()}")
+        in_trial = [s for s in snaps if s["trial"]["running"]]
+        if len(in_trial) < 2:
+            raise SystemExit("bench: too few status snapshots inside the trial (is the machine very slow?)")
+        s0, s1 = in_trial[0], in_trial[-1]
+        dv = s1["virtual_s"] - s0["virtual_s"]
+        trial_util = (written(s1) - written(s0)) / dv / (baud / 10)
+        summary = json.loads(out)
+        return {"x_realtime_e2e": round(dv / (s1["wall_s"] - s0["wall_s"]), 2),
+                "link_utilisation": round(trial_util, 4), "link_utilisation_idle": round(idle_util, 4),
+                "baud": baud, "pty_bytes_per_virtual_s": round((written(s1) - written(s0)) / dv, 1),
+                "e2e_trial_samples": summary["samples"], "e2e_lost_frames": summary["lost_frames"]}
+    finally:
+        emu.terminate()
+        try:
+            emu.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            emu.kill()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON document")
+    ap.add_argument("--runs", type=int, default=5, help="repeats of each measurement (median), default 5")
+    ap.add_argument("--seconds", type=float, default=4.0, help="virtual seconds per run, default 4")
+    ap.add_argument("--horizon", type=float, default=10.0, help="end-to-end trial horizon, s (default 10)")
+    args = ap.parse_args(argv)
+    load_before = os.getloadavg()
+    lib = fwl.locate_library(quiet=False)
+    plant = [plant_alone(args.seconds) for _ in range(args.runs)]
+    firmware = [firmware_alone(lib, args.seconds) for _ in range(args.runs)]
+    emulator = [emulator_inprocess(lib, args.seconds) for _ in range(args.runs)]
+    with tempfile.TemporaryDirectory(prefix="pdfs-bench-") as tmp:
+        e2e = end_to_end(lib, args.horizon, Path(tmp))
+    x = statistics.median(emulator)
+    doc = {
+        "x_realtime": round(x, 2),
+        "x_realtime_runs": [round(v, 2) for v in emulator],
+        "plant_alone_x": round(statistics.median(plant), 2),
+        "firmware_alone_x": round(statistics.median(firmware), 1),
+        "emulator_vs_plant": round(x / statistics.median(plant), 3),
+        **e2e,
+        "protocol_md_telemetry_utilisation": round(55 * 100 / (e2e["baud"] / 10), 4),
+        "runs": args.runs, "seconds_per_run": args.seconds, "chunk_ms": CHUNK_US / 1000,
+        "cpus": os.cpu_count(), "loadavg_before": [round(v, 2) for v in load_before],
+        "loadavg_after": [round(v, 2) for v in os.getloadavg()],
+        "command": "bench/emulator_speed.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+    }
+    if args.json:
+        print(json.dumps(doc, indent=1))
+    else:
+        print(f"x_realtime (one fish, in process)  {doc['x_realtime']:8.2f}   runs {doc['x_realtime_runs']}")
+        print(f"plant alone                        {doc['plant_alone_x']:8.2f}   (emulator/plant {doc['emulator_vs_plant']:.3f})")
+        print(f"firmware alone                     {doc['firmware_alone_x']:8.1f}")
+        print(f"x_realtime end to end (+ pdfs trial){doc['x_realtime_e2e']:8.2f}")
+        print(f"link_utilisation in a trial        {doc['link_utilisation']:8.4f}   "
+              f"({doc['pty_bytes_per_virtual_s']} B per virtual s at {doc['baud']} baud)")
+        print(f"link_utilisation idle (telemetry)  {doc['link_utilisation_idle']:8.4f}   "
+              f"(protocol.md: {doc['protocol_md_telemetry_utilisation']:.4f})")
+        print(f"load average before/after          {doc['loadavg_before']} / {doc['loadavg_after']} on {doc['cpus']} CPUs")
+        print(f"command: .venv/bin/python {doc['command']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
