@@ -1,0 +1,97 @@
+"""The host commands against the real emulator (`pdfs emulate` in its own process: the
+firmware's C code, the plant, a pty). The emulator's own end-to-end suite is tests/e2e/;
+these check the CLI's side: flash, trial (tracker found by itself), metrics."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pdfs_host.cli import main
+from pdfs_host.trial_log import read_log
+
+ROOT = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def emulator(tmp_path_factory):
+    d = tmp_path_factory.mktemp("emu")
+    xdg = d / "xdg"
+    xdg.mkdir()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "host"), str(ROOT / "training")]),
+               XDG_RUNTIME_DIR=str(xdg), OMP_NUM_THREADS="1")
+    port_file = d / "emu.port"
+    err = open(d / "emu.stderr", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "pdfs_host", "emulate", "--port-file", str(port_file),
+                             "--flash", str(d / "flash.bin"), "--seed", "1", "--quiet"],
+                            stdout=subprocess.DEVNULL, stderr=err, env=env)
+    deadline = time.monotonic() + 120
+    while not port_file.exists():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise RuntimeError(f"pdfs emulate did not start: {(d / 'emu.stderr').read_text()[-2000:]}")
+        time.sleep(0.1)
+    yield {"port": port_file.read_text().strip(), "xdg": xdg, "dir": d}
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+    err.close()
+
+
+@pytest.fixture
+def emu(emulator, monkeypatch):
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(emulator["xdg"]))
+    return emulator
+
+
+def test_ports_lists_the_emulator(capsys, emu):
+    assert main(["ports"]) == 0
+    assert emu["port"] in capsys.readouterr().out
+
+
+def test_flash_the_shipped_policy_verify_and_skip(capsys, emu):
+    blob = ROOT / "models" / "policy.bin"
+    assert main(["flash", "--port", emu["port"], "--policy", str(blob), "--force"]) == 0
+    out = capsys.readouterr().out
+    assert "verified" in out and blob.read_bytes()[24:32].hex() in out
+    assert main(["flash", "--port", emu["port"], "--policy", str(blob)]) == 0
+    assert "already active" in capsys.readouterr().out
+
+
+def test_firmware_flash_refuses_the_emulator(capsys, emu):
+    assert main(["flash", "--port", emu["port"], "--firmware"]) == 1
+    err = capsys.readouterr().err
+    assert "emulator" in err and "-sim" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("mode", ["onboard", "host", "open-loop"])
+def test_trial_then_metrics_agree(capsys, emu, tmp_path, mode):
+    log = tmp_path / f"trial_{mode}.csv"
+    argv = ["trial", "--port", emu["port"], "--log", str(log), "--target", "0.5,0.1", "--horizon", "4",
+            "--mode", mode, "--json"]
+    if mode == "open-loop":
+        argv += ["--gait", "2.5,25"]
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["end_reason"] == "horizon" and s["complete"]
+    assert s["duration_s"] == pytest.approx(4.0, abs=0.05)
+    assert 95 <= s["rate_hz"] <= 101 and s["lost_frames"] == 0 and s["crc_errors"] == 0
+    assert s["distance_m"] > 0.05 and s["e_pos_m"] is not None and s["cot"] is not None
+    lg = read_log(log)
+    assert lg.meta["build_id"].endswith("-sim") and lg.meta["emulator"] is True
+    assert main(["metrics", str(log), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    s.pop("log"), again.pop("log")
+    assert again == s
