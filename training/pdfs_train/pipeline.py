@@ -343,6 +343,11 @@ def stage_plant_only(run: Run) -> dict:
                       callback=lambda e: e.update(wall_s=round(time.perf_counter() - t0, 2)))
         e = log.curve[-1]
         run.log(f"plant-only: {e['env_steps']} steps, {e['wall_s']:.0f} s, return {e['ep_return']}, success {e['ep_success']}")
+        # partial figures after every update: a run stopped early still reports how far it got
+        run.report["stages"]["plant_only"] = {"partial": True, "criterion_success": cc.criterion_success,
+                                              "env_steps": log.env_steps, "seconds": round(time.perf_counter() - t0, 2),
+                                              "curve": log.curve}
+        run.save()
         if hit is None and first_reaching([e], cc.criterion_success):
             hit = e
             break

@@ -1,0 +1,84 @@
+"""Markdown tables from a run's report.json (what docs/results.md quotes).
+
+    python -m pdfs_train.report_md runs/full [--plant-only runs/full_plant_only]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _f(x, nd=3):
+    if x is None:
+        return "n/a"
+    if isinstance(x, float):
+        return f"{x:.{nd}f}"
+    return str(x)
+
+
+def surrogate_tables(rep: dict) -> str:
+    s = rep["stages"]["surrogate"]["summary"]
+    out = ["| model | R^2 train const / up / down | R^2 test const / up / down | R^2 test all | MAE test (sd units) |",
+           "|---|---|---|---|---|"]
+    for kind, v in s.items():
+        tr, te = v["r2_train"], v["r2_test"]
+        out.append(f"| {kind} | {_f(tr['const'])} / {_f(tr['up'])} / {_f(tr['down'])} | "
+                   f"{_f(te['const'])} / {_f(te['up'])} / {_f(te['down'])} | {_f(te['all'])} | {_f(v['mae_test']['all'])} |")
+    out += ["", "| model | " + " | ".join(f"Drift({k}) pos m / yaw deg" for k in next(iter(s.values()))["drift_test"]) + " |",
+            "|---|" + "---|" * len(next(iter(s.values()))["drift_test"])]
+    for kind, v in s.items():
+        out.append(f"| {kind} | " + " | ".join(f"{_f(d['pos_m'])} / {_f(d['yaw_deg'], 2)}" for d in v["drift_test"].values()) + " |")
+    return "\n".join(out)
+
+
+def eval_table(rep: dict) -> str:
+    ev = rep["stages"]["evaluate"]["conditions"]
+    out = ["| condition | controller | e_pos mean m | e_pos median m | success | COT mean |", "|---|---|---|---|---|---|"]
+    for cond, ctrls in ev.items():
+        for name, m in ctrls.items():
+            out.append(f"| {cond} | {name} | {_f(m['e_pos_mean'])} | {_f(m['e_pos_median'])} | "
+                       f"{_f(m['success_rate'], 2)} ({m['n']}) | {_f(m['cot_mean'], 2)} |")
+    return "\n".join(out)
+
+
+def transfer_table(rep: dict) -> str:
+    r = rep["stages"]["refine"]
+    out = []
+    t = r.get("transfer") or {}
+    out.append(f"R_sur (stage 1, last updates) = {_f(t.get('R_sur'))}; R_plant first update = {_f(t.get('R_plant_first'))}; "
+               f"drop = {_f(t.get('drop'))}; R_plant last round = {_f(t.get('R_plant_last'))}")
+    out += ["", "| round | plant steps | plant return | plant e_pos m | plant success | surrogate return |", "|---|---|---|---|---|---|"]
+    for x in r["rounds"]:
+        out.append(f"| {x['round']} | {x['plant_env_steps']} | {_f(x['plant_return'])} | {_f(x['plant_e_pos'])} | "
+                   f"{_f(x['plant_success'], 2)} | {_f(x['surrogate_return'])} |")
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("run", type=Path)
+    ap.add_argument("--plant-only", type=Path, default=None)
+    a = ap.parse_args(argv)
+    rep = json.loads((a.run / "report.json").read_text())
+    st = rep["stages"]
+    for name, fn in (("surrogate", surrogate_tables), ("refine", transfer_table), ("evaluate", eval_table)):
+        if name in st:
+            print(f"## {name}\n\n{fn(rep)}\n")
+    print("## stages\n\n| stage | wall s | env steps |\n|---|---|---|")
+    for s, v in st.items():
+        steps = v.get("env_steps", v.get("plant_env_steps", ""))
+        print(f"| {s} | {_f(v.get('wall_s'), 1)} | {steps} |")
+    if "pdfs_time_to_criterion" in rep:
+        print(f"\nPD-FS to criterion: {json.dumps(rep['pdfs_time_to_criterion'])}")
+    if a.plant_only:
+        po = json.loads((a.plant_only / "report.json").read_text())["stages"]["plant_only"]
+        keys = ("criterion_success", "reached", "env_steps", "seconds", "wall_s_to_criterion", "env_steps_to_criterion")
+        print("\nplant only: " + json.dumps({k: po.get(k) for k in keys}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
