@@ -1,0 +1,137 @@
+"""`pdfs demo`: the whole job once, against the emulator: build, emulate, flash, trial, plot."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from pdfs_host.errors import PdfsError
+
+DESCRIPTION = """\
+Runs the toolchain end to end with no fish: builds the emulator firmware if needed
+(`pio run -e emulator`), starts `pdfs emulate` (the firmware's own C code in lockstep with
+the simulated fish), flashes the shipped policy (models/policy.bin) with `pdfs flash`,
+runs `pdfs trial` to a target ahead of the fish, prints the summary, and writes the log and
+`pdfs plot`'s figure into --out. The emulator's flash, log and status stay there too.
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("demo", help="end-to-end demo against the emulator: flash, trial, summary, plot",
+                              description=DESCRIPTION)
+    p.add_argument("--out", type=Path, default=Path("pdfs-demo"), metavar="DIR",
+                   help="folder for the log, the plot and the emulator's files (default ./pdfs-demo)")
+    p.add_argument("--target", default="1.0", metavar="X[,Y]",
+                   help="target in the trial frame, metres ahead[,left] of the fish (default 1.0)")
+    p.add_argument("--horizon", type=float, default=10.0, metavar="T", help="trial duration, s (default 10)")
+    p.add_argument("--mode", choices=("onboard", "host", "open-loop"), default="onboard",
+                   help="who decides the gait (default onboard: the board's int8 policy)")
+    p.add_argument("--policy", type=Path, default=None, metavar="FILE",
+                   help="policy blob to flash (default models/policy.bin of this checkout)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="emulator seed (default 0)")
+    p.set_defaults(func=run)
+
+
+def _say(text: str) -> None:
+    print(f"pdfs demo: {text}", file=sys.stderr, flush=True)
+
+
+def _pdfs(argv: list[str]) -> int:
+    from pdfs_host import cli
+
+    _say("$ pdfs " + " ".join(argv))
+    return cli.main(argv)
+
+
+def _available(name: str) -> str | None:
+    """None if `pdfs NAME` can run, else why not."""
+    from pdfs_host import cli
+
+    for module in cli.discover_commands():
+        if getattr(module, "name", None) == name:            # an _UnavailableCommand
+            return str(module.exc)
+        if getattr(module, "__name__", "").rsplit(".", 1)[-1] == name:
+            return None
+    return "no such command in this installation"
+
+
+def run(args) -> int:
+    from pdfs_host.emulator import firmware_lib
+
+    root = firmware_lib.repo_root()
+    policy = args.policy or root / "models" / "policy.bin"
+    if not policy.is_file():
+        raise PdfsError(f"no policy blob at {policy}", hint="run `pdfs export` or pass --policy FILE")
+    missing = {name: why for name in ("flash", "trial", "plot") if (why := _available(name)) is not None}
+    for name, why in missing.items():
+        _say(f"`pdfs {name}` is not available ({why}): that step is skipped")
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+
+    _say("building the emulator firmware if needed (pio run -e emulator)")
+    lib = firmware_lib.locate_library(quiet=False)
+    _say(f"firmware library {lib}")
+
+    port_file, status, emu_log = out / "emulator.port", out / "emulator.status.json", out / "emulator.log"
+    log, png = out / "trial.csv", out / "trial.png"
+    for stale in (port_file,):
+        stale.unlink(missing_ok=True)
+    env = dict(os.environ, PDFS_FW_LIB=str(lib))
+    cmd = [sys.executable, "-m", "pdfs_host", "emulate", "--port-file", str(port_file), "--status", str(status),
+           "--flash", str(out / "emulator-flash.bin"), "--seed", str(args.seed)]
+    _say("starting the emulator: pdfs " + " ".join(cmd[3:]))
+    with open(emu_log, "w") as emu_err:
+        emu = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=emu_err, env=env)
+    failed: list[str] = []
+    try:
+        deadline = time.monotonic() + 120
+        while not port_file.exists():
+            if emu.poll() is not None:
+                tail = "\n".join(emu_log.read_text().strip().splitlines()[-5:])
+                raise PdfsError(f"the emulator exited ({emu.returncode}) before it was ready:\n{tail}",
+                                hint=f"see {emu_log}")
+            if time.monotonic() > deadline:
+                raise PdfsError("the emulator did not start within 120 s", hint=f"see {emu_log}")
+            time.sleep(0.05)
+        port = port_file.read_text().strip()
+        _say(f"emulator ready on {port}")
+
+        steps = [
+            # --force: upload even when the compiled-in policy is the same blob, so the demo shows
+            # the upload, the board-side validation and the verification
+            ("flash", ["flash", "--port", port, "--policy", str(policy), "--force"]),
+            ("trial", ["trial", "--port", port, "--log", str(log), "--target", args.target,
+                       "--horizon", f"{args.horizon:g}", "--mode", args.mode]),
+        ]
+        for name, argv in steps:
+            if name in missing:
+                failed.append(name)
+                continue
+            rc = _pdfs(argv)
+            if rc != 0:
+                failed.append(name)
+                if name == "flash":
+                    raise PdfsError("`pdfs flash` failed; the demo stops here", hint=f"the emulator's log: {emu_log}")
+    finally:
+        if emu.poll() is None:
+            emu.send_signal(signal.SIGTERM)
+            try:
+                emu.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                emu.kill()
+                emu.wait()
+    if log.exists():
+        if "plot" in missing:
+            failed.append("plot")
+        elif _pdfs(["plot", str(log), "-o", str(png)]) != 0:
+            failed.append("plot")
+    _say(f"files in {out}/: " + ", ".join(p.name for p in sorted(out.iterdir()) if p.is_file()))
+    if failed:
+        _say("incomplete: " + ", ".join(f"`pdfs {n}`" for n in failed) + " did not succeed (see above)")
+        return 1
+    _say(f"done: log {log}, plot {png}")
+    return 0

@@ -1,0 +1,26 @@
+"""`pdfs demo`: the README's main job, end to end (short horizon)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from conftest import run_pdfs
+
+pytestmark = pytest.mark.slow
+
+
+def test_demo_flashes_runs_a_trial_and_writes_log_and_plot(tmp_path, capsys, firmware_built, monkeypatch):
+    monkeypatch.setenv("PDFS_FW_LIB", str(firmware_built))
+    out = tmp_path / "demo"
+    rc, stdout, stderr = run_pdfs(["demo", "--out", str(out), "--horizon", "2"], capsys)
+    assert rc == 0, stderr
+    assert "$ pdfs flash" in stderr and "$ pdfs trial" in stderr and "$ pdfs plot" in stderr
+    assert "e_pos" in stdout and "COT" in stdout                          # the trial's summary
+    png = (out / "trial.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    meta = json.loads((out / "trial.meta.json").read_text())
+    assert meta["complete"] and meta["mode"] == "onboard" and meta["policy_source"] == "flash"
+    status = json.loads((out / "emulator.status.json").read_text())
+    assert status["trial"]["started"] == 1 and status["trial"]["last_end_reason"] == 0
