@@ -246,10 +246,6 @@ def stage_refine(run: Run) -> dict:
     s_env = SurrogateVecEnv(sur, cfg.ppo.num_envs, cfg.task, cfg.obs_noise, seed=derive_seed(cfg.seed, "refine-sur-env"))
     p_env = PlantVecEnv(cfg.ppo_refine.num_envs, cfg.task, seed=derive_seed(cfg.seed, "refine-plant-env"))
     st_s = ppo.phase(s_env, cfg.ppo) if rc.k_surrogate_iters > 0 else None
-    # the surrogate return of the pretrained policy, just before transfer
-    if st_s is not None:
-        pre = PhaseLog("surrogate-before-transfer")
-        ppo.run_phase(st_s, 0, pre)
     st_p = ppo.phase(p_env, cfg.ppo_refine)
     log_s, log_p = PhaseLog("refine-surrogate"), PhaseLog("refine-plant")
     plant_updates_per_round = max(1, math.ceil(rc.plant_steps / cfg.ppo_refine.batch_size)) if rc.plant_steps else 0
@@ -257,7 +253,8 @@ def stage_refine(run: Run) -> dict:
     rounds = []
     for k in range(rc.rounds):
         if st_s is not None:
-            ppo.run_phase(st_s, rc.k_surrogate_iters * cfg.ppo.batch_size, log_s)
+            ppo.run_phase(st_s, rc.k_surrogate_iters * cfg.ppo.batch_size, log_s,
+                          total_updates=rc.k_surrogate_iters * rc.rounds)
         n0 = len(log_p.curve)
         ppo.run_phase(st_p, rc.plant_steps, log_p, total_updates=total_plant_updates,
                       callback=lambda e: e.update(wall_s=round(time.perf_counter() - t0, 2)))
