@@ -8,10 +8,11 @@ Measures (medians over --runs repeats of --seconds of virtual time each):
   sensor models + link monitor + tracker to UDP) during an open-loop trial, in process
   (pdfs_host.emulator.inprocess: a scripted host relays the pose at 50 Hz), no pacing:
   virtual seconds per wall second. Target >= 20.
-- baselines, same process, same chunking (5 ms): plant_alone_x (FishPlant.step with a
-  3 Hz travelling wave, nothing else), firmware_alone_x (the firmware library running an
-  open-loop trial with the same fake sensor values every chunk, no plant); and
-  emulator_vs_plant = x_realtime / plant_alone_x (what the coupling costs on top of the plant).
+- baselines, same process, same chunking (5 ms), interleaved with the emulator runs:
+  plant_alone_x (FishPlant.step with a 3 Hz travelling wave, nothing else), firmware_alone_x
+  (the firmware library running an open-loop trial with the same fake sensor values every
+  chunk, no plant); emulator_vs_plant = median of the per-pair ratios, and
+  coupling_overhead_us_per_chunk = what the coupling adds per chunk on top of the plant.
 - end to end: `pdfs emulate` and `pdfs trial --mode open-loop` as two processes on this
   machine (the host's latencies bound the emulator: docs/emulator.md, co-simulation):
   x_realtime_e2e = the trial's virtual duration / its wall duration (from the emulator's
@@ -97,8 +98,7 @@ def firmware_alone(lib: Path, seconds: float) -> float:
 def emulator_inprocess(lib: Path, seconds: float) -> float:
     emu = Emulator(EmulatorOptions(volatile_flash=True, library=lib, chunk_us=CHUNK_US))
     emu.attach_tracker(TrackerOut(emu.plant.tracker, f"udp://127.0.0.1:{free_udp_port()}"))
-    host = InProcessHost(emu)
-    host.keep_messages = False
+    host = InProcessHost(emu, decode=False)
     host.run(0.2)
     host.start_open_loop(horizon_s=seconds + 5.0)
     t0 = time.perf_counter()
@@ -187,9 +187,16 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     load_before = os.getloadavg()
     lib = fwl.locate_library(quiet=False)
-    plant = [plant_alone(args.seconds) for _ in range(args.runs)]
-    firmware = [firmware_alone(lib, args.seconds) for _ in range(args.runs)]
-    emulator = [emulator_inprocess(lib, args.seconds) for _ in range(args.runs)]
+    # interleaved, so that each emulator run has its plant baseline under the same load
+    plant, firmware, emulator = [], [], []
+    for _ in range(args.runs):
+        plant.append(plant_alone(args.seconds))
+        emulator.append(emulator_inprocess(lib, args.seconds))
+        firmware.append(firmware_alone(lib, args.seconds))
+    ratios = [e / p for e, p in zip(emulator, plant)]
+    # wall time per 5 ms chunk that the coupling adds on top of the plant (firmware, sensors,
+    # link monitor, tracker, ctypes), from the same pairs
+    overhead_us = [(1.0 / e - 1.0 / p) * CHUNK_US for e, p in zip(emulator, plant)]
     with tempfile.TemporaryDirectory(prefix="pdfs-bench-") as tmp:
         e2e = end_to_end(lib, args.horizon, Path(tmp))
     x = statistics.median(emulator)
@@ -198,7 +205,8 @@ def main(argv=None) -> int:
         "x_realtime_runs": [round(v, 2) for v in emulator],
         "plant_alone_x": round(statistics.median(plant), 2),
         "firmware_alone_x": round(statistics.median(firmware), 1),
-        "emulator_vs_plant": round(x / statistics.median(plant), 3),
+        "emulator_vs_plant": round(statistics.median(ratios), 3),
+        "coupling_overhead_us_per_chunk": round(statistics.median(overhead_us), 1),
         **e2e,
         "protocol_md_telemetry_utilisation": round(55 * 100 / (e2e["baud"] / 10), 4),
         "runs": args.runs, "seconds_per_run": args.seconds, "chunk_ms": CHUNK_US / 1000,
@@ -210,7 +218,8 @@ def main(argv=None) -> int:
         print(json.dumps(doc, indent=1))
     else:
         print(f"x_realtime (one fish, in process)  {doc['x_realtime']:8.2f}   runs {doc['x_realtime_runs']}")
-        print(f"plant alone                        {doc['plant_alone_x']:8.2f}   (emulator/plant {doc['emulator_vs_plant']:.3f})")
+        print(f"plant alone                        {doc['plant_alone_x']:8.2f}   (emulator/plant {doc['emulator_vs_plant']:.3f}, "
+              f"coupling {doc['coupling_overhead_us_per_chunk']:.0f} us per 5 ms chunk)")
         print(f"firmware alone                     {doc['firmware_alone_x']:8.1f}")
         print(f"x_realtime end to end (+ pdfs trial){doc['x_realtime_e2e']:8.2f}")
         print(f"link_utilisation in a trial        {doc['link_utilisation']:8.4f}   "

@@ -107,10 +107,11 @@ def test_trial_in_each_mode(shared_emulator, mode, extra, ext, capsys, tmp_path)
     assert t_end is not None and truth["end_reason"] == 0
     e_true = t_end["energy_j"] - truth["start"]["energy_j"]
     assert mine["energy_j"] == pytest.approx(e_true, rel=0.03)               # INA219 model -> firmware -> log
-    # the last fix is the tracker's view (noise 2 mm, latency 30 ms, 50 Hz, relay) of a fish
-    # that swims on: within 0.1 s of swimming of the true end pose
+    # the last fix is the tracker's view (noise 2 mm, latency 30 ms, 50 Hz frames, the host's
+    # relay and logging order) of a fish that swims on, at the end about 1.5x its mean speed
+    # (it starts from rest): within about 0.13 s of swimming of the true end pose
     speed = math.dist((t_end["x"], t_end["y"]), (truth["start"]["x"], truth["start"]["y"])) / HORIZON
-    assert math.dist(mine["x_T"], (t_end["x"], t_end["y"])) < 0.01 + 0.1 * speed
+    assert math.dist(mine["x_T"], (t_end["x"], t_end["y"])) < 0.01 + 0.2 * speed
     assert mine["distance_m"] > 0.2                                          # it swam
 
     cycles = [r for r in log_obj_rows if r["kind"] == "cycle"]

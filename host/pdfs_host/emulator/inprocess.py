@@ -14,12 +14,12 @@ from pdfs_host.protocol import FrameDecoder, Hello, Mode, PosFix, StartTrial, de
 
 
 class InProcessHost:
-    def __init__(self, emu: Emulator) -> None:
+    def __init__(self, emu: Emulator, decode: bool = True) -> None:
         self.emu = emu
         self.dec = FrameDecoder()
         self.seq = 0
         self.messages: list = []
-        self.keep_messages = True
+        self.decode = decode          # False: the board's output is drained, not decoded
 
     def send(self, msg) -> None:
         self.emu.feed_host_bytes(msg.encode(self.seq))
@@ -39,10 +39,8 @@ class InProcessHost:
                                  yaw_1e4rad=round(yaw * 1e4), age_ms=0))
                 last_fix = emu.v_s
             out = emu.take_output()
-            if out:
-                frames = self.dec.feed(out)
-                if self.keep_messages:
-                    self.messages.extend(decode_message(f) for f in frames)
+            if out and self.decode:
+                self.messages.extend(decode_message(f) for f in self.dec.feed(out))
 
     def of(self, cls) -> list:
         return [m for m in self.messages if isinstance(m, cls)]

@@ -5,13 +5,15 @@ the firmware's simulated UART and the ports the host opens.
 One chunk (default 5 ms, one servo frame at the default 200 Hz):
 
 1. timed faults whose trial time has come fire (faults.py);
-2. the sensor models get the plant's state now: IMU (plant imu_truth -> ImuModel -> mount)
-   -> `pdfs_sim_set_imu`; power (plant power -> battery) -> `pdfs_sim_set_power`;
-3. host bytes waiting for the line are offered to `pdfs_sim_uart_rx` (its line FIFO is
-   finite and paced at the baud rate inside the sim HAL; what it does not take waits);
-4. the servo pulses now (`pdfs_sim_servo_us`) are read, the firmware advances one chunk
-   (`pdfs_sim_advance_us`) and the plant steps the same time holding those servo commands
-   (causal: the plant never sees a pulse before the firmware produced it);
+2. the servo pulses latched at the last servo frame (`pdfs_sim_servo_us`) drive the plant
+   over the chunk (causal: the plant never sees a pulse before the firmware produced it);
+3. the sensor models get the plant's state at the chunk's end: IMU (plant imu_truth ->
+   ImuModel -> mount) -> `pdfs_sim_set_imu`; power (mean over the chunk -> battery) ->
+   `pdfs_sim_set_power`; the firmware's 100 Hz samples fall on chunk boundaries (boot and
+   injected resets happen at chunk boundaries), so each reads the state at its own instant;
+4. host bytes waiting for the line are offered to `pdfs_sim_uart_rx` (its line FIFO is
+   finite and paced at the baud rate inside the sim HAL; what it does not take waits), and
+   the firmware advances the chunk (`pdfs_sim_advance_us`);
 5. the bytes that left the board's TX pin (`pdfs_sim_uart_tx`) go through the link faults
    to the ports (pty, TCP);
 6. the tracker model produces the fixes that became available and sends them over UDP.
@@ -227,6 +229,11 @@ class Emulator:
             self.link.stalled = False
             self._event(f"fault: link stall over ({len(self._rx_pending)} held host bytes follow)")
 
+        # the body moves first, under the pulses latched at the last servo frame (causal),
+        # then the firmware runs the same interval seeing the sensors at its end: its 100 Hz
+        # samples fall on chunk boundaries, so each reads the plant's state at its own instant
+        pulses = self.fw.servo_us()
+        self.plant.step(pulses, self.nsteps)
         sf, w, temp = self.plant.read_imu()
         self.fw.set_imu(sf, w, temp)
         bus_v, current = self.plant.power()
@@ -238,9 +245,7 @@ class Emulator:
                 del self._rx_pending[:n]
                 self.link_stats["fed_rx_bytes"] += n
 
-        pulses = self.fw.servo_us()
         self.fw.advance_us(self.chunk_us)
-        self.plant.step(pulses, self.nsteps)
         self.v_us += self.chunk_us
 
         tx = self.fw.uart_tx()
