@@ -4,8 +4,10 @@
 """
 from .cpg import Cpg, action_to_gait, clamp_gait
 from .flow import FlowSpec, FlowSpecError
+from .gait import CycleRunner, CycleStats
 from .model import FishPlant, PlantBatch, load_model
 from .params import PlantParams
+from .sensors import ImuModel, Tracker
 
-__all__ = ["Cpg", "FishPlant", "FlowSpec", "FlowSpecError", "PlantBatch", "PlantParams",
-           "action_to_gait", "clamp_gait", "load_model"]
+__all__ = ["Cpg", "CycleRunner", "CycleStats", "FishPlant", "FlowSpec", "FlowSpecError", "ImuModel",
+           "PlantBatch", "PlantParams", "Tracker", "action_to_gait", "clamp_gait", "load_model"]

@@ -156,6 +156,16 @@ class Cpg:
         g = action_to_gait(a)
         self.apply_gait(g[..., 0], g[..., 1], g[..., 2], idx=idx)
 
+    def start_steady(self, F_hz, A_rad, B_rad=0.0, idx=None) -> None:
+        """Simulation convenience (not part of the firmware): put fish idx straight into the
+        converged state of a gait (nu = F, r = A, b = B, rates 0, phases -i pi/3 apart)."""
+        ix = self._ix(idx)
+        g = self._gaits(np.stack(np.broadcast_arrays(np.asarray(F_hz, float), np.asarray(A_rad, float),
+                                                     np.asarray(B_rad, float)), axis=-1), ix)
+        self.reset(ix)
+        self.x[ix] = g
+        self._set_target(ix, g)
+
     def stop(self, idx=None) -> None:
         """R = B = 0 at once (never cycle-locked), nu kept, r and b converge with a_stop."""
         ix = self._ix(idx)
@@ -166,29 +176,30 @@ class Cpg:
 
     # ---- integration ------------------------------------------------------------------------
     def step(self, mask=None) -> np.ndarray:
-        """One 1 ms step for all fish (or those where mask is True). Returns wrapped (n,)."""
+        """One 1 ms step for all fish (or those where mask is True; the others keep their state
+        and report wrapped False). Returns wrapped (n,) bool."""
         if mask is None:
-            self._step_all()
+            self._step(None)
         else:
             m = np.asarray(mask, dtype=bool)
             if m.all():
-                self._step_all()
+                self._step(None)
             else:
-                saved = [a[~m].copy() for a in (self.phi, self.x, self.xd, self.targets, self.has_queued, self.stopping)]
-                self._step_all()
-                for a, s in zip((self.phi, self.x, self.xd, self.targets, self.has_queued, self.stopping), saved):
-                    a[~m] = s
-                self.wrapped &= m
+                self._step(np.flatnonzero(m))
         return self.wrapped.copy()
 
-    def _step_all(self) -> None:
+    def _step(self, ix) -> None:
         dt = self.dt
-        a = np.where(self.stopping[:, None], np.array([self.a, self.a_stop, self.a_stop]), self.a)
-        xd = self.xd
-        x = self.x
-        xd += dt * a * (0.25 * a * (self.targets - x) - xd)
+        if ix is None:
+            x, xd, phi, tgt, stop = self.x, self.xd, self.phi, self.targets, self.stopping
+        else:
+            x, xd, phi, tgt, stop = self.x[ix], self.xd[ix], self.phi[ix], self.targets[ix], self.stopping[ix]
+        if stop.any():
+            a = np.where(stop[:, None], np.array([self.a, self.a_stop, self.a_stop]), self.a)
+        else:
+            a = self.a
+        xd += dt * a * (0.25 * a * (tgt - x) - xd)
         x += dt * xd
-        phi = self.phi
         w = self.w
         base = TWO_PI * x[:, 0]
         d01 = np.sin(phi[:, 1] - phi[:, 0] + LAG)  # j = 1 on i = 0: psi_01 = -pi/3
@@ -199,11 +210,17 @@ class Cpg:
         phi[:, 1] += dt * (base + w * (d10 + d12))
         phi[:, 2] += dt * (base + w * d21)
         wr = phi[:, 0] >= TWO_PI
-        self.wrapped = wr
+        if ix is None:
+            self.wrapped = wr
+        else:
+            self.x[ix], self.xd[ix], self.phi[ix] = x, xd, phi
+            self.wrapped = np.zeros(self.n, dtype=bool)
+            self.wrapped[ix] = wr
         if wr.any():
-            phi[wr] -= TWO_PI
-            q = wr & self.has_queued
-            if q.any():
+            w_ix = np.flatnonzero(self.wrapped)
+            self.phi[w_ix] -= TWO_PI
+            q = w_ix[self.has_queued[w_ix]]
+            if len(q):
                 self.targets[q] = self.queued[q]
                 self.stopping[q] = False
                 self.has_queued[q] = False

@@ -35,23 +35,23 @@
       <joint name="root_y" type="slide" axis="0 1 0" armature="0" damping="0"/>
       <joint name="root_yaw" type="hinge" axis="0 0 1" armature="0" damping="0"/>
       <inertial pos="0 0 0" mass="0.800" diaginertia="0.0012 0.0012 0.0009"/>
-      <geom name="head" type="ellipsoid" size="0.055 0.030 0.050" fluidcoef="0.15 0.05 1.5 1.0 0"/>
+      <geom name="head" type="ellipsoid" size="0.055 0.030 0.050" fluidcoef="0.1 0.02 1.5 1.0 0"/>
       <site name="imu" pos="0 0 0" size="0.005"/>
       <body name="link1" pos="-0.045 0 0">
         <joint name="j1" type="hinge" axis="0 0 1"/>
         <inertial pos="-0.025 0 0" mass="0.330" diaginertia="0.00025 0.00025 0.00012"/>
-        <geom name="link1" type="ellipsoid" pos="-0.025 0 0" size="0.030 0.006 0.045" fluidcoef="0.2 0.02 1.5 1.0 0"/>
+        <geom name="link1" type="ellipsoid" pos="-0.025 0 0" size="0.030 0.004 0.045" fluidcoef="0.3 0.01 1.5 1.0 0"/>
         <site name="c1" pos="-0.025 0 0" size="0.003"/>
         <body name="link2" pos="-0.050 0 0">
           <joint name="j2" type="hinge" axis="0 0 1"/>
           <inertial pos="-0.025 0 0" mass="0.240" diaginertia="0.00014 0.00014 0.00006"/>
-          <geom name="link2" type="ellipsoid" pos="-0.025 0 0" size="0.030 0.005 0.038" fluidcoef="0.2 0.02 1.5 1.0 0"/>
+          <geom name="link2" type="ellipsoid" pos="-0.025 0 0" size="0.030 0.004 0.038" fluidcoef="0.3 0.01 1.5 1.0 0"/>
           <site name="c2" pos="-0.025 0 0" size="0.003"/>
           <body name="link3" pos="-0.050 0 0">
             <joint name="j3" type="hinge" axis="0 0 1"/>
             <inertial pos="-0.020 0 0" mass="0.1139" diaginertia="0.00005 0.00005 0.00002"/>
-            <geom name="peduncle" type="ellipsoid" pos="-0.010 0 0" size="0.012 0.005 0.022" fluidcoef="0.2 0.02 1.5 1.0 0"/>
-            <geom name="fin" type="ellipsoid" pos="-0.035 0 0" size="0.015 0.002 0.045" fluidcoef="0.5 0.02 1.5 0 0" rgba="0.9 0.5 0.2 1"/>
+            <geom name="peduncle" type="ellipsoid" pos="-0.010 0 0" size="0.012 0.004 0.022" fluidcoef="0.3 0.01 1.5 1.0 0"/>
+            <geom name="fin" type="ellipsoid" pos="-0.035 0 0" size="0.015 0.002 0.045" fluidcoef="0.2 0.01 1.5 0 0" rgba="0.9 0.5 0.2 1"/>
             <site name="c3" pos="-0.020 0 0" size="0.003"/>
             <site name="te" pos="-0.050 0 0" size="0.004"/>
           </body>

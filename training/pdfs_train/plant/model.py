@@ -47,6 +47,7 @@ _CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
 _ACC_X = [6, 18, 21, 24]  # sensordata: axial (x) acceleration of head, link1..3 COM
 _VEL_X = [12, 27, 30, 33]  # sensordata: x velocity of head, link1..3 COM (y follows)
 _VEL_Y = [13, 28, 31, 34]
+_CUM = [11, 12, 13]  # gyro z, head u, head v: integrated for the cycle statistics
 _G = 9.80665  # standard gravity for the IMU's specific force (the sensor sees true g)
 
 
@@ -136,8 +137,11 @@ class _Engine:
         self.p = params
         self.n = n
         self.flow_spec = flow if isinstance(flow, FlowSpec) else FlowSpec.parse(flow)
+        self._still = self.flow_spec.is_still and self.flow_spec.gust_frac is None
         base = load_model(params)
-        self.models = [base] + [copy.copy(base) for _ in range(n - 1)]  # each its own opt.wind
+        # in still water all fish share one MjModel (cache-friendly); with a flow each fish
+        # needs its own copy for its own opt.wind
+        self.models = [base] * n if self._still else [base] + [copy.copy(base) for _ in range(n - 1)]
         self.nstate = mujoco.mj_stateSize(base, _STATE)
         self.nsens = base.nsensordata
         self.nbody = base.nbody
@@ -146,6 +150,12 @@ class _Engine:
         am = added_mass(mujoco.MjSpec.from_file(params.mjcf), params) if params.added_mass_factor > 0 else {}
         self.ma = np.array([am.get(b, (0.0, 0.0))[0] for b in BODIES])  # lateral added mass, kg
         self.m_phys = base.body_mass[self.body_ids] - self.ma  # the bodies' own (displaced) mass
+        self.ma_list = [float(x) for x in self.ma]
+        self.mtot_list = [float(x) for x in self.m_phys + self.ma]
+        self.body_list = [int(b) for b in self.body_ids]
+        self._ix0 = np.zeros(1, dtype=np.int64)
+        self._chain = np.array([base.body("link1").pos[0], base.body("link2").pos[0],
+                                base.body("link3").pos[0], base.site("te").pos[0]])
         self.lever = float(base.site("te").pos[0] - base.body_ipos[self.link3][0])  # COM -> edge
         self.dt = params.dt
         self.K = params.force_update_steps
@@ -211,6 +221,103 @@ class _Engine:
         self._update_force(all_ix)
 
     # ---- stepping ----------------------------------------------------------------------
+    def step_one(self, sp, nsteps: int) -> None:
+        """The inline single-fish path of `step` (FishPlant): Python floats, no numpy overhead
+        per chunk beyond the power block; the same physics as `step` + `_update_force`."""
+        p = self.p
+        lim = p.joint_limit_rad
+        s0, s1, s2 = (min(max(float(v), -lim), lim) for v in sp)
+        if p.servo_slew_rad_s is not None:
+            dq = p.servo_slew_rad_s * self.dt * nsteps
+            c0, c1, c2 = self.ctrl[0]
+            s0 = c0 + min(max(s0 - c0, -dq), dq)
+            s1 = c1 + min(max(s1 - c1, -dq), dq)
+            s2 = c2 + min(max(s2 - c2, -dq), dq)
+        self.ctrl[0] = (s0, s1, s2)
+        m, d = self.models[0], self.datas[0]
+        d.ctrl[:] = self.ctrl[0]
+        buf = self._buf[0]
+        K = self.K
+        dt = self.dt
+        while nsteps > 0:
+            steps = int(self.steps[0])
+            k = min(nsteps, K - steps % K)
+            for j in range(k):
+                mujoco.mj_step(m, d)
+                buf[j] = d.sensordata
+            mujoco.mj_getState(m, d, self.state[0], _STATE)
+            blk = buf[:k]
+            pw = self.power.total_power_rows(blk[:, 0:6].tolist())
+            self.energy[0] += sum(pw) * dt
+            self.p_last[0] = pw[-1]
+            self.sens[0] = blk[k - 1]
+            sums = blk.sum(axis=0)
+            self.acc_sum[0] += sums[_ACC_X]
+            self.cum[0] += sums[_CUM] * dt
+            steps += k
+            self.steps[0] = steps
+            nsteps -= k
+            if steps % K == 0:
+                self._update_force_one()
+
+    def _update_force_one(self) -> None:
+        """`_update_force` for the single inline fish, scalar (same formulas, same order)."""
+        st = self.state[0].tolist()
+        sn = self.sens[0].tolist()
+        yaw, q1, q2, q3 = st[3], st[4], st[5], st[6]
+        th = (yaw, yaw + q1, yaw + q1 + q2, yaw + q1 + q2 + q3)
+        rr = st[9], st[9] + st[10], st[9] + st[10] + st[11], st[9] + st[10] + st[11] + st[12]
+        c = [math.cos(a) for a in th]
+        s = [math.sin(a) for a in th]
+        t = int(self.steps[0]) * self.dt
+        wx, wy = float(self.wind[0, 0]), float(self.wind[0, 1])
+        still = self._still
+        acc = (self.acc_sum[0] * (1.0 / self.K)).tolist()
+        self.acc_sum[0] = 0.0
+        ma = self.ma_list
+        fx = [0.0] * 4
+        fy = [0.0] * 4
+        tz = [0.0] * 4
+        if not still:
+            h = 1e-3
+            tm = t + 0.5 * self.K * self.dt
+            du = ((self.flow.velocity(np.array([tm + h]), self._ix0) - self.flow.velocity(np.array([tm - h]), self._ix0))
+                  / (2 * h))[0].tolist()
+        for j in range(4):
+            cj, sj = c[j], s[j]
+            u = sn[_VEL_X[j]] - (cj * wx + sj * wy)
+            v = sn[_VEL_Y[j]] - (-sj * wx + cj * wy)
+            fbx = ma[j] * (acc[j] + rr[j] * v)
+            fby = ma[j] * (rr[j] * u)
+            fx[j] = cj * fbx - sj * fby
+            fy[j] = sj * fbx + cj * fby
+            tz[j] = -ma[j] * u * v
+            if not still:
+                along = du[0] * cj + du[1] * sj
+                fx[j] += (self.mtot_list[j]) * du[0] - ma[j] * along * cj
+                fy[j] += (self.mtot_list[j]) * du[1] - ma[j] * along * sj
+        c3, s3 = c[3], s[3]
+        vx = sn[15] - (c3 * wx + s3 * wy)
+        vy = sn[16] - (-s3 * wx + c3 * wy)
+        fxl, fyl = self.tail.update_one(0, t, vx, vy)
+        tfx = c3 * fxl - s3 * fyl
+        tfy = s3 * fxl + c3 * fyl
+        fx[3] += tfx
+        fy[3] += tfy
+        tz[3] += self.lever * (c3 * tfy - s3 * tfx)
+        xf = self.xfrc[0]
+        xa = self.datas[0].xfrc_applied
+        for j, b in enumerate(self.body_list):
+            xf[b, 0] = fx[j]
+            xf[b, 1] = fy[j]
+            xf[b, 5] = tz[j]
+        xa[:] = xf
+        if not still:
+            w = self.flow.velocity(np.array([t + 0.5 * self.K * self.dt]), self._ix0)
+            self.wind[0] = w[0]
+            self.models[0].opt.wind[0] = w[0, 0]
+            self.models[0].opt.wind[1] = w[0, 1]
+
     def step(self, idx: np.ndarray, setpoints: np.ndarray, nsteps) -> None:
         """Advance fish idx by nsteps (int or per-fish array) with setpoints held."""
         p = self.p
@@ -239,7 +346,6 @@ class _Engine:
             for row, i in enumerate(ix):
                 m, d = self.models[i], self.datas[i]
                 d.ctrl[:] = self.ctrl[i]
-                d.xfrc_applied[:] = self.xfrc[i]
                 out = sb[row]
                 for j in range(k):
                     mujoco.mj_step(m, d)
@@ -281,7 +387,7 @@ class _Engine:
         s = np.sin(th)
         c3, s3 = c[:, 3], s[:, 3]
         t = self.steps[ix] * self.dt
-        still = self.flow_spec.is_still and self.flow_spec.gust_frac is None
+        still = self._still
         # 1) added mass. The lateral added mass ma rides in the body mass (MuJoCo integrates it
         #    implicitly); for a body with added mass (0, ma) along its (x, y) axes, Kirchhoff's
         #    equations differ from the isotropic ma by F = (ma du/dt, ma r u) and the Munk moment
@@ -326,6 +432,9 @@ class _Engine:
             xf[ix, b[j], 0] = fx[:, j]
             xf[ix, b[j], 1] = fy[:, j]
             xf[ix, b[j], 5] = tz[:, j]
+        if self.inline:
+            for i in ix:
+                self.datas[i].xfrc_applied[:] = xf[i]
         if not still:
             w = self.flow.velocity(t + 0.5 * self.K * self.dt, ix)
             self.wind[ix] = w
@@ -353,6 +462,15 @@ class _Engine:
 
     def joint_velocities(self) -> np.ndarray:
         return self.state[:, 10:13].copy()
+
+    def trailing_edge(self) -> np.ndarray:
+        """World (x, y) of the caudal fin's trailing edge (n, 2), from the planar chain."""
+        st = self.state
+        th = np.cumsum(st[:, 3:7], axis=1)
+        off = self._chain  # x offsets: head->j1, j1->j2, j2->j3, j3->edge (all < 0)
+        x = st[:, 1] + (np.cos(th) * off).sum(axis=1)
+        y = st[:, 2] + (np.sin(th) * off).sum(axis=1)
+        return np.stack([x, y], axis=1)
 
     def imu_truth(self) -> tuple[np.ndarray, np.ndarray]:
         sf = self.sens[:, 6:9].copy()
@@ -398,11 +516,17 @@ class FishPlant:
         self._e.reset(_norm_seed(seed), pose, velocity)
 
     def step(self, setpoints_rad, nsteps: int = 1) -> None:
-        sp = _as_rows(setpoints_rad, 1, 3, "setpoints_rad")
-        n = int(nsteps)
+        try:
+            s0, s1, s2 = setpoints_rad
+            n = int(nsteps)
+        except (TypeError, ValueError):
+            raise ValueError(f"setpoints_rad must be 3 numbers and nsteps an integer, got "
+                             f"{setpoints_rad!r}, {nsteps!r}") from None
         if n != nsteps or n < 0:
             raise ValueError(f"nsteps must be a non-negative integer, got {nsteps!r}")
-        self._e.step(self._ix, sp, n)
+        if not (math.isfinite(s0) and math.isfinite(s1) and math.isfinite(s2)):
+            raise ValueError(f"setpoints_rad must be finite, got {setpoints_rad!r}")
+        self._e.step_one((s0, s1, s2), n)
 
     @property
     def t(self) -> float:
@@ -448,6 +572,10 @@ class FishPlant:
     def medium_velocity(self) -> np.ndarray:
         """The water's velocity (world x, y, m/s) in force now."""
         return self._e.wind[0].copy()
+
+    def trailing_edge(self) -> np.ndarray:
+        """World (x, y) of the caudal fin's trailing edge, m."""
+        return self._e.trailing_edge()[0]
 
     def wake_state(self) -> dict:
         """Diagnostics of the tail force: tail-beat and wake frequency (Hz), efficiency."""
@@ -535,6 +663,9 @@ class PlantBatch:
 
     def medium_velocity(self) -> np.ndarray:
         return self._e.wind.copy()
+
+    def trailing_edge(self) -> np.ndarray:
+        return self._e.trailing_edge()
 
     def tail_force(self) -> np.ndarray:
         x = self._e.xfrc[:, self._e.link3]

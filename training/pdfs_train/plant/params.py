@@ -64,7 +64,7 @@ class PlantParams:
     servo_idle_current_a: float = 0.008  # holding, no motion (digital servo datasheets 5-10 mA)
     servo_no_load_current_a: float = 0.2  # running at no-load speed (datasheets 150-250 mA at
     #   6 V for this class): gear and brush friction, scaled here by |speed| / no-load speed
-    servo_gear_efficiency: float = 0.7  # spur gear train, 4-5 stages of ~0.92
+    servo_gear_efficiency: float = 0.6  # hobby-servo spur gear train, 5 stages of ~0.9
     servo_slew_rad_s: float | None = None  # optional extra setpoint slew limit (rad/s);
     #   None: off, the torque-speed line already limits the speed
     joint_limit_rad: float = math.radians(45.0)  # setpoints are clamped here (firmware
@@ -73,10 +73,8 @@ class PlantParams:
     # ---- tail force: Lighthill's large-amplitude elongated-body theory ---------------
     fin_span_m: float = 0.09  # caudal fin height (fish.xml fin geom, 2 x 0.045 m)
     fin_semichord_m: float = 0.015  # b in the Wagner reduced time s = U t / b
-    thrust_factor: float = 2.5  # multiplies Lighthill's added mass m = pi rho s^2 / 4 at the
-    #   trailing edge. Calibration: the Jones lag attenuates w by |C| ~ 0.55-0.65 at this fin's
-    #   reduced frequencies (thrust ~ |C|^2 ~ 0.35), 2.5 brings the steady thrust back to about
-    #   Lighthill's value while keeping the lag's memory (docs/plant.md)
+    thrust_factor: float = 1.0  # multiplies Lighthill's added mass m = pi rho s^2 / 4 at the
+    #   trailing edge (calibration knob; 1 = the theory)
     wagner: bool = True  # R. T. Jones' two-state approximation of Wagner's function
     wagner_min_speed_m_s: float = 0.05  # floor of the flow speed in the reduced time, so the
     #   lag stays finite at rest
@@ -87,14 +85,15 @@ class PlantParams:
     wake_cycles_down: float = 4.0  # after a decrease (E.4: "requires multiple cycles to shed
     #   residual swirl")
     wake_loss_up: float = 0.15  # thrust lost per unit of frequency mismatch after an increase
-    wake_loss_down: float = 0.6  # after a decrease (E.4: new vortices "heavily affected",
+    wake_loss_down: float = 1.0  # after a decrease (E.4: new vortices "heavily affected",
     #   "reduced coherence"); the paper gives no numbers: modelling choice, docs/plant.md
     wake_min_half_period_s: float = 0.03  # tail-beat half cycles shorter than this are noise
     wake_max_half_period_s: float = 1.0  # no zero crossing for this long: the tail is still
 
     # ---- electrical power (what the inline INA219-class sensor reads) -----------------
-    electronics_idle_w: float = 0.7  # MCU board ~0.15 W, IMU and power sensor ~0.02 W, IR
-    #   range sensor ~0.15 W, serial radio ~0.3 W, regulator losses; budget estimate
+    electronics_idle_w: float = 1.0  # MCU board ~0.15 W, IMU and power sensor ~0.02 W, IR
+    #   range sensor ~0.15 W, serial radio link ~0.3-0.5 W, LED/regulator losses; a budget
+    #   estimate for the paper's head electronics
     bec_efficiency: float = 0.85  # switching regulator from the battery to the 6 V servo rail
     battery_ocv_v: float = 7.6  # 2S LiPo at mid charge (3.8 V per cell)
     battery_r_ohm: float = 0.08  # pack internal resistance plus wiring

@@ -17,15 +17,18 @@ recomputed every `force_update_steps` physics steps and held in between.
    Swimming forward, u ~ -U: the n-part damps the tail's lateral motion and the -t part is the
    thrust, whose mean is Lighthill's m/2 [<(dh/dt)^2> - U^2 <(dh/dx)^2>].
 
-2. Wagner lag. The shed circulation does not follow the fin's motion at once. Wagner's
-   indicial function in R. T. Jones' two-state approximation (Jones 1938, NACA Report 681),
+2. Wagner lag. The force from the shed vorticity does not follow the fin's motion at once.
+   Wagner's indicial function in R. T. Jones' two-state approximation (Jones 1938, NACA Report
+   681),
 
        phi(s) = 1 - 0.165 e^(-0.0455 s) - 0.335 e^(-0.3 s),   s = U t / b,
 
-   is applied to w: w_c = 0.5 w + 0.165 z1 + 0.335 z2 with dz_i/dt = (beta_i U / b)(w - z_i),
-   U = |V| (at least `wagner_min_speed_m_s`), b the fin's semichord. The force uses w_c. This
-   is the classical unsteady lag of a flapping foil (its frequency response is close to
-   Theodorsen's C(k)) and gives the phase lag between commanded and realised wake of E.4.
+   filters the force (both fin-frame components): F = 0.5 F_qs + 0.165 z1 + 0.335 z2 with
+   dz_i/dt = (beta_i U / b)(F_qs - z_i), U = |V| (at least `wagner_min_speed_m_s`), b the fin's
+   semichord. Its step response is phi, its steady gain 1: the mean thrust stays Lighthill's,
+   the oscillating lateral part is attenuated and delayed as by Theodorsen's C(k), and a change
+   of gait reaches full thrust only after the lag (the phase lag between commanded and realised
+   wake of E.4).
 
 3. Wake memory with asymmetric recovery (paper, appendix E.4). After a frequency decrease the
    strong, dense old wake deflects the new, slower vortices and the wake needs several cycles
@@ -73,8 +76,8 @@ class TailForce:
         self.loss_dn = p.wake_loss_down
         self.min_half = p.wake_min_half_period_s
         self.max_half = p.wake_max_half_period_s
-        self.z1 = np.zeros(n)
-        self.z2 = np.zeros(n)
+        self.z1 = np.zeros((n, 2))  # Jones lag states of the force (thrust, lateral)
+        self.z2 = np.zeros((n, 2))
         self.w_prev = np.zeros(n)
         self.t_prev = np.zeros(n)
         self.t_cross = np.zeros(n)
@@ -96,25 +99,80 @@ class TailForce:
         u = -vx  # along the tailward tangent t = -x
         w = vy
         dt = t - self.t_prev[idx]
-        if self.wagner:
-            speed = np.maximum(np.sqrt(u * u + w * w), self.v_min) * self.inv_b * dt
-            z1 = self.z1[idx]
-            z2 = self.z2[idx]
-            z1 += (1.0 - np.exp(-JONES_B[0] * speed)) * (w - z1)
-            z2 += (1.0 - np.exp(-JONES_B[1] * speed)) * (w - z2)
-            self.z1[idx] = z1
-            self.z2[idx] = z2
-            wc = (1.0 - JONES_A[0] - JONES_A[1]) * w + JONES_A[0] * z1 + JONES_A[1] * z2
-        else:
-            wc = w
         if self.memory:
             self._wake(idx, t, dt, w)
             scale = self.m * self.eta[idx]
         else:
             scale = self.m
+        fx = 0.5 * scale * w * w  # -t component: thrust
+        fy = scale * w * u  # n component
+        if self.wagner:
+            rate = np.maximum(np.sqrt(u * u + w * w), self.v_min) * self.inv_b * dt
+            k1 = (1.0 - np.exp(-JONES_B[0] * rate))[:, None]
+            k2 = (1.0 - np.exp(-JONES_B[1] * rate))[:, None]
+            f = np.stack([fx, fy], axis=1)
+            z1 = self.z1[idx]
+            z2 = self.z2[idx]
+            z1 += k1 * (f - z1)
+            z2 += k2 * (f - z2)
+            self.z1[idx] = z1
+            self.z2[idx] = z2
+            out = (1.0 - JONES_A[0] - JONES_A[1]) * f + JONES_A[0] * z1 + JONES_A[1] * z2
+            fx, fy = out[:, 0], out[:, 1]
         self.w_prev[idx] = w
         self.t_prev[idx] = t
-        return 0.5 * scale * wc * wc, scale * wc * u
+        return fx, fy
+
+    def update_one(self, i: int, t: float, vx: float, vy: float) -> tuple[float, float]:
+        """`update` for one fish with Python floats (the inline single-fish path): the same
+        formulas in the same order, without numpy's per-call overhead."""
+        u = -vx
+        w = vy
+        dt = t - float(self.t_prev[i])
+        if self.memory:
+            wp = float(self.w_prev[i])
+            crossed = wp * w < 0.0 or (wp != 0.0 and w == 0.0)
+            tcross = float(self.t_cross[i])
+            event = False
+            if crossed:
+                tc = float(self.t_prev[i]) + (wp / (wp - w)) * dt
+                half = tc - tcross
+                event = half >= self.min_half
+                ok = event
+            if not event and (t - tcross > self.max_half):
+                event, ok, half, tc = True, False, t - tcross, t
+            if event:
+                f = 0.5 / half
+                fw = float(self.f_wake[i])
+                fw = fw + (self.alpha_up if f > fw else self.alpha_dn) * (f - fw)
+                mu = (fw - f) / (fw + f)
+                self.eta[i] = 1.0 - self.loss_dn * max(mu, 0.0) - self.loss_up * max(-mu, 0.0)
+                self.f_wake[i] = fw
+                self.f_tail[i] = f if ok else 0.0
+                self.t_cross[i] = tc
+            scale = self.m * float(self.eta[i])
+        else:
+            scale = self.m
+        fx = 0.5 * scale * w * w
+        fy = scale * w * u
+        if self.wagner:
+            rate = max(math.sqrt(u * u + w * w), self.v_min) * self.inv_b * dt
+            k1 = 1.0 - math.exp(-JONES_B[0] * rate)
+            k2 = 1.0 - math.exp(-JONES_B[1] * rate)
+            z1, z2 = self.z1[i], self.z2[i]
+            a, b = float(z1[0]), float(z1[1])
+            a += k1 * (fx - a)
+            b += k1 * (fy - b)
+            z1[0], z1[1] = a, b
+            c, d = float(z2[0]), float(z2[1])
+            c += k2 * (fx - c)
+            d += k2 * (fy - d)
+            z2[0], z2[1] = c, d
+            a0 = 1.0 - JONES_A[0] - JONES_A[1]
+            fx, fy = a0 * fx + JONES_A[0] * a + JONES_A[1] * c, a0 * fy + JONES_A[0] * b + JONES_A[1] * d
+        self.w_prev[i] = w
+        self.t_prev[i] = t
+        return fx, fy
 
     def _wake(self, idx: np.ndarray, t: np.ndarray, dt: np.ndarray, w: np.ndarray) -> None:
         wp = self.w_prev[idx]
