@@ -99,6 +99,7 @@ class Device:
         self._listeners: list[Listener] = []
         self._last_rx_seq: int | None = None
         self._last_tel: tuple[int, int] | None = None  # (tel_seq, tx_dropped)
+        self._since_tel = 0  # seq gaps counted since the last telemetry frame
         self._foreign_version: int | None = None
         self.last_rx_host_t: float | None = None
         self.last_telemetry: m.Telemetry | None = None
@@ -288,8 +289,10 @@ class Device:
         if boot:
             self.stats.resets += 1
             self._last_tel = None
+            self._since_tel = 0
         if isinstance(msg, m.Telemetry):
             self._count_telemetry(msg)
+            self._since_tel = 0
         if isinstance(msg, REPLY_TYPES):
             key = (msg.req_type, msg.req_seq)  # type: ignore[attr-defined]
             with self._lock:
@@ -304,7 +307,9 @@ class Device:
 
     def _count_seq(self, seq: int, boot: bool) -> None:
         if self._last_rx_seq is not None and not boot:
-            self.stats.lost_frames += (seq - self._last_rx_seq - 1) & 0xFF
+            gap = (seq - self._last_rx_seq - 1) & 0xFF
+            self.stats.lost_frames += gap
+            self._since_tel += gap
         self._last_rx_seq = seq
 
     def _count_telemetry(self, tel: m.Telemetry) -> None:
@@ -313,7 +318,10 @@ class Device:
         if self._last_tel is not None:
             last_seq, last_drop = self._last_tel
             if tel.tel_seq <= last_seq:
-                self.stats.resets += 1  # counter went back without a BOOT event seen
+                # tel_seq went back: a reset whose BOOT frame was lost; the seq restart since
+                # the last sample is not a loss
+                self.stats.resets += 1
+                self.stats.lost_frames -= self._since_tel
             else:
                 dropped = max(0, tel.tx_dropped - last_drop)
                 gap = tel.tel_seq - last_seq - 1

@@ -23,7 +23,8 @@ Definitions (all from logged rows, in arrival order):
   counters (last ``link`` row); ``corrupted_frames`` their sum; ``telemetry_lost``:
   ``tel_seq`` gaps minus ``tx_dropped`` growth; ``board_dropped``: ``tx_dropped`` growth;
 - ``failsafe_events``: ``HOST_TIMEOUT``, ``STALE_FIX``, ``SENSOR_FAULT`` and ``BOOT``
-  events inside the window.
+  events inside the window, plus a reset seen only from ``tel_seq`` going back and an end
+  whose event was lost but whose telemetry flags name a failsafe.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import math
 from typing import Any
 
 from pdfs_host.errors import PdfsError
-from pdfs_host.protocol.codes import EndReason, EventCode, State, enum_name
+from pdfs_host.protocol.codes import EndReason, EventCode, Flag, State, enum_name
 from pdfs_host.trial_log import TrialLog
 
 MASS_KG = 1.4839
@@ -54,13 +55,26 @@ def _in_trial(row: dict) -> bool:
     return row["kind"] == "tel" and row.get("state") == State.TRIAL
 
 
+def flags_end_reason(flags: int) -> str | None:
+    """The end reason a telemetry frame's flags imply when the TRIAL_ENDED frame was lost."""
+    if flags & Flag.HOST_TIMEOUT:
+        return "host_timeout"
+    if flags & Flag.IMU_FAULT:
+        return "imu_fault"
+    if flags & Flag.POWER_FAULT:
+        return "power_fault"
+    return None
+
+
 def find_window(rows: list[dict]) -> tuple[int, int, str]:
     """(start index, end index, end reason) of the trial in ``rows``.
 
     Start: the ``TRIAL_STARTED`` event, else (its frame lost) the first telemetry row in
-    the trial state. End: the ``TRIAL_ENDED`` event, a ``BOOT`` event (reset), else (the
-    end event lost) the first telemetry row out of the trial state after one in it, else
-    the end of the log."""
+    the trial state. End: the ``TRIAL_ENDED`` event; a reset (a ``BOOT`` event, or
+    ``tel_seq`` going back when that event was lost too); else (the end event lost) the
+    first telemetry row out of the trial state after one in it, whose flags give the
+    reason when they can (``HOST_TIMEOUT``, ``IMU_FAULT``, ``POWER_FAULT``); else the end
+    of the log."""
     start = next((i for i, r in enumerate(rows) if _event(r, EventCode.TRIAL_STARTED)), None)
     if start is None:
         start = next((i for i, r in enumerate(rows) if _in_trial(r)), None)
@@ -69,21 +83,26 @@ def find_window(rows: list[dict]) -> tuple[int, int, str]:
                         hint="the trial never started on the board; see the log's event and reply rows")
     seen_trial = False
     left_trial = None
+    last_tel_seq = None
     for i in range(start, len(rows)):
         r = rows[i]
+        reset = i > start and (_event(r, EventCode.BOOT) or (
+            r["kind"] == "tel" and last_tel_seq is not None and r["tel_seq"] <= last_tel_seq))
+        if reset:
+            if left_trial is not None:
+                break
+            return start, i, "board_reset"
         if i > start and _event(r, EventCode.TRIAL_ENDED):
             return start, i, enum_name(EndReason, r.get("value", -1)).lower()
-        if i > start and _event(r, EventCode.BOOT):
-            if left_trial is not None:
-                return start, left_trial, "end_event_lost"
-            return start, i, "board_reset"
-        if r["kind"] == "tel" and left_trial is None:
-            if _in_trial(r):
-                seen_trial = True
-            elif seen_trial:
-                left_trial = i
+        if r["kind"] == "tel":
+            last_tel_seq = r["tel_seq"]
+            if left_trial is None:
+                if _in_trial(r):
+                    seen_trial = True
+                elif seen_trial:
+                    left_trial = i
     if left_trial is not None:
-        return start, left_trial, "end_event_lost"
+        return start, left_trial, flags_end_reason(rows[left_trial].get("flags", 0)) or "end_event_lost"
     return start, len(rows) - 1, "incomplete"
 
 
@@ -92,12 +111,14 @@ def summarize(log: TrialLog) -> dict[str, Any]:
     start, end, end_reason = find_window(rows)
     window = rows[start:end + 1]
     t_start = rows[start].get("board_t")
-    tel = [r for r in window if r["kind"] == "tel" and "board_t" in r and "power_mw" in r]
+    body = window[:-1] if end_reason == "board_reset" else window   # the end row is after the reset
+    tel = [r for r in body if r["kind"] == "tel" and "board_t" in r and "power_mw" in r]
     if t_start is None:
         t_start = tel[0]["board_t"] if tel else 0.0
     # only samples at or after the start, before a reset (board time restarts there)
     tel = [r for r in tel if r["board_t"] >= t_start]
     end_row = rows[end]
+    end_event_lost = end_row["kind"] == "tel" and end_reason != "board_reset"
     if end_reason not in ("board_reset", "incomplete") and "board_t" in end_row:
         t_end = end_row["board_t"]
         tel = [r for r in tel if r["board_t"] <= t_end]
@@ -128,6 +149,12 @@ def summarize(log: TrialLog) -> dict[str, Any]:
             name = EventCode(r["event"]).name
             failsafe[name] = failsafe.get(name, 0) + 1
 
+    if end_reason == "board_reset" and not _event(end_row, EventCode.BOOT):
+        failsafe["BOOT"] = failsafe.get("BOOT", 0) + 1            # its BOOT frame was lost
+    if end_event_lost and end_reason == "host_timeout" and "HOST_TIMEOUT" not in failsafe:
+        failsafe["HOST_TIMEOUT"] = 1
+    if end_event_lost and end_reason in ("imu_fault", "power_fault") and "SENSOR_FAULT" not in failsafe:
+        failsafe["SENSOR_FAULT"] = 1
     link = _link_counters(rows)
     return {
         "e_pos_m": e_pos,
@@ -141,6 +168,7 @@ def summarize(log: TrialLog) -> dict[str, Any]:
         "failsafe_events": sum(failsafe.values()),
         "failsafe_breakdown": failsafe,
         "end_reason": end_reason,
+        "end_event_lost": end_event_lost,
         "complete": not log.truncated,
         "mode": log.meta.get("mode"),
         "target_tank": target,
@@ -156,6 +184,7 @@ def summarize(log: TrialLog) -> dict[str, Any]:
 
 def _link_counters(rows: list[dict]) -> dict[str, int]:
     lost = 0
+    since_tel = 0          # gaps counted since the last telemetry row
     last_seq = None
     tel_lost = dropped = 0
     last_tel = None
@@ -168,19 +197,27 @@ def _link_counters(rows: list[dict]) -> dict[str, int]:
             continue
         if kind not in DEVICE_KINDS or "seq" not in r:
             continue
-        boot = _event(r, EventCode.BOOT)
-        if boot:
+        if _event(r, EventCode.BOOT):
             resets += 1
             last_tel = None
+            since_tel = 0
         elif last_seq is not None:
-            lost += (r["seq"] - last_seq - 1) & 0xFF
+            gap = (r["seq"] - last_seq - 1) & 0xFF
+            lost += gap
+            since_tel += gap
         last_seq = r["seq"]
         if kind == "tel":
-            if last_tel is not None and r["tel_seq"] > last_tel[0]:
+            if last_tel is not None and r["tel_seq"] <= last_tel[0]:
+                # tel_seq went back: a reset whose BOOT frame was lost; the seq restart
+                # since the last sample is not a loss
+                resets += 1
+                lost -= since_tel
+            elif last_tel is not None:
                 d = max(0, r["tx_dropped"] - last_tel[1])
                 dropped += d
                 tel_lost += max(0, r["tel_seq"] - last_tel[0] - 1 - d)
             last_tel = (r["tel_seq"], r["tx_dropped"])
+            since_tel = 0
     return {
         "lost_frames": lost,
         "crc_errors": link["crc_errors"],

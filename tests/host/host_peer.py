@@ -46,7 +46,7 @@ class PeerConfig:
     sensor_fault_at: float | None = None
     fix_hz: float = 30.0
     start_pose: tuple = (0.5, -0.2, 0.3)
-    host_timeout_s: float = 1.0
+    host_timeout_s: float = 5.0           # board s; generous: the peer shares the GIL with the host under test
     seed: int = 1
     ignore_first: int = 0              # drop this many host frames (a board that missed them)
     max_policy_bytes: int = 16384
@@ -206,7 +206,8 @@ class Peer:
                 cfg.reset_at = None
                 self.log.resets += 1
                 self._boot(reason=1)
-                self._send(m.Event(t_us=0, code=codes.EventCode.BOOT, value=1))
+                if codes.EventCode.BOOT not in cfg.drop_events:
+                    self._send(m.Event(t_us=0, code=codes.EventCode.BOOT, value=1))
                 return
             self._physics(0.01)
             if self.trial is not None:

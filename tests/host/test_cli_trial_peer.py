@@ -192,6 +192,17 @@ def test_board_reset_mid_trial_is_reported_and_the_log_is_intact(capsys, make_pe
     assert s["samples"] >= 150   # ~1.9 s of the trial before the reset
 
 
+def test_reset_whose_boot_frame_was_lost_is_still_detected(capsys, make_peer, tmp_path):
+    peer = make_peer(speed=5.0, reset_at=2.0, drop_events=(7,))
+    log = tmp_path / "r2.csv"
+    rc = main(["trial", "--port", peer.port, "--log", str(log), "--target", "1", "--horizon", "10", "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 3 and "reset" in err.strip().splitlines()[-1]
+    s = json.loads(out)
+    assert s["end_reason"] == "board_reset" and s["resets"] == 1 and s["lost_frames"] == 0
+    assert s["failsafe_breakdown"] == {"BOOT": 1}
+
+
 def test_silent_board_is_detected(capsys, make_peer, tmp_path):
     peer = make_peer(speed=4.0, silent_at=1.5)
     rc = main(["trial", "--port", peer.port, "--log", str(tmp_path / "q.csv"), "--target", "1", "--horizon", "20"])

@@ -124,3 +124,29 @@ def test_incomplete_log_uses_what_is_there():
 def test_no_trial_in_log():
     with pytest.raises(PdfsError, match="no trial start"):
         summarize(TrialLog(None, {}, [fix(0, 0, 0)], False))
+
+
+def test_reset_without_its_boot_frame_ends_the_window_at_the_last_sample():
+    log = build(n=300, end=False)
+    # the board resets after sample 199: tel_seq and frame seq restart, no BOOT row
+    rows = log.rows[: next(i for i, r in enumerate(log.rows) if r.get("tel_seq") == 200)]
+    rows += [tel(i, 0.005 + i * 0.01, 2000, (i + 1) & 255) for i in range(50)]
+    for r in rows[-50:]:
+        r["state"], r["flags"] = 0, 0
+    s = summarize(TrialLog(None, log.meta, rows, True))
+    assert s["end_reason"] == "board_reset" and s["resets"] == 1 and s["lost_frames"] == 0
+    assert s["samples"] == 200 and s["duration_s"] == pytest.approx(1.99)
+    assert s["energy_j"] == pytest.approx(2.0 * 1.99)
+    assert s["failsafe_breakdown"] == {"BOOT": 1}
+
+
+def test_lost_end_event_takes_the_reason_from_the_flags():
+    log = build(n=400, end=False)
+    rows = log.rows
+    for r in rows:
+        if r["kind"] == "tel" and r["tel_seq"] >= 300:
+            r["state"], r["flags"] = 0, 1 << 2   # idle, HOST_TIMEOUT
+    s = summarize(TrialLog(None, log.meta, rows, False))
+    assert s["end_reason"] == "host_timeout" and s["end_event_lost"]
+    assert s["duration_s"] == pytest.approx(3.0) and s["samples"] == 301
+    assert s["failsafe_breakdown"] == {"HOST_TIMEOUT": 1}

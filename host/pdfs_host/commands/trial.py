@@ -20,7 +20,7 @@ from pdfs_host import __version__, emulator_registry
 from pdfs_host.errors import PdfsError
 from pdfs_host.protocol import codes
 from pdfs_host.protocol import messages as m
-from pdfs_host.protocol.codes import ErrorCode, EventCode, Mode
+from pdfs_host.protocol.codes import EndReason, ErrorCode, EventCode, Flag, Mode, State
 from pdfs_host.protocol.units import action_to_i16, gait_to_wire, pos_to_0p1mm, yaw_to_1e4rad
 
 MODES = {"onboard": Mode.ONBOARD, "host": Mode.HOST, "open-loop": Mode.OPEN_LOOP}
@@ -301,6 +301,7 @@ class _TrialState:
         self.hint: str | None = None
         self.saw_trial_started = False
         self.saw_trial_tel = False
+        self.last_tel_seq: int | None = None
         self.end_reason: int | None = None
 
 
@@ -396,41 +397,57 @@ class _FrameHandler:
     def __init__(self, dev, rec, st, policy) -> None:
         self.dev, self.rec, self.st, self.policy = dev, rec, st, policy
 
-    def __call__(self, msg, row) -> None:
-        from pdfs_host.protocol.codes import EndReason, State
+    def _classify(self, value: int) -> None:
+        st = self.st
+        st.end_reason = value
+        reason = codes.enum_name(EndReason, value)
+        if value == EndReason.HOST_TIMEOUT:
+            st.failure = "the board ended the trial: no host traffic for host_timeout_ms (HOST_TIMEOUT failsafe)"
+            st.hint = "the host or the link stalled; check the cable and the machine's load"
+        elif value in (EndReason.IMU_FAULT, EndReason.POWER_FAULT):
+            which = "IMU (MPU-6050)" if value == EndReason.IMU_FAULT else "power sensor (INA219)"
+            st.failure = f"the trial ended early: the {which} stopped answering ({reason})"
+            st.hint = "check the sensor's wiring and power-cycle the board; the log is complete up to the fault"
+        elif value not in (EndReason.HORIZON, EndReason.STOP_COMMAND):
+            st.failure = f"the trial ended with reason {reason}"
 
+    def _reset(self, why: str) -> None:
+        st = self.st
+        st.ended = True
+        st.end_reason = -1
+        st.failure = f"the board reset during the trial ({why})"
+        st.hint = "the log is intact up to the reset; check the power supply (brown-out) or the watchdog"
+
+    def __call__(self, msg, row) -> None:
         st = self.st
         if isinstance(msg, m.Telemetry):
             st.samples += 1
-            if st.started:
+            reset = st.last_tel_seq is not None and msg.tel_seq <= st.last_tel_seq
+            st.last_tel_seq = msg.tel_seq
+            if st.started and reset and st.end_reason is None and not st.ended:
+                self._reset("its BOOT event was lost")
+            elif st.started:
                 if msg.state == State.TRIAL:
                     st.saw_trial_tel = True
                     if st.start_board_t is None:      # the TRIAL_STARTED event was lost
                         st.start_board_t = row["board_t"]
-                elif st.saw_trial_tel:
-                    st.ended = True                   # the trial is over even if its event was lost
+                elif st.saw_trial_tel and not st.ended:
+                    # the trial is over even if its TRIAL_ENDED frame was lost: the flags say why
+                    st.ended = True
+                    if msg.flags & Flag.HOST_TIMEOUT:
+                        self._classify(EndReason.HOST_TIMEOUT)
+                    elif msg.flags & Flag.IMU_FAULT:
+                        self._classify(EndReason.IMU_FAULT)
+                    elif msg.flags & Flag.POWER_FAULT:
+                        self._classify(EndReason.POWER_FAULT)
         elif isinstance(msg, m.Event):
             if msg.code == EventCode.TRIAL_STARTED and st.started and st.start_board_t is None:
                 st.start_board_t = row["board_t"]
             elif msg.code == EventCode.TRIAL_ENDED and st.started and st.end_reason is None:
                 st.ended = True
-                st.end_reason = msg.value
-                reason = codes.enum_name(EndReason, msg.value)
-                if msg.value == EndReason.HOST_TIMEOUT:
-                    st.failure = "the board ended the trial: no host traffic for host_timeout_ms (HOST_TIMEOUT failsafe)"
-                    st.hint = "the host or the link stalled; check the cable and the machine's load"
-                elif msg.value in (EndReason.IMU_FAULT, EndReason.POWER_FAULT):
-                    which = "IMU (MPU-6050)" if msg.value == EndReason.IMU_FAULT else "power sensor (INA219)"
-                    st.failure = f"the trial ended early: the {which} stopped answering ({reason})"
-                    st.hint = "check the sensor's wiring and power-cycle the board; the log is complete up to the fault"
-                elif msg.value not in (EndReason.HORIZON, EndReason.STOP_COMMAND):
-                    st.failure = f"the trial ended with reason {reason}"
+                self._classify(msg.value)
             elif msg.code == EventCode.BOOT and st.started and st.end_reason is None:
-                st.ended = True
-                st.end_reason = -1
-                st.failure = (f"the board reset during the trial (reset reason "
-                              f"{codes.enum_name(codes.ResetReason, msg.value).lower()})")
-                st.hint = "the log is intact up to the reset; check the power supply (brown-out) or the watchdog"
+                self._reset(f"reset reason {codes.enum_name(codes.ResetReason, msg.value).lower()}")
             elif msg.code == EventCode.SENSOR_FAULT:
                 self.rec.note(f"sensor fault reported: {'IMU' if msg.value == 0 else 'power sensor'}")
         elif isinstance(msg, m.Cycle) and self.policy is not None and st.started and not st.ended:
