@@ -138,8 +138,8 @@ class ArmKernel:
 
 
 def check_vectors(vectors_json: Path, opt: str = "-Os") -> dict:
-    """Runs the ARM build on the vectors' blob (embedded in the compiled-in header? no: the
-    models/policy.bin beside the vectors) and compares with the expected codes/actions."""
+    """Runs the ARM build on the policy.bin beside vectors_json and compares its codes and
+    actions with the vectors'."""
     vectors_json = Path(vectors_json)
     doc = json.loads(vectors_json.read_text())
     blob = (vectors_json.parent / "policy.bin").read_bytes()
@@ -161,7 +161,7 @@ def check_vectors(vectors_json: Path, opt: str = "-Os") -> dict:
         "instructions_median": int(np.median(res.instructions)),
         "instructions_max": int(max(res.instructions)),
         "instructions_min": int(min(res.instructions)),
-        "infer_code_bytes": int(kernel.size.get("pdfs_policy_infer", 0)),
+        "infer_code_bytes": int(sum(kernel.size.get(n, 0) for n in ("pdfs_policy_infer", "infer_dsp", "infer_plain"))),
     }
 
 

@@ -5,8 +5,8 @@ order of preference:
 
 1. a `.npy` file given by the user (`pdfs export --calibration FILE`): float array [N, 12]
    of raw obs_v1 features, e.g. observations logged from policy rollouts;
-2. rollouts of the policy in the training environments, once `pdfs_train.envs` provides
-   `rollout_observations(policy, n, seed)` (not yet: see docs/export.md);
+2. rollouts of the policy on the reference plant: `pdfs_train.envs.rollout_observations
+   (policy, n, seed)` (trials of the default task distribution, still water);
 3. the documented obs_v1 distribution below (`OBS_V1_RANGES`): each feature uniform over
    the range a trial produces, with a fraction of trial-start rows (cycle features 0,
    `fix_age` 2 s or fresh).
@@ -18,7 +18,11 @@ saturation path is exercised).
 
 from __future__ import annotations
 
+import argparse
+import hashlib
 import importlib
+import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -112,12 +116,13 @@ def load_calibration_npy(path) -> np.ndarray:
 
 
 def rollout_source():
-    """`pdfs_train.envs.rollout_observations` if the training environments provide it."""
+    """(`pdfs_train.envs.rollout_observations` or None, why not)."""
     try:
         envs = importlib.import_module("pdfs_train.envs")
-    except ImportError:
-        return None
-    return getattr(envs, "rollout_observations", None)
+    except ImportError as exc:
+        return None, f"pdfs_train.envs cannot be imported ({exc})"
+    fn = getattr(envs, "rollout_observations", None)
+    return fn, ("" if fn is not None else "pdfs_train.envs has no rollout_observations")
 
 
 def calibration_observations(policy, n: int, seed: int, npy=None) -> tuple[np.ndarray, str]:
@@ -130,14 +135,77 @@ def calibration_observations(policy, n: int, seed: int, npy=None) -> tuple[np.nd
 
     if npy is not None:
         obs = load_calibration_npy(npy)
-        return obs, f"file {Path(npy).name} ({len(obs)} rows)"
-    rollout = rollout_source()
+        text = f"file {Path(npy).name} ({len(obs)} rows)"
+        sidecar = Path(npy).with_suffix(".json")
+        if sidecar.is_file():
+            try:
+                text += ": " + str(json.loads(sidecar.read_text())["source"])
+            except (ValueError, KeyError, TypeError):
+                raise PdfsError(f"{sidecar} is not a calibration description", hint="rewrite it with write_calibration") from None
+        return obs, text
+    rollout, why_not = rollout_source() if policy is not None else (None, "no policy to roll out")
     if rollout is not None:
-        obs = np.asarray(rollout(policy, n, seed), dtype=np.float32)
+        try:
+            obs = np.asarray(rollout(policy, n, seed), dtype=np.float32)
+        except ImportError as exc:  # e.g. the plant's MuJoCo missing: fall back, and say so
+            rollout, why_not = None, f"rollouts unavailable ({exc})"
+    if rollout is not None:
         if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
             raise PdfsError(f"pdfs_train.envs.rollout_observations returned shape {list(obs.shape)}, expected [N, 12]")
-        return obs, f"policy rollouts in pdfs_train.envs ({len(obs)} observations, seed {seed})"
+        return obs, f"policy rollouts on the reference plant (pdfs_train.envs.rollout_observations, {len(obs)} observations, seed {seed})"
     return sample_obs_v1(n, np_rng(seed, "export-calibration")), (
         f"obs_v1 documented distribution (OBS_V1_RANGES, {n} samples, seed {seed}); "
-        "no rollouts: pdfs_train.envs has no rollout_observations yet"
+        f"no rollouts: {why_not}"
     )
+
+
+def write_calibration(checkpoint, out, n: int, seed: int) -> str:
+    """Rolls the checkpoint's float policy out on the reference plant and saves the
+    observations (out, float32 [n, 12]) with a description beside it (out with .json).
+
+    `pdfs export --calibration out` then calibrates on them; keeping them as a file makes
+    the export reproducible while the plant code evolves (a changed plant changes rollouts).
+    """
+    from pdfs_train.export import onnx_export, quantize
+    from pdfs_train.export.checkpoint import load_checkpoint
+
+    ck = load_checkpoint(checkpoint)
+    sess = quantize.session(onnx_export.export_onnx(ck))
+    obs, source = calibration_observations(lambda o: quantize.run(sess, o), n, seed)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.save(out, obs)
+    desc = {
+        "source": f"{source}; policy of checkpoint sha256 {ck.sha256}",
+        "checkpoint_sha256": ck.sha256,
+        "rows": int(len(obs)),
+        "seed": int(seed),
+        "sha256": hashlib.sha256(out.read_bytes()).hexdigest(),
+    }
+    out.with_suffix(".json").write_text(json.dumps(desc, indent=2, sort_keys=True) + "\n")
+    return source
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m pdfs_train.export.calibration",
+        description="write calibration observations from policy rollouts (for pdfs export --calibration)",
+    )
+    parser.add_argument("checkpoint")
+    parser.add_argument("--out", required=True, help="the .npy to write (a .json description goes beside it)")
+    parser.add_argument("--n", type=int, default=4096, help="observations (default 4096)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+        print(write_calibration(args.checkpoint, args.out, args.n, args.seed))
+    except PdfsError as exc:
+        print(exc.render("calibration"), file=sys.stderr)
+        return exc.exit_code
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -313,27 +313,47 @@ def _validate(payload, source: str) -> None:
 # ---- the untrained placeholder ---------------------------------------------------------------
 
 
+def _orthogonal(rows: int, cols: int, gain: float, rng: np.random.Generator) -> np.ndarray:
+    """A (rows, cols) matrix with orthonormal rows or columns, times gain.
+
+    Modified Gram-Schmidt on uniform draws, with every dot product summed by math.fsum
+    (correctly rounded): the same bits on every machine and thread count, unlike a LAPACK
+    QR (torch.nn.init.orthogonal_ gave different bits with 1 and 2 threads here).
+    """
+    tall = rows >= cols
+    n, k = (rows, cols) if tall else (cols, rows)
+    a = rng.uniform(-1.0, 1.0, size=(n, k))
+    q = np.zeros((n, k))
+    for j in range(k):
+        v = a[:, j].copy()
+        for i in range(j):
+            v = v - math.fsum(q[:, i] * v) * q[:, i]
+        q[:, j] = v / math.sqrt(math.fsum(v * v))
+    return gain * (q if tall else q.T)
+
+
 def make_untrained_checkpoint(path, seed: int = 0) -> Path:
     """A deterministic, seeded, UNTRAINED checkpoint (stage "untrained").
 
     Actor and critic: orthogonal weights (gain sqrt(2) on hidden layers, 0.01 on the actor
     output, 1 on the critic output), zero biases (CleanRL/SB3 PPO init), drawn from
-    `pdfs_train.seeding.torch_gen(seed, "untrained-policy")`. obs_rms: mean and variance of
+    `pdfs_train.seeding.np_rng(seed, "untrained-policy")`. obs_rms: mean and variance of
     the documented obs_v1 calibration distribution (`calibration.OBS_V1_RANGES`), so the
-    normalisation is plausible. Same seed, same bytes.
+    normalisation is plausible. Same seed, same bytes (on any machine and thread count).
     """
     torch = _torch()
     from pdfs_train.export.calibration import OBS_V1_RANGES, uniform_moments
-    from pdfs_train.seeding import torch_gen
+    from pdfs_train.seeding import np_rng
 
-    gen = torch_gen(seed, "untrained-policy")
+    rng = np_rng(seed, "untrained-policy")
     actor, critic = build_actor(), build_critic()
     with torch.no_grad():
         for net, out_gain in ((actor, 0.01), (critic, 1.0)):
             linears = [m for m in net if isinstance(m, torch.nn.Linear)]
             for i, layer in enumerate(linears):
                 gain = out_gain if i == len(linears) - 1 else math.sqrt(2.0)
-                torch.nn.init.orthogonal_(layer.weight, gain=gain, generator=gen)
+                rows, cols = layer.weight.shape
+                layer.weight.copy_(torch.from_numpy(_orthogonal(rows, cols, gain, rng).astype(np.float32)))
                 layer.bias.zero_()
     mean, var = uniform_moments(OBS_V1_RANGES)
     config = {

@@ -19,6 +19,8 @@ KINDS = {
     "vectors.json": "test vectors of the int8 reference",
     "policy_default.h": "C header of the compiled-in policy (the same blob bytes)",
     "policy_vectors.h": "C header of the test vectors (cmocka test_policy)",
+    "calibration.npy": "calibration observations (input of the export)",
+    "calibration.json": "where the calibration observations came from",
 }
 
 

@@ -131,6 +131,13 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
         lambda o: quant.run(float_sess, o), opts.n_calibration, opts.seed, npy=opts.calibration
     )
     log(f"calibration: {cal_source}")
+    # the int8 checks run on the parity inputs plus the calibration observations (policy
+    # rollouts: the distribution the board will see); the int8-vs-float error is measured on
+    # the in-distribution parity rows and the calibration rows
+    check_obs = np.concatenate([obs, cal]).astype(np.float32)
+    in_eval = np.concatenate([inside, np.ones(len(cal), dtype=bool)])
+    is_cal = np.concatenate([np.zeros(len(obs), dtype=bool), np.ones(len(cal), dtype=bool)])
+    float_check = np.concatenate([float_out, quant.run(float_sess, cal)])
     choices = {"auto": (False, True), "on": (True,), "off": (False,)}[opts.per_channel]
     candidates = []
     for per_channel in choices:
@@ -138,27 +145,32 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
         int8_onnx = quant.quantize(float_onnx, cal, settings)
         blob = pack_blob(quant.extract_params(int8_onnx))
         parsed = parse_blob(blob)
-        ort_out = quant.run(quant.session(int8_onnx), obs)
-        ref_out = int8_reference.infer(parsed.params, obs)
+        ort_out = quant.run(quant.session(int8_onnx), check_obs)
+        ref_out = int8_reference.infer(parsed.params, check_obs)
         bad = int((ort_out.view(np.uint32) != ref_out.view(np.uint32)).any(axis=1).sum())
-        err = np.abs(ref_out - float_out)[inside]
+        err_all = np.abs(ref_out - float_check)
+        err, err_cal = err_all[in_eval], err_all[is_cal]
         name = "per-channel" if per_channel else "per-tensor"
         log(
-            f"int8 ({name}): reference vs onnxruntime {quant.ORT_OPT_LEVEL_NAME}: {len(obs)} inputs, {bad} mismatches; "
-            f"|int8 - float| action max {err.max():.4g}, mean {err.mean():.3g}"
+            f"int8 ({name}): reference vs onnxruntime {quant.ORT_OPT_LEVEL_NAME}: {len(check_obs)} inputs, {bad} mismatches; "
+            f"|int8 - float| action max {err.max():.4g}, mean {err.mean():.3g} "
+            f"(calibration rows: max {err_cal.max():.4g}, mean {err_cal.mean():.3g})"
         )
-        candidates.append((float(err.mean()), per_channel, int8_onnx, blob, parsed, bad, float(err.max()), ort_out))
+        candidates.append((float(err.mean()), per_channel, int8_onnx, blob, parsed, bad, float(err.max()), ort_out, err_cal))
     candidates.sort(key=lambda c: (c[0], c[1]))
-    mean_err, per_channel, int8_onnx, blob, parsed, bad, max_err, ort_out = candidates[0]
+    mean_err, per_channel, int8_onnx, blob, parsed, bad, max_err, ort_out, err_cal = candidates[0]
     report.update(
         per_channel=per_channel,
         per_channel_choice=opts.per_channel,
-        int8_ref_vs_ort_inputs=len(obs),
+        int8_ref_vs_ort_inputs=len(check_obs),
         int8_ref_vs_ort_mismatches=bad,
         int8_vs_float_action_max_abs=max_err,
         int8_vs_float_action_mean_abs=mean_err,
-        int8_vs_float_inputs=int(inside.sum()),
+        int8_vs_float_inputs=int(in_eval.sum()),
+        int8_vs_float_action_max_abs_calibration=float(err_cal.max()),
+        int8_vs_float_action_mean_abs_calibration=float(err_cal.mean()),
         calibration=cal_source,
+        calibration_count=len(cal),
     )
     if len(candidates) > 1:
         report["int8_vs_float_action_mean_abs_by_mode"] = {
@@ -171,19 +183,19 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
         options.graph_optimization_level = getattr(quant.ort.GraphOptimizationLevel, level)
         options.intra_op_num_threads = 1
         sess = quant.ort.InferenceSession(int8_onnx, options, providers=["CPUExecutionProvider"])
-        other = quant.run(sess, obs)
+        other = quant.run(sess, check_obs)
         by_level[level] = int((other.view(np.uint32) != ort_out.view(np.uint32)).any(axis=1).sum())
     report["ort_other_levels_vs_pinned_mismatches"] = by_level
     log("onnxruntime at other optimization levels vs the pinned one: " + ", ".join(f"{k} {v}" for k, v in by_level.items()))
     if bad:
         raise ExportCheckError(
-            f"the int8 reference differs from onnxruntime on {bad} of {len(obs)} inputs",
+            f"the int8 reference differs from onnxruntime on {bad} of {len(check_obs)} inputs",
             report,
             hint=f"onnxruntime must be {quant.PINNED_ORT_VERSION} at {quant.ORT_OPT_LEVEL_NAME}; otherwise report it",
         )
 
     # 3. vectors, headers
-    vin = vec.vector_inputs(opts.n_vectors, np_rng(opts.seed, "export-vectors"))
+    vin = vec.vector_inputs(parsed, opts.n_vectors, np_rng(opts.seed, "export-vectors"), pool=cal)
     doc = vec.make_vectors(parsed, vin)
     prov = {
         "untrained": ck.untrained,
@@ -221,12 +233,12 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
         ref_actions = np.array([v["action"] for v in doc["vectors"]], dtype=np.float32)
         c_actions, c_codes = c_check.run_kernel(exe, None, vin, parsed.params.dims)
         c_bad = c_check.mismatches(c_actions, c_codes, ref_actions, ref_codes)
-        bulk_actions, bulk_codes = c_check.run_kernel(exe, blob, obs, parsed.params.dims)
-        ref_bulk, _, ref_bulk_codes = int8_reference.infer(parsed.params, obs, return_codes=True)
+        bulk_actions, bulk_codes = c_check.run_kernel(exe, blob, check_obs, parsed.params.dims)
+        ref_bulk, _, ref_bulk_codes = int8_reference.infer(parsed.params, check_obs, return_codes=True)
         c_bulk_bad = c_check.mismatches(bulk_actions, bulk_codes, ref_bulk, ref_bulk_codes)
-    report.update(vectors=len(vin), c_vs_ref_mismatches=c_bad, c_vs_ref_bulk_inputs=len(obs), c_vs_ref_bulk_mismatches=c_bulk_bad)
+    report.update(vectors=len(vin), c_vs_ref_mismatches=c_bad, c_vs_ref_bulk_inputs=len(check_obs), c_vs_ref_bulk_mismatches=c_bulk_bad)
     log(f"C kernel (host gcc, compiled-in header) vs reference: {len(vin)} vectors, {c_bad} mismatches")
-    log(f"C kernel (host gcc, policy.bin) vs reference: {len(obs)} inputs, {c_bulk_bad} mismatches")
+    log(f"C kernel (host gcc, policy.bin) vs reference: {len(check_obs)} inputs, {c_bulk_bad} mismatches")
     if c_bad or c_bulk_bad:
         raise ExportCheckError(
             f"the C kernel differs from the int8 reference on {c_bad} vectors and {c_bulk_bad} parity inputs",
@@ -256,11 +268,16 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
         out_dir=str(out),
     )
     checks = {k: report[k] for k in (
-        "parity_inputs", "onnx_vs_torch_max_abs", "onnx_vs_torch_tolerance", "int8_ref_vs_ort_mismatches",
-        "int8_vs_float_action_max_abs", "int8_vs_float_action_mean_abs", "int8_vs_float_inputs", "vectors",
-        "c_vs_ref_mismatches", "c_vs_ref_bulk_mismatches", "ort_other_levels_vs_pinned_mismatches",
+        "parity_inputs", "onnx_vs_torch_max_abs", "onnx_vs_torch_tolerance", "int8_ref_vs_ort_inputs",
+        "int8_ref_vs_ort_mismatches", "int8_vs_float_action_max_abs", "int8_vs_float_action_mean_abs",
+        "int8_vs_float_inputs", "int8_vs_float_action_max_abs_calibration", "int8_vs_float_action_mean_abs_calibration",
+        "calibration_count", "vectors", "c_vs_ref_mismatches", "c_vs_ref_bulk_inputs", "c_vs_ref_bulk_mismatches",
+        "ort_other_levels_vs_pinned_mismatches",
     )}
-    _write(out / "manifest.json", manifest.manifest(out, list(files), prov, checks).encode())
+    inputs = []  # the calibration file (and its description) is listed, not rewritten
+    if opts.calibration is not None:
+        inputs = [p for p in (Path(opts.calibration), Path(opts.calibration).with_suffix(".json")) if p.is_file()]
+    _write(out / "manifest.json", manifest.manifest(out, list(files) + inputs, prov, checks).encode())
     log(f"wrote {len(files) + 1} files to {out}" + (" (UNTRAINED policy)" if ck.untrained else ""))
     return report
 

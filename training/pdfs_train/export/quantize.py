@@ -104,6 +104,7 @@ def quantize(float_onnx: bytes, calibration: np.ndarray, settings: QuantSettings
         pass
 
     calibration = np.ascontiguousarray(calibration, dtype=np.float32)
+    extra = {"ActivationSymmetric": False, "WeightSymmetric": True}
     with tempfile.TemporaryDirectory(prefix="pdfs-quant-") as tmp:
         src, dst = Path(tmp) / "policy.onnx", Path(tmp) / "policy_int8.onnx"
         src.write_bytes(float_onnx)
@@ -121,7 +122,7 @@ def quantize(float_onnx: bytes, calibration: np.ndarray, settings: QuantSettings
                 activation_type=QuantType.QInt8,
                 weight_type=QuantType.QInt8,
                 calibrate_method=CalibrationMethod.MinMax,
-                extra_options={"ActivationSymmetric": False, "WeightSymmetric": True},
+                extra_options=extra,
             )
         finally:
             root.setLevel(level)

@@ -16,28 +16,79 @@ import numpy as np
 
 from pdfs_host.artifacts import int8_reference
 from pdfs_host.artifacts.blob import ParsedBlob
-from pdfs_train.export.calibration import parity_observations, uniform_moments
+from pdfs_train.export.calibration import parity_observations
 
 FORMAT = "pdfs-policy-vectors-1"
 
 
-def vector_inputs(n: int, rng: np.random.Generator) -> np.ndarray:
-    """n observations: fixed corner cases first, then draws of the parity distribution."""
-    mean, var = uniform_moments()
-    std = np.sqrt(var)
+TIE_ROWS = 8
+
+
+def _tie_feature(mean: np.float32, inv_std: np.float32, s_in: np.float32, k: int) -> np.float32 | None:
+    """A raw feature x for which the input quantizer sees exactly k + 0.5 (a rounding tie:
+    round half to even and round half away from zero differ when k is even), or None."""
+    q = np.float32(k + 0.5)
+    z = np.float32(q * s_in)
+    if np.float32(z / s_in) != q:
+        return None
+    x = np.float32(float(mean) + float(z) / float(inv_std))
+    down = up = x
+    for _ in range(64):  # search a few ulps around the real-number solution
+        for c in (down, up):
+            if np.float32((c - mean) * inv_std) == z:
+                return np.float32(c)
+        down = np.nextafter(down, np.float32(-np.inf))
+        up = np.nextafter(up, np.float32(np.inf))
+    return None
+
+
+def tie_inputs(parsed: ParsedBlob, n_rows: int, rng: np.random.Generator) -> np.ndarray:
+    """Rows whose features hit exact rounding ties of the input quantization (so the test
+    vectors pin down round-half-even, which random inputs almost never exercise)."""
+    p = parsed.params
+    clip_codes = int(np.floor(float(p.clip) / float(p.s_in))) - 1
+    lo_k, hi_k = max(-128 - p.zp_in, -clip_codes), min(126 - p.zp_in, clip_codes)
+    rows = []
+    for _ in range(n_rows):
+        row = np.empty(p.dims[0], np.float32)
+        for i in range(p.dims[0]):
+            value = None
+            for _attempt in range(20):
+                k = int(rng.integers(lo_k, hi_k + 1))
+                value = _tie_feature(p.mean[i], p.inv_std[i], p.s_in, k)
+                if value is not None:
+                    break
+            row[i] = value if value is not None else p.mean[i]
+        rows.append(row)
+    return np.array(rows, dtype=np.float32).reshape(n_rows, p.dims[0])
+
+
+def vector_inputs(parsed: ParsedBlob, n: int, rng: np.random.Generator, pool: np.ndarray | None = None) -> np.ndarray:
+    """n observations: fixed corner cases, rows of exact input-rounding ties, a quarter
+    picked from pool (the calibration observations: policy rollouts), the rest draws of the
+    parity distribution (in-distribution and wide rows)."""
+    p = parsed.params
+    mean = p.mean.astype(np.float64)
+    far = 50.0 * float(p.clip) / p.inv_std.astype(np.float64)
     special = [
-        np.zeros(12),  # everything 0
-        mean,  # z = 0
-        mean + 50.0 * std,  # every feature clipped at +clip
-        mean - 50.0 * std,  # ... at -clip
-        np.full(12, 1.0e30),  # huge finite values
-        np.full(12, -1.0e30),
-        np.array([1.0, 0.0, 0.0, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0]),  # a trial start
+        np.zeros(p.dims[0]),  # everything 0
+        mean,  # z = 0 exactly
+        mean + far,  # every feature clipped at +clip
+        mean - far,  # ... at -clip
+        np.full(p.dims[0], 1.0e30),  # huge finite values
+        np.full(p.dims[0], -1.0e30),
+        np.array([1.0, 0.0, 0.0, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0]),  # a trial start, 1 m ahead
     ]
-    special = np.array(special, dtype=np.float32)[: max(n, 0)]
-    rest = max(n - len(special), 0)
-    drawn, _ = parity_observations(rest, rng) if rest else (np.zeros((0, 12), np.float32), None)
-    return np.concatenate([special, drawn]).astype(np.float32)
+    rows = np.array(special, dtype=np.float32)
+    rows = np.concatenate([rows, tie_inputs(parsed, TIE_ROWS, rng)])[:n]
+    if pool is not None and len(pool) and n > len(rows):
+        take = min(len(pool), (n - len(rows)) // 4)
+        rows = np.concatenate([rows, np.asarray(pool, np.float32)[np.sort(rng.choice(len(pool), take, replace=False))]])
+    rest = n - len(rows)
+    if rest > 0:
+        drawn, _ = parity_observations(rest, rng)
+        rows = np.concatenate([rows, drawn])
+    return rows.astype(np.float32)
 
 
 def make_vectors(parsed: ParsedBlob, obs: np.ndarray) -> dict:
