@@ -131,3 +131,15 @@ def test_emulate_help_documents_the_fault_grammar(capsys):
     for word in ("corrupt=R", "drop=R", "stall=T:D", "imu_fail=T", "reset=T", "seconds of trial time",
                  "--realtime", "--port-file", "--flow", "--seed", "--tcp", "--flash", "--baud"):
         assert word in out, word
+
+
+def test_trial_over_the_tcp_port_finds_its_tracker(start_emulator, capsys, tmp_path):
+    emu = start_emulator(extra=("--tcp", "0"))
+    url = emu.status()["tcp"]
+    assert url.startswith("socket://127.0.0.1:")                               # loopback only
+    log = tmp_path / "tcp.csv"
+    rc, out, err = run_pdfs(["trial", "--port", url, "--log", str(log), "--target", "0.5",
+                             "--horizon", "2", "--mode", "open-loop", "--json"], capsys)
+    assert rc == 0, err
+    summary = json.loads(out)
+    assert summary["end_reason"] == "horizon" and summary["fixes"] > 80 and summary["lost_frames"] == 0

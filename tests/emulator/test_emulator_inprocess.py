@@ -122,3 +122,44 @@ def test_main_loop_stall_trips_the_watchdog(library):
     host.run(3.5, relay_fixes=True)
     boots = [e.value for e in host.messages if getattr(e, "code", None) == EventCode.BOOT]
     assert boots[-1] == 1 and emu.fw.reset_count(1) == 1     # watchdog
+
+
+@pytest.mark.parametrize("fault, device, reason", [
+    ("imu_hang=1", 0, 3), ("power_fail=1", 1, 4), ("power_hang=1", 1, 4)])
+def test_sensor_faults_end_the_trial_and_never_block_the_loop(library, fault, device, reason):
+    emu = _emulator(library, faults=fault)
+    host = InProcessHost(emu)
+    host.run(0.2)
+    host.start_open_loop(horizon_s=5.0)
+    host.run(2.5, relay_fixes=True)
+    events = [(e.code, e.value) for e in host.messages if hasattr(e, "code") and hasattr(e, "value")]
+    assert (EventCode.SENSOR_FAULT, device) in events and (EventCode.TRIAL_ENDED, reason) in events
+    tel = host.of(Telemetry)
+    seqs = [t.tel_seq for t in tel]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))     # sampling went on at 100 Hz
+    assert len(tel) >= 275 and emu.fw.reset_count(1) == 0         # no watchdog: the loop never hung
+
+
+def test_a_faulted_device_answers_again_after_its_duration(library):
+    emu = _emulator(library, faults="imu_fail=0.5:0.5")
+    host = InProcessHost(emu)
+    host.run(0.2)
+    host.start_open_loop(horizon_s=5.0)
+    host.run(2.0, relay_fixes=True)
+    assert emu.counts.device_faults == 1 and emu.counts.device_restores == 1
+    late = [t for t in host.of(Telemetry)][-20:]
+    assert all(t.accel[2] > 0.8 * 8192 for t in late)              # real readings again (gravity on z)
+
+
+def test_a_cross_flow_jet_pushes_the_fish_sideways(library):
+    def lateral(flow):
+        emu = _emulator(library, flow=flow)
+        host = InProcessHost(emu, decode=False)
+        host.run(0.2)
+        x0, y0, yaw0 = host.start_open_loop(horizon_s=4.0)
+        host.run(3.0, relay_fixes=True)
+        x, y, _ = emu.plant.pose()
+        return -(x - x0) * math.sin(yaw0) + (y - y0) * math.cos(yaw0)   # to the fish's left
+
+    still, jet = lateral(None), lateral("jet=0:10:0.15")
+    assert jet - still > 0.1                                        # 0.15 m/s towards +y for 3 s
