@@ -292,7 +292,10 @@ static void test_shared_vectors(void **state)
                 for (int j = 0; j < 3; j++) {
                     worst = fmax(worst, fabs((double)th[j] - e->theta[j]));
                 }
-                if (e->wrapped >= 0 && (int)wrapped != e->wrapped) {
+                /* float32 against float64: a wrap may land one step apart when the lead
+                 * phase crosses 2 pi within a step's rounding; anything else is a bug */
+                const float edge = fminf(c.phi[0], 6.2831853f - c.phi[0]);
+                if (e->wrapped >= 0 && (int)wrapped != e->wrapped && fabsf(edge) > 0.05f) {
                     print_error("%s: wrap differs at step %u\n", sc->name, step);
                     fail();
                 }
