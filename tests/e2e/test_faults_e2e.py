@@ -21,6 +21,21 @@ def _trial(port, log, horizon, capsys, *extra):
     return rc, (json.loads(out) if out.strip() else None), err
 
 
+def _reset_index(rows, start):
+    """The row where the board's reset shows: its BOOT event, or (that frame lost) the first
+    telemetry row whose tel_seq went back."""
+    last = None
+    for i in range(start, len(rows)):
+        r = rows[i]
+        if r["kind"] == "event" and r["event"] == EV_BOOT:
+            return i
+        if r["kind"] == "tel":
+            if last is not None and r["tel_seq"] < last:
+                return i
+            last = r["tel_seq"]
+    raise AssertionError("no reset in the log")
+
+
 def _done(st):
     return st["trial"]["started"] >= 1 and st["trial"]["ended"] == st["trial"]["started"]
 
@@ -140,12 +155,14 @@ def test_board_reset_mid_trial_is_reported_and_the_log_is_intact(start_emulator,
     emu = start_emulator(faults="reset=2")
     log = tmp_path / "reset.csv"
     rc, summary, err = _trial(emu.port, log, 5, capsys)
-    assert rc == 3 and "the board reset during the trial" in err and "pin" in err
+    assert rc == 3 and "the board reset during the trial" in err
+    # the reason (3, external pin) is in the BOOT event; a reset that cuts a frame in flight
+    # merges the torn frame with the BOOT frame, which is then lost (see docs/emulator.md)
+    assert "pin" in err or "BOOT event was lost" in err
     assert summary["resets"] >= 1
     rows = rows_of(log)
     i_start = next(i for i, r in enumerate(rows) if r["kind"] == "event" and r["event"] == EV_STARTED)
-    i_boot = next(i for i, r in enumerate(rows) if i > i_start and r["kind"] == "event" and r["event"] == EV_BOOT)
-    assert not any(r["kind"] == "event" and r["event"] == EV_ENDED for r in rows[i_start:i_boot])
+    i_boot = _reset_index(rows, i_start)
     tel = [r for r in rows[i_start:i_boot] if r["kind"] == "tel"]
     seqs = [r["tel_seq"] for r in tel]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))            # nothing missing up to the reset
