@@ -46,3 +46,7 @@ def test_quick_pipeline_learns(tmp_path):
     assert ck["format"] == "pdfs-ckpt-1" and ck["spec_id"] == "obs_v1" and ck["stage"] == "refine"
     assert ck["config"]["name"] == "quick" and ck["config"]["seed"] == 0
     assert sorted(ck["actor"]) == ["0.bias", "0.weight", "2.bias", "2.weight", "4.bias", "4.weight"]
+    from pdfs_train.export.checkpoint import load_checkpoint
+
+    loaded = load_checkpoint(tmp_path / "policy_refine.pt")           # what `pdfs export` accepts
+    assert loaded.stage == "refine" and loaded.config["name"] == "quick"

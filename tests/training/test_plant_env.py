@@ -48,3 +48,11 @@ def test_observation_is_the_board_computation():
     dx, dy = env.target[0] - pose[:2]
     fwd = dx * np.cos(pose[2]) + dy * np.sin(pose[2])
     assert abs(o[0] - fwd) < 0.03                                # from the (noisy, latent) fix
+
+
+def test_rollout_observations_for_the_exporter():
+    from pdfs_train.envs import rollout_observations
+
+    obs = rollout_observations(lambda o: np.zeros((len(o), 3)), 20, seed=0, num_envs=4)
+    assert obs.shape == (20, 12) and obs.dtype == np.float32
+    assert np.isfinite(obs).all() and (obs[4:, 10] > 0).all()          # after the first decisions: cycles ran
