@@ -120,3 +120,14 @@ def test_bad_inputs_refused(tmp_path, untrained_ckpt, capsys):
     with pytest.raises(PdfsError, match="--vectors 0"):
         pipeline.export(untrained_ckpt, pipeline.ExportOptions(out_dir=tmp_path / "o", n_vectors=0, log=lambda _l: None))
     assert not (tmp_path / "o").exists()
+
+
+def test_training_normalisation_must_match_deployment(tmp_path):
+    from pdfs_train.export.checkpoint import build_actor, build_critic, load_checkpoint, save_checkpoint
+
+    rms = {"mean": np.zeros(12), "var": np.ones(12), "count": 1.0}
+    for ppo, words in (({"clip_obs": 5.0}, "clip_obs = 5.0"), ({"norm_obs": False}, "norm_obs = false")):
+        path = save_checkpoint(tmp_path / "c.pt", build_actor(), torch.zeros(3), build_critic(), rms,
+                               {"ppo": ppo}, seed=0, stage="x", git_rev="x")
+        with pytest.raises(PdfsError, match=words):
+            onnx_export.export_onnx(load_checkpoint(path))

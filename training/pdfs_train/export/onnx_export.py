@@ -41,6 +41,26 @@ ACTION_MAP = {
 }
 
 
+def check_training_normalisation(config: dict) -> None:
+    """The deployed graph normalises with obs_rms and clips at OBS_CLIP (contracts.md 5); a
+    policy trained otherwise would see other inputs on the board, so it is refused."""
+    for section in ("ppo", "ppo_refine"):
+        ppo = config.get(section)
+        if not isinstance(ppo, dict):
+            continue
+        if ppo.get("norm_obs") is False:
+            raise PdfsError(
+                f"the checkpoint's config has {section}.norm_obs = false, but the deployed policy normalises its input",
+                hint="train with observation normalisation (the obs_v1 deployment contract)",
+            )
+        clip = ppo.get("clip_obs")
+        if clip is not None and float(clip) != OBS_CLIP:
+            raise PdfsError(
+                f"the checkpoint's config has {section}.clip_obs = {clip}, the deployed policy clips at {OBS_CLIP:g}",
+                hint="train with clip_obs = 10 (contracts.md 5)",
+            )
+
+
 def deploy_module(ckpt):
     """The torch module that policy.onnx is exported from (float32, eval mode)."""
     import torch
@@ -121,6 +141,7 @@ def export_onnx(ckpt) -> bytes:
 
     import torch
 
+    check_training_normalisation(ckpt.config)
     module = deploy_module(ckpt)
     buffer = io.BytesIO()
     with warnings.catch_warnings():
