@@ -23,7 +23,7 @@
   </option>
   <default>
     <geom contype="0" conaffinity="0" fluidshape="ellipsoid" rgba="0.3 0.5 0.8 1"/>
-    <joint armature="0.0003" damping="0.187"/>
+    <joint armature="0.0003" damping="0.2807"/>
     <position kp="22.5" forcerange="-1.96 1.96" ctrlrange="-0.7854 0.7854"/>
   </default>
   <worldbody>

@@ -212,6 +212,9 @@ class _Engine:
             mujoco.mj_getState(self.models[i], d, self.state[i], _STATE)
             self.sens[i] = d.sensordata
         self.steps[:] = 0
+        self.wind[:] = 0.0
+        for mm in self.models:
+            mm.opt.wind[:] = 0.0
         self.energy[:] = 0.0
         self.cum[:] = 0.0
         self.acc_sum[:] = 0.0

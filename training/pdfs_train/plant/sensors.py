@@ -52,8 +52,10 @@ class ImuModel:
             raise ValueError("rate_hz and bandwidth_hz must be > 0")
         self.rng = np.random.default_rng(seed)
         shape = (3,) if n is None else (int(n), 3)
-        # white noise over the filter's equivalent noise bandwidth (first order: pi/2 x -3 dB)
-        enbw = min(bandwidth_hz * math.pi / 2.0, rate_hz / 2.0)
+        # white noise over the filter's equivalent noise bandwidth (first order: pi/2 x -3 dB);
+        # sampling the filtered signal at rate_hz keeps that variance (it aliases, it does not
+        # vanish)
+        enbw = bandwidth_hz * math.pi / 2.0
         self.accel_sigma = accel_noise_density * math.sqrt(enbw)
         self.gyro_sigma = gyro_noise_density * math.sqrt(enbw)
         self.dt = 1.0 / rate_hz
