@@ -186,10 +186,11 @@ def test_board_reset_mid_trial_is_reported_and_the_log_is_intact(capsys, make_pe
     assert rc == 3 and "reset" in err and "watchdog" in err
     s = json.loads(out)
     assert s["end_reason"] == "board_reset" and s["resets"] == 1
-    tel = [r for r in read_log(log).of_kind("tel")]
-    before = [r for r in tel if r["board_t"] > 0.5][: 100]
-    assert [r["tel_seq"] for r in before] == list(range(before[0]["tel_seq"], before[0]["tel_seq"] + 100))
-    assert s["samples"] >= 150   # ~1.9 s of the trial before the reset
+    rows = read_log(log).rows
+    boot = next(i for i, r in enumerate(rows) if r["kind"] == "event" and r["event"] == 7)
+    before = [r["tel_seq"] for r in rows[:boot] if r["kind"] == "tel"]
+    assert len(before) > 100 and before == list(range(before[0], before[0] + len(before)))   # intact
+    assert s["samples"] >= 50 and s["rate_hz"] > 95   # the trial up to the reset (at board time 2 s)
 
 
 def test_reset_whose_boot_frame_was_lost_is_still_detected(capsys, make_peer, tmp_path):
@@ -197,7 +198,8 @@ def test_reset_whose_boot_frame_was_lost_is_still_detected(capsys, make_peer, tm
     log = tmp_path / "r2.csv"
     rc = main(["trial", "--port", peer.port, "--log", str(log), "--target", "1", "--horizon", "10", "--json"])
     out, err = capsys.readouterr()
-    assert rc == 3 and "reset" in err.strip().splitlines()[-1]
+    last = err.strip().splitlines()[-1]
+    assert rc == 3 and "reset" in last and "watchdog" in last   # the reason, from INFO
     s = json.loads(out)
     assert s["end_reason"] == "board_reset" and s["resets"] == 1 and s["lost_frames"] == 0
     assert s["failsafe_breakdown"] == {"BOOT": 1}

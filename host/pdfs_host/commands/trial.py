@@ -258,6 +258,8 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
             _stop(dev, rec, q, st, tracker, handler)
         status.clear()
         _drain(dev, tracker, rec, q, st, DRAIN_S, handler)   # a late TRIAL_ENDED is classified too
+        if st.reset_unexplained:
+            _ask_reset_reason(dev, rec, st)
         if not outcome.interrupted:
             outcome.failure, outcome.hint = st.failure, st.hint
     except PdfsError as exc:
@@ -302,6 +304,7 @@ class _TrialState:
         self.saw_trial_started = False
         self.saw_trial_tel = False
         self.last_tel_seq: int | None = None
+        self.reset_unexplained = False
         self.end_reason: int | None = None
 
 
@@ -411,8 +414,10 @@ class _FrameHandler:
         elif value not in (EndReason.HORIZON, EndReason.STOP_COMMAND):
             st.failure = f"the trial ended with reason {reason}"
 
-    def _reset(self, why: str) -> None:
+    def _reset(self, why: str | None) -> None:
         st = self.st
+        st.reset_unexplained = why is None
+        why = why or "its BOOT frame was lost"
         st.ended = True
         st.end_reason = -1
         st.failure = f"the board reset during the trial ({why})"
@@ -425,7 +430,7 @@ class _FrameHandler:
             reset = st.last_tel_seq is not None and msg.tel_seq <= st.last_tel_seq
             st.last_tel_seq = msg.tel_seq
             if st.started and reset and st.end_reason is None and not st.ended:
-                self._reset("its BOOT event was lost")
+                self._reset(None)
             elif st.started:
                 if msg.state == State.TRIAL:
                     st.saw_trial_tel = True
@@ -460,6 +465,18 @@ class _FrameHandler:
                     self.rec.note(f"SET_ACTION failed: {exc.message}")
             st.last_tx_host_t = self.dev.clock()
             st.last_tx_board_t = st.board_t
+
+
+def _ask_reset_reason(dev, rec, st) -> None:
+    """The board reset but its BOOT frame was lost: its INFO says why."""
+    try:
+        info = dev.request(m.Hello(), timeout=0.3, retries=3)
+    except PdfsError:
+        return
+    reason = codes.enum_name(codes.ResetReason, info.reset_reason).lower()
+    rec.note(f"reset reason from INFO: {reason}")
+    st.failure = f"the board reset during the trial (reset reason {reason}; its BOOT frame was lost)"
+    st.reset_unexplained = False
 
 
 def _loop(dev, tracker, rec, q, st, ta: TrialArgs, on_frame, status) -> None:
