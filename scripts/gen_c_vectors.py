@@ -310,62 +310,84 @@ def _nack_code(name: str, rel: Path) -> int:
 
 # --------------------------------------------------------------------- cpg_v1
 
+_CPG_OPS = {"queue": 0, "apply": 1, "stop": 2}
+
+
+def _gait_value(v, where: str) -> str:
+    if isinstance(v, str):
+        if v.lower() == "nan":
+            return "NAN"  # JSON has no NaN: the vectors spell a NaN input 'nan'
+        raise VectorError(f"{where}: gait value {v!r} is neither a number nor 'nan'")
+    return _c_double(v)
+
+
 def cpg_header(src: Path, rel: Path) -> str:
+    """The layout of scripts/gen_cpg_vectors.py (training/pdfs_train/plant/cpg.py:
+    reference_vectors): per scenario, events issued after `step` steps, samples of the state
+    after `step` steps (after that step's events), and the step counts at which a step wrapped."""
     raw = src.read_bytes()
     digest = hashlib.sha256(raw).hexdigest()
     data = json.loads(raw)
+    if data.get("spec") != "cpg_v1":
+        raise VectorError(f"{rel}: spec {data.get('spec')!r}, this generator reads cpg_v1")
     scenarios = data.get("scenarios")
     if not isinstance(scenarios, list) or not scenarios:
         raise VectorError(f"{rel}: expected a non-empty 'scenarios' list")
     out = _header("cpg", rel, digest, "cpg_v1 vectors (docs/contracts.md section 3).")
     out += [
-        "/* One command applied before step `step` (0-based): kind 0 = queue gait (cycle-locked),",
-        " * 1 = apply now, 2 = stop. Gaits in Hz / rad. */",
-        "typedef struct { uint32_t step; uint8_t kind; double freq_hz, amp_rad, bias_rad; } cv_cmd_t;",
-        "/* Expected state after step `step`: joint angles (rad) and whether the lead wrapped. */",
-        "typedef struct { uint32_t step; double theta[3]; double nu, r, b; int8_t wrapped; } cv_sample_t;",
+        "#include <math.h>",
+        "",
+        f"#define CV_A {_c_double(data['a'])}",
+        f"#define CV_A_STOP {_c_double(data['a_stop'])}",
+        f"#define CV_W {_c_double(data['W'])}",
+        f"#define CV_DT {_c_double(data['dt'])}",
+        f"#define CV_TOLERANCE_RAD {_c_double(data['tolerance_rad'])}",
+        "",
+        "/* op: 0 queue, 1 apply, 2 stop; issued after `step` steps (before step step+1) */",
+        "typedef struct { uint32_t step; uint8_t op; double gait[3]; } cv_event_t;",
+        "/* the state after `step` steps (and after that step's events) */",
+        "typedef struct {",
+        "    uint32_t step;",
+        "    double phi[3], nu, nudot, r, rdot, b, bdot, theta[3], targets[3];",
+        "    uint8_t pending, stopping;",
+        "} cv_sample_t;",
         "typedef struct {",
         "    const char *name;",
-        "    double gain, stop_gain, coupling;",
         "    uint32_t n_steps;",
-        "    const cv_cmd_t *cmds; uint16_t n_cmds;",
+        "    const cv_event_t *events; uint16_t n_events;",
+        "    const uint32_t *wraps; uint16_t n_wraps;   /* step counts k whose k-th step wrapped */",
         "    const cv_sample_t *samples; uint32_t n_samples;",
         "} cv_scenario_t;",
         "",
     ]
     inits = []
     for si, sc in enumerate(scenarios):
-        where = f"{rel}: scenarios[{si}]"
-        cmds = sc.get("commands", [])
-        rows = []
-        for c in cmds:
-            kind = {"queue": 0, "apply": 1, "stop": 2}.get(c.get("kind"))
-            if kind is None:
-                raise VectorError(f"{where}: command kind {c.get('kind')!r} is not queue/apply/stop")
-            g = c.get("gait", {"freq_hz": 0.0, "amp_rad": 0.0, "bias_rad": 0.0})
-            rows.append(
-                f"    {{{int(c['step'])}u, {kind}, {_c_double(g['freq_hz'])}, {_c_double(g['amp_rad'])}, "
-                f"{_c_double(g['bias_rad'])}}},"
-            )
-        out.append(f"static const cv_cmd_t cv_cmds_{si}[] = {{")
-        out += rows or ["    {0u, 255, 0.0, 0.0, 0.0},"]
+        where = f"{rel}: scenarios[{si}] ({sc.get('name')})"
+        out.append(f"static const cv_event_t cv_events_{si}[] = {{")
+        for ev in sc["events"]:
+            op = _CPG_OPS.get(ev["op"])
+            if op is None:
+                raise VectorError(f"{where}: event op {ev['op']!r} is not queue/apply/stop")
+            g = ev.get("gait") or [0.0, 0.0, 0.0]
+            vals = ", ".join(_gait_value(v, where) for v in g)
+            out.append(f"    {{{int(ev['step'])}u, {op}, {{{vals}}}}},")
+        if not sc["events"]:
+            out.append("    {0u, 255, {0.0, 0.0, 0.0}},")
         out.append("};")
-        samples = sc.get("samples", [])
-        if not samples:
-            raise VectorError(f"{where}: no samples")
+        wraps = [int(w) for w in sc["wraps"]]
+        out.append(f"static const uint32_t cv_wraps_{si}[] = {{" + (", ".join(f"{w}u" for w in wraps) or "0u") + "};")
         out.append(f"static const cv_sample_t cv_samples_{si}[] = {{")
-        for s in samples:
-            th = ", ".join(_c_double(v) for v in s["theta"])
-            wr = s.get("wrapped")
+        for smp in sc["samples"]:
+            v3 = lambda k: "{" + ", ".join(_c_double(x) for x in smp[k]) + "}"  # noqa: E731
             out.append(
-                f"    {{{int(s['step'])}u, {{{th}}}, {_c_double(s['nu'])}, {_c_double(s['r'])}, "
-                f"{_c_double(s['b'])}, {(-1 if wr is None else int(bool(wr)))}}},"
+                f"    {{{int(smp['step'])}u, {v3('phi')}, {_c_double(smp['nu'])}, {_c_double(smp['nudot'])}, "
+                f"{_c_double(smp['r'])}, {_c_double(smp['rdot'])}, {_c_double(smp['b'])}, {_c_double(smp['bdot'])}, "
+                f"{v3('theta')}, {v3('targets')}, {int(bool(smp['pending']))}, {int(bool(smp['stopping']))}}},"
             )
         out.append("};")
         inits.append(
-            f"    {{{_c_str(sc['name'])}, {_c_double(sc['gain'])}, {_c_double(sc['stop_gain'])}, "
-            f"{_c_double(sc['coupling'])}, {int(sc['n_steps'])}u, cv_cmds_{si}, {len(cmds)}u, cv_samples_{si}, "
-            f"{len(samples)}u}},"
+            f"    {{{_c_str(sc['name'])}, {int(sc['n_steps'])}u, cv_events_{si}, {len(sc['events'])}u, "
+            f"cv_wraps_{si}, {len(wraps)}u, cv_samples_{si}, {len(sc['samples'])}u}},"
         )
     out.append("static const cv_scenario_t cv_scenarios[] = {")
     out += inits

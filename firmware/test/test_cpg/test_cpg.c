@@ -263,49 +263,73 @@ static void test_sin_accuracy(void **state)
 #endif
 
 #ifdef HAVE_CPG_VECTORS
+/* the NumPy CPG's vectors: events issued after k steps, samples of the state after k steps,
+ * the steps that wrapped. Angles within the vectors' tolerance (1e-4 rad: float32 here,
+ * float64 there); targets, pending and stopping exactly; every wrap at the same step, or
+ * one step apart where float32 and float64 cross 2 pi within rounding. */
 static void test_shared_vectors(void **state)
 {
     (void)state;
+    assert_true(fabs(CV_DT - (double)PDFS_CPG_DT) < 1e-9); /* 1 ms (float32 here) */
     for (size_t s = 0; s < CV_N_SCENARIOS; s++) {
         const cv_scenario_t *sc = &cv_scenarios[s];
         pdfs_cpg_t c;
-        pdfs_cpg_init(&c, (float)sc->gain, (float)sc->stop_gain, (float)sc->coupling);
-        size_t ci = 0, si = 0;
+        pdfs_cpg_init(&c, (float)CV_A, (float)CV_A_STOP, (float)CV_W);
+        size_t ei = 0, si = 0, wi = 0;
         double worst = 0.0;
-        for (uint32_t step = 0; step < sc->n_steps; step++) {
-            while (ci < sc->n_cmds && sc->cmds[ci].step == step) {
-                const cv_cmd_t *m = &sc->cmds[ci++];
-                pdfs_gait_t g = {(float)m->freq_hz, (float)m->amp_rad, (float)m->bias_rad};
-                if (m->kind == 0) {
+        uint32_t wraps_seen = 0;
+        for (uint32_t k = 0; k <= sc->n_steps; k++) {
+            while (ei < sc->n_events && sc->events[ei].step == k) {
+                const cv_event_t *e = &sc->events[ei++];
+                pdfs_gait_t g = {(float)e->gait[0], (float)e->gait[1], (float)e->gait[2]};
+                if (e->op == 0) {
                     (void)pdfs_cpg_queue(&c, g);
-                } else if (m->kind == 1) {
+                } else if (e->op == 1) {
                     (void)pdfs_cpg_apply(&c, g);
-                } else if (m->kind == 2) {
+                } else {
                     pdfs_cpg_stop(&c);
                 }
             }
-            const bool wrapped = pdfs_cpg_step(&c);
-            while (si < sc->n_samples && sc->samples[si].step == step) {
+            while (si < sc->n_samples && sc->samples[si].step == k) {
                 const cv_sample_t *e = &sc->samples[si++];
                 float th[3];
                 pdfs_cpg_angles(&c, th);
                 for (int j = 0; j < 3; j++) {
                     worst = fmax(worst, fabs((double)th[j] - e->theta[j]));
                 }
-                /* float32 against float64: a wrap may land one step apart when the lead
-                 * phase crosses 2 pi within a step's rounding; anything else is a bug */
-                const float edge = fminf(c.phi[0], 6.2831853f - c.phi[0]);
-                if (e->wrapped >= 0 && (int)wrapped != e->wrapped && fabsf(edge) > 0.05f) {
-                    print_error("%s: wrap differs at step %u\n", sc->name, step);
+                worst = fmax(worst, fabs((double)c.r - e->r));
+                worst = fmax(worst, fabs((double)c.b - e->b));
+                assert_true(fabs((double)c.nu - e->nu) < 1e-4);
+                assert_true(fabs((double)c.tgt_nu - e->targets[0]) < 1e-6);
+                assert_true(fabs((double)c.tgt_r - e->targets[1]) < 1e-6);
+                assert_true(fabs((double)c.tgt_b - e->targets[2]) < 1e-6);
+                if (c.has_pending != (e->pending != 0) || c.stopping != (e->stopping != 0)) {
+                    print_error("%s: step %u pending %d/%d stopping %d/%d\n", sc->name, k,
+                                c.has_pending, e->pending, c.stopping, e->stopping);
                     fail();
                 }
             }
+            if (k == sc->n_steps) {
+                break;
+            }
+            if (pdfs_cpg_step(&c)) {
+                wraps_seen++;
+                assert_true(wi < sc->n_wraps);
+                const int32_t d = (int32_t)(k + 1u) - (int32_t)sc->wraps[wi++];
+                if (d != 0) {
+                    print_error("%s: wrap at step %u, NumPy at %u\n", sc->name, k + 1u, sc->wraps[wi - 1]);
+                }
+                assert_true(d >= -1 && d <= 1);
+            }
         }
-        if (worst >= 1e-4) {
+        if (worst >= CV_TOLERANCE_RAD) {
             print_error("%s: worst angle error %.3g rad\n", sc->name, worst);
         }
-        assert_true(worst < 1e-4);
+        assert_true(worst < CV_TOLERANCE_RAD);
         assert_int_equal(si, sc->n_samples);
+        assert_int_equal(wraps_seen, sc->n_wraps);
+        print_message("cpg_v1 %-18s %4u steps, %2u wraps, worst |dtheta| %.2g rad\n", sc->name,
+                      sc->n_steps, sc->n_wraps, worst);
     }
 }
 #endif
