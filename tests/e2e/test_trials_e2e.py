@@ -68,6 +68,7 @@ MODES = [
 def test_trial_in_each_mode(shared_emulator, mode, extra, ext, capsys, tmp_path):
     emu = shared_emulator
     log = tmp_path / f"{mode}{ext}"
+    trials_before = emu.status()["trial"]["started"]     # the previous test waited for its own
     rc, out, err = run_pdfs(["trial", "--port", emu.port, "--log", str(log), "--target", "1.0,0.2",
                              "--horizon", str(HORIZON), "--mode", mode, "--json", *extra], capsys)
     assert rc == 0, err
@@ -101,17 +102,23 @@ def test_trial_in_each_mode(shared_emulator, mode, extra, ext, capsys, tmp_path)
     assert mine["cot"] == pytest.approx(summary["cot"], rel=1e-9)
 
     # ... and against the plant's truth over the same trial (emulator status)
-    st = emu.wait_status(lambda st: st["trial"]["ended"] == st["trial"]["started"] and st["trial_truth"][-1]["end"])
+    st = emu.wait_status(lambda st: st["trial"]["started"] == st["trial"]["ended"] == trials_before + 1)
     truth = st["trial_truth"][-1]
     t_end = truth["end"]
     assert t_end is not None and truth["end_reason"] == 0
     e_true = t_end["energy_j"] - truth["start"]["energy_j"]
     assert mine["energy_j"] == pytest.approx(e_true, rel=0.03)               # INA219 model -> firmware -> log
-    # the last fix is the tracker's view (noise 2 mm, latency 30 ms, 50 Hz frames, the host's
-    # relay and logging order) of a fish that swims on, at the end about 1.5x its mean speed
-    # (it starts from rest): within about 0.13 s of swimming of the true end pose
+    # the emulated tracker: the logged fix measured closest to the trial's end (tracker time is
+    # the emulator's virtual time, the plant's clock) is the true end pose plus 2 mm noise
     speed = math.dist((t_end["x"], t_end["y"]), (truth["start"]["x"], truth["start"]["y"])) / HORIZON
-    assert math.dist(mine["x_T"], (t_end["x"], t_end["y"])) < 0.01 + 0.2 * speed
+    fixes = [r for r in log_obj_rows if r["kind"] == "fix"]
+    near = min(fixes, key=lambda r: abs(r["fix_t"] - t_end["t"]))
+    assert abs(near["fix_t"] - t_end["t"]) <= 0.021                           # 50 Hz frames
+    assert math.dist((near["x_m"], near["y_m"]), (t_end["x"], t_end["y"])) < 0.01 + 2 * speed * abs(near["fix_t"] - t_end["t"])
+    # the host's x_T (the last fix it logged before the end event) lags by the tracker's latency
+    # and frame period, plus the co-simulation skew between the host's reading of the UDP
+    # fixes and of the pty, which the emulator's lookahead (0.25 s) bounds
+    assert math.dist(mine["x_T"], (t_end["x"], t_end["y"])) < 0.02 + 2 * speed * (0.05 + 0.25)
     assert mine["distance_m"] > 0.2                                          # it swam
 
     cycles = [r for r in log_obj_rows if r["kind"] == "cycle"]
