@@ -45,8 +45,8 @@ class PlantParams:
     #   acceleration part of added mass that MuJoCo's fluid model lacks, added as body mass
     #   with its axial share cancelled by an explicit force (docs/plant.md, "Added mass")
     #   MuJoCo's own ellipsoid added mass has only the velocity-dependent terms (no term in
-    #   the acceleration); alone on the oscillating links it drives the fish tail-first
-    #   (-0.10 m/s at 2 Hz, 20 deg, measured), so it is switched off when this is > 0.
+    #   the acceleration); alone it drives the fish tail-first (-0.08 m/s at 2 Hz, 20 deg,
+    #   measured, docs/plant.md), so it is switched off when this is > 0.
 
     # ---- servos: an assumed 20 kg cm class digital hobby servo at 6 V ------------------
     servo_stall_torque_nm: float = 1.96  # 20 kg cm (class rating at 6 V) = 1.96 N m; the

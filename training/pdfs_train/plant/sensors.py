@@ -29,9 +29,9 @@ ACCEL_NOISE_DENSITY = 400e-6 * G  # 400 ug/sqrt(Hz) -> m/s^2/sqrt(Hz)
 GYRO_NOISE_DENSITY = math.radians(0.005)  # 0.005 deg/s/sqrt(Hz) -> rad/s/sqrt(Hz)
 ACCEL_BIAS_SIGMA = 0.02 * G  # zero-g output tolerance +-50 mg (X, Y), +-80 mg (Z): a part's
 #   offset, drawn once; 20 mg one-sigma
-GYRO_BIAS_SIGMA = math.radians(1.0)  # zero-rate output tolerance +-20 deg/s before the
-#   firmware's start-up offset, ~1 deg/s one-sigma typical of a part at rest-calibrated
-#   room temperature; the default models the residual after a boot calibration
+GYRO_BIAS_SIGMA = math.radians(1.0)  # the datasheet's zero-rate output tolerance is +-20 deg/s
+#   (uncalibrated, worst case); parts typically sit within a few deg/s: 1 deg/s one-sigma.
+#   Pass gyro_bias_sigma to model a worse part
 DLPF_BANDWIDTH_HZ = 44.0  # DLPF_CFG = 3 (accel 44 Hz, gyro 42 Hz), suits 100 Hz sampling
 ACCEL_RANGE = 2.0 * G  # +-2 g (AFS_SEL = 0)
 GYRO_RANGE = math.radians(250.0)  # +-250 deg/s (FS_SEL = 0)

@@ -1,8 +1,9 @@
 """The explicit tail force: Lighthill's reactive force, a Wagner lag, and a wake memory.
 
-MuJoCo's fluid model is stateless and (see params.link_virtual_mass) carries no reactive
-thrust of its own, so the caudal fin's thrust is added here as a force at the trailing edge,
-recomputed every `force_update_steps` physics steps and held in between.
+MuJoCo's fluid model is stateless and carries no reactive thrust of the caudal fin (its
+ellipsoid model lacks the acceleration part of added mass, docs/plant.md), so the fin's thrust
+is added here as a force at the trailing edge, recomputed every `force_update_steps` physics
+steps and held in between.
 
 1. Lighthill's large-amplitude elongated-body theory (Lighthill 1971, "Large-amplitude
    elongated-body theory of fish locomotion", Proc. R. Soc. B 179; vector form as in
@@ -38,7 +39,8 @@ recomputed every `force_update_steps` physics steps and held in between.
    `wake_cycles_up` cycles when f > f_w and `wake_cycles_down` cycles when f < f_w, and a thrust
    efficiency that drops with the mismatch mu = (f_w - f) / (f_w + f):
 
-       eta = 1 - loss_down max(mu, 0) - loss_up max(-mu, 0),   F <- eta F.
+       eta = 1 - loss_down max(mu, 0) - loss_up max(-mu, 0),   F <- eta F
+   (defaults: 1 and 4 cycles, losses 0.15 and 1.0).
 
    In steady swimming f_w = f and eta = 1, so the memory changes transients only; the surrogate's
    three regimes (constant / increasing / decreasing frequency) see three different responses.
