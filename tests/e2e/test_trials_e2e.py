@@ -150,3 +150,21 @@ def test_trial_over_the_tcp_port_finds_its_tracker(start_emulator, capsys, tmp_p
     assert rc == 0, err
     summary = json.loads(out)
     assert summary["end_reason"] == "horizon" and summary["fixes"] > 80 and summary["lost_frames"] == 0
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_emulate_stops_cleanly_on_a_signal(start_emulator, sig):
+    import signal as signals
+
+    from pdfs_host import emulator_registry
+
+    emu = start_emulator(faults="corrupt=1e-4")
+    assert emu.stdout_first == emu.port                                       # the port path on stdout
+    assert emulator_registry.lookup(emu.port)["tracker"].startswith("udp://127.0.0.1:")
+    emu.proc.send_signal(getattr(signals, sig))
+    assert emu.proc.wait(timeout=15) == 0
+    err = emu.stderr()
+    assert "faults injected: corrupted_bytes_rx=" in err and "stopped at virtual" in err
+    assert emulator_registry.lookup(emu.port) is None                         # entry removed
+    final = emu.status()                                                      # written at exit
+    assert final["virtual_s"] > 0.1 and final["wall_s"] > 0
