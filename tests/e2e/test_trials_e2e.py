@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 
 import pytest
@@ -161,10 +162,12 @@ def test_emulate_stops_cleanly_on_a_signal(start_emulator, sig):
     emu = start_emulator(faults="corrupt=1e-4")
     assert emu.stdout_first == emu.port                                       # the port path on stdout
     assert emulator_registry.lookup(emu.port)["tracker"].startswith("udp://127.0.0.1:")
+    time.sleep(0.3)
+    before = emu.status()
     emu.proc.send_signal(getattr(signals, sig))
     assert emu.proc.wait(timeout=15) == 0
     err = emu.stderr()
     assert "faults injected: corrupted_bytes_rx=" in err and "stopped at virtual" in err
     assert emulator_registry.lookup(emu.port) is None                         # entry removed
     final = emu.status()                                                      # written at exit
-    assert final["virtual_s"] > 0.1 and final["wall_s"] > 0
+    assert final["pid"] == emu.proc.pid and final["virtual_s"] >= before["virtual_s"] > 0
