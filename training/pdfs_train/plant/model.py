@@ -1,10 +1,11 @@
 """The reference plant: MuJoCo does the rigid bodies, servos, drag and lift; this module adds
 the explicit tail force (wake.py), the medium velocity (flow.py) and the power model (power.py).
 
-`FishPlant` is one fish stepped inline (the emulator's lockstep plant); `PlantBatch` is n
-independent fish stepped together through `mujoco.rollout` on a thread pool (training). Both
-run the same engine, `_Engine`, and give bitwise the same trajectory for the same seed, flow
-and setpoints. Everything is numpy + mujoco: no torch.
+`FishPlant` is one fish stepped inline (the emulator's lockstep plant; Python floats on the hot
+path); `PlantBatch` is n independent fish stepped together through `mujoco.rollout` on a thread
+pool (training; numpy over the fish). Both run the same engine, `_Engine`: the same seed, flow
+and setpoints give the same trajectory (to 1e-15: scalar vs vector rounding), and each is
+bitwise reproducible. Everything is numpy + mujoco: no torch.
 
 Timing within a physics step: MuJoCo evaluates the sensors (actuator torque, joint speed,
 accelerometer, gyro, velocimeters) at the state the step starts from; the plant integrates
@@ -249,14 +250,29 @@ class _Engine:
                 mujoco.mj_step(m, d)
                 buf[j] = d.sensordata
             mujoco.mj_getState(m, d, self.state[0], _STATE)
-            blk = buf[:k]
-            pw = self.power.total_power_rows(blk[:, 0:6].tolist())
+            rows = buf[:k].tolist()
+            pw = self.power.total_power_rows(rows)
             self.energy[0] += sum(pw) * dt
             self.p_last[0] = pw[-1]
-            self.sens[0] = blk[k - 1]
-            sums = blk.sum(axis=0)
-            self.acc_sum[0] += sums[_ACC_X]
-            self.cum[0] += sums[_CUM] * dt
+            self.sens[0] = buf[k - 1]
+            a0 = a1 = a2 = a3 = g = uu = vv = 0.0
+            for r in rows:
+                a0 += r[6]
+                a1 += r[18]
+                a2 += r[21]
+                a3 += r[24]
+                g += r[11]
+                uu += r[12]
+                vv += r[13]
+            acc = self.acc_sum[0]
+            acc[0] += a0
+            acc[1] += a1
+            acc[2] += a2
+            acc[3] += a3
+            cum = self.cum[0]
+            cum[0] += g * dt
+            cum[1] += uu * dt
+            cum[2] += vv * dt
             steps += k
             self.steps[0] = steps
             nsteps -= k
