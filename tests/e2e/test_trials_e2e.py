@@ -162,8 +162,7 @@ def test_emulate_stops_cleanly_on_a_signal(start_emulator, sig):
     emu = start_emulator(faults="corrupt=1e-4")
     assert emu.stdout_first == emu.port                                       # the port path on stdout
     assert emulator_registry.lookup(emu.port)["tracker"].startswith("udp://127.0.0.1:")
-    time.sleep(0.3)
-    before = emu.status()
+    before = emu.wait_status(lambda st: st["virtual_s"] > 0)                  # a periodic write
     emu.proc.send_signal(getattr(signals, sig))
     assert emu.proc.wait(timeout=15) == 0
     err = emu.stderr()
