@@ -95,3 +95,22 @@ def test_trial_then_metrics_agree(capsys, emu, tmp_path, mode):
     again = json.loads(capsys.readouterr().out)
     s.pop("log"), again.pop("log")
     assert again == s
+
+
+def test_ctrl_c_stops_the_fish_on_the_emulator(emu, tmp_path):
+    log = tmp_path / "int.mcap"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "host"), str(ROOT / "training")]))
+    p = subprocess.Popen([sys.executable, "-m", "pdfs_host", "trial", "--port", emu["port"], "--log", str(log),
+                          "--target", "1", "--horizon", "60", "--json"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and (not log.exists() or len(read_log(log).of_kind("tel")) < 300):
+        time.sleep(0.1)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 130, err
+    s = json.loads(out)
+    assert s["end_reason"] == "stop_command" and s["complete"] and s["samples"] >= 200
+    rows = read_log(log).rows
+    notes = [r["note"] for r in rows if r["kind"] == "host"]
+    assert "STOP acknowledged" in notes
