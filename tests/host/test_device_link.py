@@ -29,8 +29,8 @@ def test_handshake_retries_when_the_first_frames_are_missed(make_peer):
     peer = make_peer(ignore_first=3)   # the board missed the delimiter and two HELLOs
     with Device.open(peer.port) as dev:
         assert dev.connect().build_id == "testpeer-sim"
-    hellos = [x for x in peer.log.received if isinstance(x, m.Hello)]
-    assert len(hellos) >= 1
+    # the peer saw only the later HELLOs: the handshake retried until one was answered
+    assert [type(x) for x in peer.log.received][:1] == [m.Hello]
 
 
 def test_no_board_answering_is_one_clear_error(make_peer):

@@ -38,16 +38,15 @@ def test_invalid_url():
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root ignores file permissions")
-def test_permission_denied(tmp_path, make_peer):
+def test_permission_denied(make_peer):
     peer = make_peer()
-    link = tmp_path / "tty"
     os.chmod(peer.port, 0o000)
     try:
-        with pytest.raises(PdfsError, match="permission"):
+        with pytest.raises(PdfsError, match="permission") as e:
             Transport(peer.port)
+        assert "dialout" in e.value.hint
     finally:
         os.chmod(peer.port, 0o620)
-    assert not link.exists()
 
 
 def test_pty_reads_and_writes(make_peer):
