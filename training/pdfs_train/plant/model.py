@@ -181,9 +181,20 @@ class _Engine:
         self.xfrc = np.zeros((n, self.nbody, 6))  # applied forces (MuJoCo's xfrc_applied layout)
         self.wind = np.zeros((n, 2))
         self.ctrl = np.zeros((n, 3))
-        self._base_seed = seed
         self._rngs = self._spawn(seed)
         self.reset(None, None)
+
+    def close(self) -> None:
+        roll = getattr(self, "_roll", None)
+        if roll is not None:
+            self._roll = None
+            roll.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
 
     # ---- seeding -----------------------------------------------------------------------
     def _spawn(self, seed):
@@ -339,6 +350,11 @@ class _Engine:
 
     def step(self, idx: np.ndarray, setpoints: np.ndarray, nsteps) -> None:
         """Advance fish idx by nsteps (int or per-fish array) with setpoints held."""
+        if self.inline:
+            ns = np.broadcast_to(np.asarray(nsteps, dtype=np.int64), idx.shape)
+            for row in range(len(idx)):
+                self.step_one(setpoints[row], int(ns[row]))
+            return
         p = self.p
         sp = np.clip(setpoints, -p.joint_limit_rad, p.joint_limit_rad)
         if p.servo_slew_rad_s is not None:
@@ -360,28 +376,18 @@ class _Engine:
             remaining[live] -= k
 
     def _advance(self, ix: np.ndarray, k: int) -> None:
-        if self.inline:
-            sb = self._buf[:, :k] if len(ix) == 1 else np.empty((len(ix), k, self.nsens))
-            for row, i in enumerate(ix):
-                m, d = self.models[i], self.datas[i]
-                d.ctrl[:] = self.ctrl[i]
-                out = sb[row]
-                for j in range(k):
-                    mujoco.mj_step(m, d)
-                    out[j] = d.sensordata
-                mujoco.mj_getState(m, d, self.state[i], _STATE)
-        else:
-            nb = len(ix)
-            ctrl = np.zeros((nb, 1, 3 + 6 * self.nbody))
-            ctrl[:, 0, 0:3] = self.ctrl[ix]
-            ctrl[:, 0, 3:] = self.xfrc[ix].reshape(nb, -1)
-            state = np.empty((nb, k, self.nstate))
-            sb = np.empty((nb, k, self.nsens))
-            self._roll.rollout(
-                [self.models[i] for i in ix], self.datas, self.state[ix], ctrl,
-                control_spec=_CONTROL, nstep=k, state=state, sensordata=sb,
-            )
-            self.state[ix] = state[:, -1]
+        """k steps of fish ix through mujoco.rollout (the batch path)."""
+        nb = len(ix)
+        ctrl = np.zeros((nb, 1, 3 + 6 * self.nbody))
+        ctrl[:, 0, 0:3] = self.ctrl[ix]
+        ctrl[:, 0, 3:] = self.xfrc[ix].reshape(nb, -1)
+        state = np.empty((nb, k, self.nstate))
+        sb = np.empty((nb, k, self.nsens))
+        self._roll.rollout(
+            [self.models[i] for i in ix], self.datas, self.state[ix], ctrl,
+            control_spec=_CONTROL, nstep=k, state=state, sensordata=sb,
+        )
+        self.state[ix] = state[:, -1]
         self.sens[ix] = sb[:, -1]
         pw = self.power.total_power(sb[:, :, 0:3], sb[:, :, 3:6])
         self.energy[ix] += pw.sum(axis=1) * self.dt
@@ -452,8 +458,7 @@ class _Engine:
             xf[ix, b[j], 1] = fy[:, j]
             xf[ix, b[j], 5] = tz[:, j]
         if self.inline:
-            for i in ix:
-                self.datas[i].xfrc_applied[:] = xf[i]
+            self.datas[0].xfrc_applied[:] = xf[0]
         if not still:
             w = self.flow.velocity(t + 0.5 * self.K * self.dt, ix)
             self.wind[ix] = w
@@ -626,6 +631,10 @@ class PlantBatch:
     @property
     def flow(self) -> FlowSpec:
         return self._e.flow_spec
+
+    def close(self) -> None:
+        """Stop the rollout thread pool now (it also stops when the batch is collected)."""
+        self._e.close()
 
     def reset(self, seed: int | None = None, pose=None, velocity=None) -> None:
         """pose, velocity: (n, 3) or (3,) (x, y, yaw) and body (u, v, r); default rest at 0."""
