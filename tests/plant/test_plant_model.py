@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from pdfs_train.plant import FishPlant, PlantBatch, PlantParams, load_model
+from pdfs_train.plant import FishPlant, PlantBatch, load_model
 from pdfs_train.plant.params import MJCF_PATH
 
 

@@ -12,9 +12,9 @@ Row fields:
   speed_m_s           mean forward speed over ground along the mean heading
   speed_bl_s          the same in body lengths per second (0.25 m)
   power_w             mean electrical power at the battery (what the inline sensor reads)
-  cot                 E / (m g D) over the window, dimensionless
+  cot                 E / (m g D) over the window, dimensionless (null if D < 1 mm)
   strouhal            f A_tail / U, A_tail the peak-to-peak lateral excursion of the fin's
-                      trailing edge about its mean path
+                      trailing edge about its mean path (null if U < 1 mm/s)
   tail_pp_m           A_tail
   head_yaw_pp_deg     peak-to-peak head yaw oscillation (recoil)
   joint_amp_deg       mean over the joints of the reached amplitude (the servos' output)
@@ -135,7 +135,7 @@ def _rows(grid, rec, duration, params) -> list[dict]:
         s2 = np.hypot(*(pose[-1, i, :2] - pose[jm, i, :2])) / (t[-1] - t[jm])
         e = float(energy[-1, i] - energy[j0, i])
         power = e / dt
-        cot = e / (params.mass_kg * params.g * dist) if dist > 1e-3 else float("inf")
+        cot = e / (params.mass_kg * params.g * dist) if dist > 1e-3 else None  # None: no distance
         # tail excursion about the mean path
         direction = dxy / max(dist, 1e-12)
         normal = np.array([-direction[1], direction[0]])
@@ -148,8 +148,8 @@ def _rows(grid, rec, duration, params) -> list[dict]:
         rows.append({
             "f_hz": f, "amp_deg": a_deg,
             "speed_m_s": round(float(speed), 4), "speed_bl_s": round(float(speed) / params.body_length_m, 3),
-            "power_w": round(power, 3), "cot": round(cot, 3),
-            "strouhal": round(f * tail_pp / float(speed), 3) if speed > 1e-3 else float("inf"),
+            "power_w": round(power, 3), "cot": None if cot is None else round(cot, 3),
+            "strouhal": round(f * tail_pp / float(speed), 3) if speed > 1e-3 else None,
             "tail_pp_m": round(tail_pp, 4),
             "head_yaw_pp_deg": round(float(np.degrees(np.ptp(yaw))), 1),
             "joint_amp_deg": round(float(np.degrees(np.ptp(q[sl, i], axis=0) / 2).mean()), 1),
@@ -163,7 +163,8 @@ def format_table(rows: list[dict]) -> str:
             ("speed_m_s", "U m/s", "{:.3f}"), ("speed_bl_s", "U BL/s", "{:.2f}"), ("power_w", "P W", "{:.2f}"),
             ("cot", "COT", "{:.2f}"), ("strouhal", "St", "{:.2f}"), ("tail_pp_m", "A_tail m", "{:.3f}"),
             ("head_yaw_pp_deg", "yaw pp", "{:.1f}"), ("settled", "settled", "{}")]
-    cells = [[c[1] for c in cols]] + [[c[2].format(r[c[0]]) for c in cols] for r in rows]
+    cells = [[c[1] for c in cols]] + [["-" if r[c[0]] is None else c[2].format(r[c[0]]) for c in cols]
+                                      for r in rows]
     widths = [max(len(row[j]) for row in cells) for j in range(len(cols))]
     lines = ["  ".join(v.rjust(w) for v, w in zip(row, widths)) for row in cells]
     lines.insert(1, "  ".join("-" * w for w in widths))
