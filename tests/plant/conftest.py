@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -58,5 +56,3 @@ def cruise(f_hz, amp_deg, seconds=4.0, u0=None, **kw):
 def cruise_fn():
     return cruise
 
-
-TWO_PI = 2.0 * math.pi
