@@ -15,8 +15,8 @@ Measures (medians over --runs repeats of --seconds of virtual time each):
   coupling_overhead_us_per_chunk = what the coupling adds per chunk on top of the plant.
 - end to end: `pdfs emulate` and `pdfs trial --mode open-loop` as two processes on this
   machine (the host's latencies bound the emulator: docs/emulator.md, co-simulation):
-  x_realtime_e2e = the trial's virtual duration / its wall duration (from the emulator's
-  status file), link_utilisation = bytes the emulator actually wrote to the pty per second
+  x_realtime_e2e = the trial's virtual duration / its wall duration (the emulator records
+  both clocks and the bytes written to each port at each trial's start and end), link_utilisation = bytes the emulator actually wrote to the pty per second
   of virtual time during the trial / (baud / 10) (8N1: 10 bit times per byte), and
   link_utilisation_idle = the same with no trial (telemetry only, no CYCLE frames).
 
@@ -152,23 +152,26 @@ def end_to_end(lib: Path, horizon: float, tmp: Path) -> dict:
                                   "--target", "1.0", "--horizon", str(horizon), "--mode", "open-loop",
                                   "--gait", "3,25", "--json"],
                                  env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        snaps = []
-        while trial.poll() is None:
-            snaps.append(_status(status))
-            time.sleep(0.05)
         out, err = trial.communicate()
         if trial.returncode != 0:
             raise SystemExit(f"bench: pdfs trial failed: {err.strip()}")
-        in_trial = [s for s in snaps if s["trial"]["running"]]
-        if len(in_trial) < 2:
-            raise SystemExit("bench: too few status snapshots inside the trial (is the machine very slow?)")
-        s0, s1 = in_trial[0], in_trial[-1]
+        deadline = time.monotonic() + 10
+        while True:                        # the emulator's record of the trial: truth at start and end
+            st = _status(status)
+            tt = st["trial_truth"][-1] if st["trial_truth"] else None
+            if tt is not None and tt["end"] is not None:
+                break
+            if time.monotonic() > deadline:
+                raise SystemExit("bench: the emulator did not record the trial's end")
+            time.sleep(0.1)
+        s0, s1 = tt["start"], tt["end"]
         dv = s1["virtual_s"] - s0["virtual_s"]
-        trial_util = (written(s1) - written(s0)) / dv / (baud / 10)
+        trial_util = (s1["port_written_bytes"][port] - s0["port_written_bytes"][port]) / dv / (baud / 10)
         summary = json.loads(out)
         return {"x_realtime_e2e": round(dv / (s1["wall_s"] - s0["wall_s"]), 2),
                 "link_utilisation": round(trial_util, 4), "link_utilisation_idle": round(idle_util, 4),
-                "baud": baud, "pty_bytes_per_virtual_s": round((written(s1) - written(s0)) / dv, 1),
+                "baud": baud,
+                "pty_bytes_per_virtual_s": round((s1["port_written_bytes"][port] - s0["port_written_bytes"][port]) / dv, 1),
                 "e2e_trial_samples": summary["samples"], "e2e_lost_frames": summary["lost_frames"]}
     finally:
         emu.terminate()

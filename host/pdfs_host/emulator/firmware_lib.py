@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from pdfs_host.errors import PdfsError
 
 SIM_API_VERSION = 1          # PDFS_SIM_API_VERSION in sim_api.h
@@ -181,8 +183,12 @@ class FirmwareLib:
         self._rx_buf = ctypes.create_string_buffer(4096)
         self._tx_buf = ctypes.create_string_buffer(8192)
         self._servo = (ctypes.c_uint16 * 3)()
-        self._f3a = (ctypes.c_float * 3)()
-        self._f3b = (ctypes.c_float * 3)()
+        # float32 numpy buffers shared with ctypes arrays: one numpy cast per call, no
+        # per-element conversion
+        self._np_sf = np.zeros(3, dtype=np.float32)
+        self._np_w = np.zeros(3, dtype=np.float32)
+        self._f3a = (ctypes.c_float * 3).from_buffer(self._np_sf)
+        self._f3b = (ctypes.c_float * 3).from_buffer(self._np_w)
         # bound C functions, looked up once (the lockstep loop calls these thousands of times a second)
         self._advance = lib.pdfs_sim_advance_us
         self._time = lib.pdfs_sim_time_us
@@ -238,10 +244,9 @@ class FirmwareLib:
         return (s[0], s[1], s[2])
 
     def set_imu(self, specific_force, gyro, temp_c: float) -> None:
-        a, g = self._f3a, self._f3b
-        a[0], a[1], a[2] = float(specific_force[0]), float(specific_force[1]), float(specific_force[2])
-        g[0], g[1], g[2] = float(gyro[0]), float(gyro[1]), float(gyro[2])
-        self._set_imu(a, g, float(temp_c))
+        self._np_sf[:] = specific_force
+        self._np_w[:] = gyro
+        self._set_imu(self._f3a, self._f3b, float(temp_c))
 
     def set_power(self, bus_v: float, current_a: float) -> None:
         self._set_power(float(bus_v), float(current_a))

@@ -41,8 +41,12 @@ class PlantCoupling:
         self.plant = FishPlant(params=self.params, flow=flow_spec, seed=derive_seed(seed, "plant"))
         self.plant.reset(seed=derive_seed(seed, "plant.reset"), pose=tuple(float(v) for v in start_pose))
         self.dt = float(self.params.dt)
-        # measured once per lockstep chunk: the model's bias walk is per call, so it runs at that rate
-        self.imu_model = ImuModel(seed=derive_seed(seed, "imu"), rate_hz=1e6 / chunk_us)
+        # The IMU model draws a new sample (noise, bias walk) at 100 Hz, the rate the firmware
+        # samples at; between draws the same error rides on the moving truth (read_imu).
+        self._imu_every = max(1, round(10_000 / chunk_us))
+        self.imu_model = ImuModel(seed=derive_seed(seed, "imu"), rate_hz=1e6 / (chunk_us * self._imu_every))
+        self._imu_calls = 0
+        self._imu_err = (np.zeros(3), np.zeros(3))
         self.tracker = Tracker(seed=derive_seed(seed, "tracker"), **(tracker_kwargs or {}))
         self.servos = servos or ServoBank()
         self.mount = mount or ImuMount()
@@ -73,9 +77,16 @@ class PlantCoupling:
     def read_imu(self) -> tuple[np.ndarray, np.ndarray, float]:
         """(specific force m/s^2, angular rate rad/s, temperature C) in the sensor frame."""
         sf, w = self.plant.imu_truth()
-        sf, w = self.imu_model.measure(sf, w)
-        sf, w = self.mount.to_sensor(sf, w)
-        return sf, w, self.mount.temperature_c
+        if self._imu_calls % self._imu_every == 0:
+            msf, mw = self.imu_model.measure(sf, w)
+            self._imu_err = (msf - sf, mw - w)
+        else:
+            m = self.imu_model
+            msf = np.clip(sf + self._imu_err[0], -m.accel_range, m.accel_range)
+            mw = np.clip(w + self._imu_err[1], -m.gyro_range, m.gyro_range)
+        self._imu_calls += 1
+        msf, mw = self.mount.to_sensor(msf, mw)
+        return msf, mw, self.mount.temperature_c
 
     def power(self) -> tuple[float, float]:
         """(bus voltage V, current A) at the power sensor, mean over the last step."""

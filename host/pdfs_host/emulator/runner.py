@@ -319,13 +319,13 @@ class Emulator:
     def _notice(self, notice) -> None:
         if notice.kind == "trial_started":
             self.timed.arm()
-            self.trial_truth.append({"mode": notice.value, "start": self.plant.truth(), "end": None})
+            self.trial_truth.append({"mode": notice.value, "start": self._snapshot(), "end": None})
             del self.trial_truth[:-8]
             self._event(f"trial started (mode {notice.value})")
         elif notice.kind == "trial_ended":
             self.timed.disarm()
             if self.trial_truth and self.trial_truth[-1]["end"] is None:
-                self.trial_truth[-1]["end"] = self.plant.truth()
+                self.trial_truth[-1]["end"] = self._snapshot()
                 self.trial_truth[-1]["end_reason"] = notice.value
             self._sync_until_us = None
             self._event(f"trial ended (reason {notice.value})")
@@ -335,6 +335,14 @@ class Emulator:
             self._sync_until_us = self.v_us + round(SYNC_TIMEOUT_S * 1e6)
         elif notice.kind == "set_action":
             self._sync_until_us = None
+
+    def _snapshot(self) -> dict:
+        """The plant's truth now, with the wall clock and the bytes written to each port
+        (trial speed and link use are measured between a trial's two snapshots)."""
+        return {**self.plant.truth(), "virtual_s": round(self.v_s, 6),
+                "wall_s": round(time.monotonic() - self.wall_started, 4),
+                "port_written_bytes": {_port_name(o.port): o.written for o in self._outputs},
+                "board_tx_bytes": self.link_stats["board_tx_bytes"]}
 
     # ------------------------------------------------------------------ host bytes
     def _host_bytes(self, data: bytes) -> None:
@@ -469,8 +477,7 @@ class Emulator:
                      "telemetry_frames": self.monitor.stats.telemetry_frames,
                      "host_frames": self.monitor.stats.rx_frames,
                      "rx_pending": len(self._rx_pending),
-                     "port_written_bytes": {getattr(o.port, "path", None) or getattr(o.port, "url", "?"): o.written
-                                            for o in self._outputs},
+                     "port_written_bytes": {_port_name(o.port): o.written for o in self._outputs},
                      "last_host_rx_virtual_s": round(self._last_rx_us * 1e-6, 6) if self._last_rx_us >= 0 else None},
             "tracker": None if self.tracker is None else {"url": self.tracker.url, "fixes_sent": self.tracker.sent,
                                                           "send_errors": self.tracker.send_errors,
@@ -503,6 +510,10 @@ class Emulator:
         if self._flash_lock is not None:
             self._flash_lock.close()
             self._flash_lock = None
+
+
+def _port_name(port) -> str:
+    return getattr(port, "path", None) or getattr(port, "url", "?")
 
 
 def _lock_flash(flash: Path):

@@ -62,7 +62,7 @@ class TrackerOut:
                 self.sent += 1
             except OSError:       # nobody bound yet (ECONNREFUSED from an earlier ICMP), buffer full
                 self.send_errors += 1
-            sent = tuple(float(v) for v in line.split())
+            sent = (round(fix[0], 4), round(fix[1], 5), round(fix[2], 5), fix[3])   # as the line says
             self.last_fix = sent
             out.append(sent)
         return out
