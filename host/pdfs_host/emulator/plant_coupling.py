@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from pdfs_host.emulator.devices import ImuMount, ServoBank
+from pdfs_host.errors import PdfsError
 
 START_POSE = (1.0, 0.5, 0.3)
 
@@ -33,8 +34,12 @@ def derive_seed(seed: int, purpose: str) -> int:
 class PlantCoupling:
     def __init__(self, *, seed: int, flow: str | None = None, start_pose=START_POSE, chunk_us: int = 5000,
                  mount: ImuMount | None = None, servos: ServoBank | None = None, tracker_kwargs: dict | None = None) -> None:
-        from pdfs_train.plant import FishPlant, FlowSpec, ImuModel, PlantParams, Tracker
-        from pdfs_train.plant.power import PowerModel
+        try:
+            from pdfs_train.plant import FishPlant, FlowSpec, ImuModel, PlantParams, Tracker
+            from pdfs_train.plant.power import PowerModel
+        except ImportError as exc:
+            raise PdfsError(f"the reference plant (pdfs_train.plant) cannot be loaded: {exc}",
+                            hint="run `bash scripts/setup.sh` (installs mujoco and the training package)") from exc
 
         flow_spec = FlowSpec.parse(flow) if flow else None
         self.params = PlantParams()
