@@ -155,6 +155,7 @@ class FirmwareLib:
 
     def __init__(self, path: Path | str | None = None, *, private_copy: bool = False) -> None:
         path = Path(path) if path is not None else locate_library()
+        self.source_path = path            # the library file (self.path: what was loaded)
         self._tmpdir = None
         if private_copy:
             self._tmpdir = tempfile.TemporaryDirectory(prefix="pdfs-fw-")

@@ -157,7 +157,8 @@ class Emulator:
         self.baud = self.fw.uart_baud()
         if options.baud is not None and options.baud != self.baud:
             raise PdfsError(f"the firmware library runs its UART at {self.baud} baud, not {options.baud}",
-                            hint=f"remove {self.fw.path} to rebuild it for --baud {options.baud}")
+                            hint=f"{self.fw.source_path} was built for {self.baud}; unset PDFS_FW_LIB or rebuild it "
+                                 f"for --baud {options.baud}")
         self.plant = PlantCoupling(seed=options.seed, flow=options.flow, start_pose=options.start_pose,
                                    chunk_us=options.chunk_us)
         self.nsteps = self.plant.steps_for(options.chunk_us)
