@@ -212,3 +212,24 @@ def test_link_stall_loses_frames_the_host_counts(start_emulator, capsys, tmp_pat
     # 0.5 s of a 100 Hz stream: about 50 telemetry frames gone, each of them counted
     assert 45 <= summary["telemetry_lost"] <= 52
     assert summary["end_reason"] == "horizon"
+
+
+def test_flash_and_trial_succeed_through_a_noisy_link(start_emulator, capsys, tmp_path):
+    """The issue's example rates, all the time (handshake and upload included): the host's
+    retries and the board's CRC checks carry the flash and the trial through."""
+    from conftest import REPO
+
+    emu = start_emulator(faults="corrupt=1e-3,drop=1e-4", seed=9)
+    rc, out, err = run_pdfs(["flash", "--port", emu.port, "--policy", str(REPO / "models" / "policy.bin"),
+                             "--force"], capsys)
+    assert rc == 0, err
+    log = tmp_path / "noisy.csv"
+    rc, summary, err = _trial(emu.port, log, 3, capsys)
+    assert rc == 0, err
+    assert summary["end_reason"] == "horizon" and summary["corrupted_frames"] > 0
+    emu.stop()
+    st = json.loads(emu.status_file.read_text())
+    assert st["faults"]["corrupted_bytes_rx"] > 0 and st["faults"]["damaged_frames_tx"] > 0
+    sent = board_telemetry(emu.capture)
+    for r in (r for r in rows_of(log) if r["kind"] == "tel"):
+        assert any(row_matches(r, t) for t in sent[r["tel_seq"]]), r
