@@ -378,10 +378,10 @@ def full_config() -> TrainConfig:
         name="full",
         dataset=DatasetConfig(n_episodes=960, cycles_per_episode=48, n_fish=32, flow_fraction=0.25),
         surrogate=SurrogateConfig(max_epochs=300),
-        ppo=PPOConfig.surrogate(total_steps=3_000_000),
+        ppo=PPOConfig.surrogate(total_steps=2_000_000),
         ppo_refine=PPOConfig.cfd(num_envs=16, num_steps=32),
-        refine=RefineConfig(rounds=8, k_surrogate_iters=2, plant_steps=4096),
-        eval=EvalConfig(episodes=64),
+        refine=RefineConfig(rounds=6, k_surrogate_iters=2, plant_steps=2048),
+        eval=EvalConfig(episodes=48),
     ).validate()
 
 
