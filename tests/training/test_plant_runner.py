@@ -39,3 +39,22 @@ def test_cycle_ends_at_the_wrap_and_fish_swim_forward():
     assert (r.u_mean > 0.05).all() and (r.end_pose[:, 0] > 0.3).all()     # head first
     assert r.u_mean[1] > r.u_mean[0]                                          # faster at 5 Hz
     assert (r.p_mean > 0).all() and np.allclose(r.energy_j, r.p_mean * r.duration)
+
+
+def test_batched_cpg_equals_the_plants_reference_cpg():
+    """The training's masked CPG and the plant's NumPy port of firmware/src/core/cpg.c agree."""
+    from pdfs_train.plant import Cpg
+
+    rng = np.random.default_rng(0)
+    mine, ref = BatchCpg(4), Cpg(4)
+    for k in range(3000):
+        if k % 400 == 0:
+            a = rng.uniform(-1, 1, (4, 3))
+            mine.set_action(a, np.arange(4))
+            ref.apply_action(a)
+        if k == 2500:
+            mine.stop(np.arange(2)); ref.stop(np.arange(2))
+        m = rng.uniform(0, 1, 4) < 0.8
+        w1, w2 = mine.step(m), ref.step(m)
+        assert np.array_equal(w1, w2)
+    assert np.allclose(mine.theta(), ref.theta(), atol=1e-12)
