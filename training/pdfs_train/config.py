@@ -252,7 +252,8 @@ class TrainConfig:
     obs_noise: ObsNoiseConfig = field(default_factory=ObsNoiseConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     compare: CompareConfig = field(default_factory=CompareConfig)
-    torch_threads: int = 2
+    torch_threads: int = 1
+    """torch intra-op threads; 1 on a shared machine (threads that wait on each other stall)"""
 
     # ---- serialisation -------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
