@@ -35,7 +35,7 @@ def test_quick_pipeline_learns(tmp_path):
     drift = part["drift_test"]
     assert drift["1"]["pos_m"] < drift["10"]["pos_m"]                  # drift grows with K
     pre = st["pretrain"]
-    assert pre["env_steps"] >= 200_000
+    assert pre["env_steps"] >= 300_000
     assert pre["return_final"] > pre["return_first"] + 1.0             # the return improves
     assert pre["success_final"] > 0.3
     ref = st["refine"]
