@@ -8,6 +8,7 @@ import signal
 import time
 
 import pytest
+from pdfs_host.protocol import FrameDecoder
 
 from conftest import pdfs_subprocess, run_pdfs
 from logcheck import EV_BOOT, EV_ENDED, EV_STARTED, board_telemetry, row_matches, rows_of
@@ -155,23 +156,35 @@ def test_board_reset_mid_trial_is_reported_and_the_log_is_intact(start_emulator,
     emu = start_emulator(faults="reset=2")
     log = tmp_path / "reset.csv"
     rc, summary, err = _trial(emu.port, log, 5, capsys)
-    assert rc == 3 and "the board reset during the trial" in err
-    # the reason (3, external pin) is in the BOOT event; a reset that cuts a frame in flight
-    # merges the torn frame with the BOOT frame, which is then lost (see docs/emulator.md)
-    assert "pin" in err or "BOOT event was lost" in err
-    assert summary["resets"] >= 1
+    assert rc == 3
+    # the reason (3, external pin) comes with the BOOT event: the board sends a lone 0x00
+    # before it after every boot (protocol.md, Framing), so a frame the reset cut off ends
+    # there and cannot swallow the BOOT frame
+    assert "the board reset during the trial (reset reason external_pin)" in err
+    assert "BOOT event was lost" not in err and "BOOT frame was lost" not in err
+    assert summary["end_reason"] == "board_reset" and summary["resets"] == 1
+    assert summary["failsafe_breakdown"] == {"BOOT": 1}
     rows = rows_of(log)
     i_start = next(i for i, r in enumerate(rows) if r["kind"] == "event" and r["event"] == EV_STARTED)
     i_boot = _reset_index(rows, i_start)
+    assert rows[i_boot]["kind"] == "event" and rows[i_boot]["value"] == 3   # BOOT, external pin
+    assert not any(r["kind"] == "host" and "reset reason from INFO" in r["note"] for r in rows)
     tel = [r for r in rows[i_start:i_boot] if r["kind"] == "tel"]
     seqs = [r["tel_seq"] for r in tel]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))            # nothing missing up to the reset
     assert 1.9 <= (tel[-1]["t_us"] - tel[0]["t_us"]) * 1e-6 <= 2.05
     st = emu.wait_status(lambda s: s["faults"]["resets"] == 1 and s["resets"]["external pin"] == 1)
     assert st["boots_seen"] >= 2
+    # a frame in flight at the reset (if there was one) is the only damage: the board's own
+    # stream holds it as at most one undecodable piece, and the host counted exactly that
+    dec = FrameDecoder()
+    dec.feed(emu.capture.read_bytes())
+    torn = dec.crc_errors + dec.framing_errors
+    assert torn <= 1
+    assert summary["corrupted_frames"] == torn and summary["lost_frames"] == 0
     # the same file again through `pdfs metrics`
     rc, out, err = run_pdfs(["metrics", str(log), "--json"], capsys)
-    assert rc == 0 and json.loads(out)["resets"] >= 1
+    assert rc == 0 and json.loads(out)["resets"] == 1
 
 
 def test_killing_the_host_mid_trial_leaves_a_readable_log_and_the_fish_stops(start_emulator, capsys, tmp_path):

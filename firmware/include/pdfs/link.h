@@ -28,6 +28,10 @@ typedef struct {
 } pdfs_link_t;
 
 void pdfs_link_init(pdfs_link_t *l);
+/* Queue a lone 0x00 delimiter (sent once at every boot, before the BOOT event: it ends any
+ * frame a reset tore, so the host's decoder drops the torn bytes as one error and decodes
+ * what follows intact; protocol.md, Framing). 0, or PDFS_E_NOSPACE. Takes no seq. */
+int pdfs_link_send_delimiter(pdfs_link_t *l);
 /* Encode and queue one frame. 0, or PDFS_E_NOSPACE (dropped, counted). */
 int pdfs_link_send(pdfs_link_t *l, uint8_t type, const uint8_t *payload, size_t len);
 /* Count a frame that never reached the TX path (e.g. a sample the main loop was too late

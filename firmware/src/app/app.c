@@ -22,6 +22,10 @@ void app_init(void)
     hal_init(200u); /* the servo_rate_hz default (params.c); PARAM_SET changes it */
     const hal_reset_reason_t why = hal_reset_reason();
     pdfs_link_init(&a->link);
+    /* protocol.md, Framing: the first byte after every boot is a lone delimiter, so that a
+     * frame the reset cut off ends here and the BOOT event queued below arrives intact
+     * (the TX ring is empty after a reset: this cannot fail) */
+    (void)pdfs_link_send_delimiter(&a->link);
     pdfs_ctl_init(&a->ctl, (uint8_t)why, hal_time_us());
     a->rx_lost_reported = hal_uart_rx_lost();
     hal_watchdog_start(HAL_WATCHDOG_TIMEOUT_MS);

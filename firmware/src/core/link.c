@@ -11,6 +11,13 @@ void pdfs_link_init(pdfs_link_t *l)
     pdfs_frame_decoder_init(&l->rx);
 }
 
+int pdfs_link_send_delimiter(pdfs_link_t *l)
+{
+    (void)l;
+    static const uint8_t delimiter = 0u;
+    return hal_uart_write(&delimiter, 1u) != 0 ? PDFS_E_NOSPACE : 0;
+}
+
 int pdfs_link_send(pdfs_link_t *l, uint8_t type, const uint8_t *payload, size_t len)
 {
     uint8_t wire[PDFS_FRAME_MAX_WIRE];
