@@ -11,7 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, run_pdfs
+# Imported at module level: by the time a test body runs, `conftest` in sys.modules may be
+# another directory's conftest (every tests/*/conftest.py is a top-level module named conftest).
+from conftest import REPO, EmulatorProcess, run_pdfs
 from logcheck import independent_metrics, rows_of
 
 pytestmark = pytest.mark.slow
@@ -51,8 +53,6 @@ def test_flash_persists_across_emulator_restarts(start_emulator, capsys, tmp_pat
 
 @pytest.fixture(scope="module")
 def shared_emulator(tmp_path_factory, firmware_built):
-    from conftest import EmulatorProcess
-
     emu = EmulatorProcess(tmp_path_factory.mktemp("modes"), seed=11)
     yield emu
     emu.stop()
