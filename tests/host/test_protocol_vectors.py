@@ -2,6 +2,7 @@
 file the firmware's C tests check."""
 
 import json
+import random
 import subprocess
 import sys
 from pathlib import Path
@@ -10,7 +11,7 @@ import pytest
 
 from pdfs_host.protocol import cobs
 from pdfs_host.protocol import messages as m
-from pdfs_host.protocol.crc import crc16
+from pdfs_host.protocol.crc import crc16, crc16_reference, crc16_reference_update, crc16_update
 from pdfs_host.protocol.framing import FrameDecoder
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -24,9 +25,26 @@ def test_vectors_file_is_current():
 
 
 def test_crc16_check_value_and_vectors():
-    assert crc16(b"123456789") == 0x29B1
+    assert crc16(b"123456789") == 0x29B1 == crc16_reference(b"123456789")
     for v in VECTORS["crc16"]:
-        assert crc16(bytes.fromhex(v["data_hex"])) == v["crc"]
+        data = bytes.fromhex(v["data_hex"])
+        assert crc16(data) == v["crc"] == crc16_reference(data)
+
+
+def test_crc16_equals_the_table_reference_on_random_data():
+    # crc16 is binascii.crc_hqx; the table loop is the documented definition
+    rng = random.Random(20240611)
+    for n in list(range(0, 64)) + [rng.randrange(64, 4096) for _ in range(200)]:
+        data = rng.randbytes(n)
+        assert crc16(data) == crc16_reference(data), n
+        start = rng.randrange(0x10000)
+        cut = rng.randrange(n + 1)
+        # continuing a CRC over a split buffer is the CRC of the whole, in both
+        part = crc16_update(crc16_update(start, data[:cut]), data[cut:])
+        assert part == crc16_reference_update(start, data) == crc16_update(start, data)
+    # bytes-like inputs the decoder hands over
+    data = rng.randbytes(300)
+    assert crc16(bytearray(data)) == crc16(memoryview(data)) == crc16_reference(data)
 
 
 @pytest.mark.parametrize("v", VECTORS["cobs"], ids=lambda v: v["raw_hex"][:12] or "empty")
