@@ -94,7 +94,8 @@ class Transport:
                 ready, _, _ = select.select([self._fd], [], [], max(0.0, timeout))
                 if not ready:
                     return b""
-                ser.timeout = 0
+                # the port was opened with timeout=0 and this path never changes it (setting
+                # pyserial's timeout reconfigures the tty: two ioctls per read)
                 data = ser.read(65536)
                 if not data and ser.__class__.__module__.endswith("serialposix"):
                     # readable but empty: the other end of a pty/tty has gone away

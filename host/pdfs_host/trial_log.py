@@ -74,6 +74,8 @@ COLUMNS: tuple[tuple[str, type], ...] = (
 )
 COLUMN_TYPES = dict(COLUMNS)
 COLUMN_NAMES = tuple(c for c, _ in COLUMNS)
+_COLUMN_SET = frozenset(COLUMN_TYPES)
+_COLUMN_INDEX = {c: i for i, c in enumerate(COLUMN_NAMES)}
 KINDS = ("tel", "fix", "cycle", "event", "reply", "link", "host")
 
 
@@ -112,7 +114,7 @@ def _atomic_json(path: Path, doc: dict) -> None:
 def _check_row(row: dict) -> None:
     if row.get("kind") not in KINDS:
         raise ValueError(f"row kind {row.get('kind')!r} not one of {KINDS}")
-    unknown = set(row) - set(COLUMN_TYPES)
+    unknown = row.keys() - _COLUMN_SET
     if unknown:
         raise ValueError(f"unknown log columns {sorted(unknown)}")
 
@@ -168,7 +170,12 @@ class CsvLogWriter(LogWriter):
 
     def write(self, row: dict) -> None:
         _check_row(row)
-        self._w.writerow([_fmt(row.get(c)) for c in COLUMN_NAMES])
+        # every column, empty where the row has no value: format only the row's own values
+        # (a row uses a third of the columns or fewer)
+        line = [""] * len(COLUMN_NAMES)
+        for col, v in row.items():
+            line[_COLUMN_INDEX[col]] = _fmt(v)
+        self._w.writerow(line)
         self._f.flush()
         self.rows += 1
         self._maybe_sync(self._f)
