@@ -221,6 +221,8 @@ class EvalConfig:
     """conditions: still water and the paper's three perturbations"""
     seed_offset: int = 10_000
     """evaluation tasks use seed + seed_offset (never the training draws)"""
+    controllers: tuple[str, ...] = ("policy", "policy_int8", "fixed_gait", "pid")
+    """which controllers to evaluate (policy_int8 needs the export stage's policy_int8.onnx)"""
 
 
 @dataclass

@@ -1,8 +1,9 @@
 """Deployed performance on the task distribution, on the reference plant (the emulator's
 plant), with and without flow perturbations: e_pos at the horizon, success rate
 (e_pos < success_radius), COT = E / (m g D) (contracts.md 9: D the net displacement from the
-start to x_T; null below 1 cm), for the policy (deterministic: the mean action, clipped, as
-deployed) and the fixed-gait and PID baselines.
+start to x_T; null below 1 cm), for the policy (deterministic: the mean action, clipped), the
+exported int8 policy as the board runs it (`policy_int8.onnx` through onnxruntime, when the
+export stage has run) and the fixed-gait and PID baselines.
 
 Each condition runs `eval.episodes` fish at once, one trial each, with tasks drawn from a
 seed the training never used (seed + eval.seed_offset); every controller sees the same tasks.
@@ -33,6 +34,25 @@ class PolicyController:
     def __call__(self, obs: np.ndarray, new: np.ndarray) -> np.ndarray:
         x = self.ppo.obs_norm(torch.as_tensor(obs, dtype=torch.float32))
         return self.ppo.agent.mean_action(x).clamp(-1, 1).numpy()
+
+
+class OnnxController:
+    """An exported policy (policy.onnx or the int8 policy_int8.onnx: raw obs in, action out,
+    normalisation and clipping inside the graph) run by onnxruntime, as the host runs it."""
+
+    def __init__(self, path, name: str):
+        import onnxruntime as ort
+
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = 1
+        self.sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+        self.name = name
+
+    def reset(self, n: int) -> None:
+        pass
+
+    def __call__(self, obs: np.ndarray, new: np.ndarray) -> np.ndarray:
+        return self.sess.run(["action"], {"obs": obs.astype(np.float32)})[0].astype(np.float64)
 
 
 def run_trials(controller, cfg: TrainConfig, flow: str, n: int, seed: int) -> list[dict]:
@@ -68,8 +88,10 @@ def summarize(recs: list[dict], cfg: TrainConfig) -> dict:
             "return_mean": float(np.mean([r["return"] for r in recs]))}
 
 
-def evaluate_all(ppo, cfg: TrainConfig, dataset_path=None, log=print, controllers=None) -> dict:
+def evaluate_all(ppo, cfg: TrainConfig, dataset_path=None, log=print, controllers=None, int8_onnx=None) -> dict:
     ctrls = [PolicyController(ppo)] if ppo is not None else []
+    if int8_onnx is not None:
+        ctrls.append(OnnxController(int8_onnx, "policy_int8"))
     sm = None
     if dataset_path is not None:
         from pdfs_train.dataset import Dataset
@@ -78,6 +100,8 @@ def evaluate_all(ppo, cfg: TrainConfig, dataset_path=None, log=print, controller
         ctrls += [FixedGait(sm), PID(sm)]
     if controllers:
         ctrls += controllers
+    wanted = set(cfg.eval.controllers)
+    ctrls = [c for c in ctrls if c.name in wanted]
     out = {"conditions": {}, "speed_map": sm.to_dict() if sm else None, "episodes": cfg.eval.episodes,
            "seed": cfg.seed + cfg.eval.seed_offset}
     for flow in cfg.eval.flows:

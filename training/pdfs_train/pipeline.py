@@ -384,7 +384,9 @@ def stage_evaluate(run: Run) -> dict:
     name = "policy_refine.pt" if run.path("policy_refine.pt").exists() else "policy_pretrain.pt"
     ppo = load_policy(run, name, "refine")
     ds = run.path("dataset.npz")
-    res = evaluate_all(ppo, run.cfg, dataset_path=ds if ds.exists() else None, log=run.log)
+    int8 = run.path("export") / "policy_int8.onnx"
+    res = evaluate_all(ppo, run.cfg, dataset_path=ds if ds.exists() else None, log=run.log,
+                       int8_onnx=int8 if int8.exists() else None)
     res["policy"] = name
     return res
 
