@@ -8,7 +8,11 @@ sends, and link counters. Works the same on any :class:`~pdfs_host.transport.Tra
 - :meth:`Device.request` matches the reply by the echoed request type and seq, retries on
   timeout with a new seq (every frame gets one), and raises :class:`DeviceNack` on a NACK.
 - A reader thread decodes frames and calls every listener with ``(msg, seq, host_t)``
-  for each frame (replies included), so a trial logs frames as they arrive.
+  for each frame (replies included), so a trial logs frames as they arrive. ``host_t`` is
+  the arrival stamp of the read that completed the frame, taken through
+  :attr:`Device.arrivals` (:class:`~pdfs_host.arrival.ArrivalOrder`), whose horizon tells a
+  consumer merging frames with another source (the trial's tracker fixes) when every frame
+  that arrived before a given time has reached the listeners.
 - :class:`LinkStats`: lost frames from seq gaps, telemetry lost on the link from
   ``tel_seq`` gaps minus ``tx_dropped`` growth, CRC and framing errors, board resets.
 """
@@ -20,6 +24,7 @@ import time
 from dataclasses import asdict, dataclass
 from typing import Callable
 
+from pdfs_host.arrival import ArrivalOrder
 from pdfs_host.errors import PdfsError
 from pdfs_host.protocol import codes
 from pdfs_host.protocol import messages as m
@@ -89,6 +94,7 @@ class Device:
         self.reply_timeout = reply_timeout
         self.retries = retries
         self.clock = clock
+        self.arrivals = ArrivalOrder(clock)
         self.info: m.Info | None = None
         self.stats = LinkStats()
         self._decoder = FrameDecoder()
@@ -266,9 +272,12 @@ class Device:
                 return
             if not data:
                 continue
-            now = self.clock()
-            for frame in self._decoder.feed(data):
-                self._handle(frame, now)
+            now = self.arrivals.stamp(self)
+            try:
+                for frame in self._decoder.feed(data):
+                    self._handle(frame, now)
+            finally:
+                self.arrivals.done(self)   # every frame of these bytes is with the listeners
             self.stats.crc_errors = self._decoder.crc_errors
             self.stats.framing_errors = self._decoder.framing_errors
             self.stats.bytes_in = self._decoder.bytes_in

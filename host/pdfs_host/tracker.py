@@ -2,6 +2,11 @@
 ``t x y yaw`` (tracker time s, tank-frame metres, yaw rad CCW from +x); extra trailing
 fields are ignored, lines starting with ``#`` are comments. ``pdfs trial --tracker
 udp://HOST:PORT`` binds HOST:PORT and reads it.
+
+``Fix.host_t`` is the fix's arrival on this host. On Linux the kernel stamps each datagram
+as it arrives (``SO_TIMESTAMPNS``), so the arrival time does not depend on when the program
+gets round to reading the socket (a trial merges fixes with the board's frames by arrival);
+elsewhere, or with a clock other than ``time.monotonic``, it is the clock at the read.
 """
 
 from __future__ import annotations
@@ -9,6 +14,8 @@ from __future__ import annotations
 import math
 import select
 import socket
+import struct
+import sys
 import time
 from dataclasses import dataclass
 from urllib.parse import urlsplit
@@ -23,6 +30,32 @@ class Fix:
     y: float
     yaw: float      # rad, wrapped to (-pi, pi]
     host_t: float   # host clock when it arrived
+
+
+# Linux's SO_TIMESTAMPNS (asm-generic/socket.h; also SCM_TIMESTAMPNS): Python's socket
+# module does not export it. The control message holds a struct timespec (CLOCK_REALTIME).
+_SO_TIMESTAMPNS = 35
+_TIMESPEC = struct.Struct("@ll")
+
+
+def _kernel_stamps(sock: socket.socket) -> bool:
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+    except OSError:
+        return False
+    return True
+
+
+def _arrival(ancdata, now: float) -> float:
+    """Monotonic arrival time from a datagram's kernel stamp (``now`` when it has none)."""
+    for level, kind, data in ancdata:
+        if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
+            sec, nsec = _TIMESPEC.unpack_from(data)
+            t = sec + nsec * 1e-9 - (time.time() - time.monotonic())
+            return min(now, t)   # never later than the read (a realtime clock step is no arrival)
+    return now
 
 
 def wrap_angle(a: float) -> float:
@@ -76,22 +109,30 @@ class TrackerStream:
                             hint="another program holds that UDP port, or the address is not this machine's") from None
         sock.setblocking(False)
         self._sock = sock
+        # kernel arrival stamps are CLOCK_REALTIME, converted to time.monotonic only
+        self.kernel_stamps = clock is time.monotonic and _kernel_stamps(sock)
+        self._anc_size = socket.CMSG_SPACE(_TIMESPEC.size) if self.kernel_stamps else 0
 
     @property
     def address(self) -> tuple[str, int]:
         return self._sock.getsockname()[:2]
 
     def read(self, timeout: float = 0.0) -> list[Fix]:
+        """The fixes that arrived, in arrival order, waiting up to ``timeout`` s for the first."""
         out: list[Fix] = []
         ready, _, _ = select.select([self._sock], [], [], max(0.0, timeout))
         if not ready:
             return out
         while True:
             try:
-                data = self._sock.recv(65536)
+                if self.kernel_stamps:
+                    data, anc, _, _ = self._sock.recvmsg(65536, self._anc_size)
+                    now = _arrival(anc, self.clock())
+                else:
+                    data = self._sock.recv(65536)
+                    now = self.clock()
             except BlockingIOError:
                 return out
-            now = self.clock()
             for line in data.decode("ascii", "replace").splitlines():
                 try:
                     fix = parse_line(line, now)

@@ -65,6 +65,7 @@ class Transport:
             raise _open_error(port, exc) from None
         self._ser = ser
         self._fd = self._find_fd(ser)
+        self._posix = self._fd is not None and ser.__class__.__module__.endswith("serialposix")
         self.bytes_read = 0
         self.bytes_written = 0
 
@@ -94,12 +95,21 @@ class Transport:
                 ready, _, _ = select.select([self._fd], [], [], max(0.0, timeout))
                 if not ready:
                     return b""
-                # the port was opened with timeout=0 and this path never changes it (setting
-                # pyserial's timeout reconfigures the tty: two ioctls per read)
-                data = ser.read(65536)
-                if not data and ser.__class__.__module__.endswith("serialposix"):
-                    # readable but empty: the other end of a pty/tty has gone away
-                    raise serial.SerialException("device disconnected")
+                if self._posix:
+                    # one read of what is there now: pyserial's read(n) keeps reading while
+                    # more keeps coming, so under a steady stream one call could run on and
+                    # hand over (and be stamped as) a long burst at once
+                    try:
+                        data = os.read(self._fd, 65536)
+                    except (BlockingIOError, InterruptedError):
+                        return b""
+                    if not data:
+                        # readable but empty: the other end of a pty/tty has gone away
+                        raise serial.SerialException("device disconnected")
+                else:
+                    # opened with timeout=0, never changed on this path (setting pyserial's
+                    # timeout reconfigures the port on every call)
+                    data = ser.read(65536)
             else:
                 ser.timeout = timeout
                 data = ser.read(ser.in_waiting or 1)

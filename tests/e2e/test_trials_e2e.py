@@ -14,7 +14,7 @@ import pytest
 # Imported at module level: by the time a test body runs, `conftest` in sys.modules may be
 # another directory's conftest (every tests/*/conftest.py is a top-level module named conftest).
 from conftest import REPO, EmulatorProcess, run_pdfs
-from logcheck import independent_metrics, rows_of
+from logcheck import EV_ENDED, independent_metrics, rows_of
 
 pytestmark = pytest.mark.slow
 POLICY_BIN = REPO / "models" / "policy.bin"
@@ -116,10 +116,21 @@ def test_trial_in_each_mode(shared_emulator, mode, extra, ext, capsys, tmp_path)
     near = min(fixes, key=lambda r: abs(r["fix_t"] - t_end["t"]))
     assert abs(near["fix_t"] - t_end["t"]) <= 0.021                           # 50 Hz frames
     assert math.dist((near["x_m"], near["y_m"]), (t_end["x"], t_end["y"])) < 0.01 + 2 * speed * abs(near["fix_t"] - t_end["t"])
-    # the host's x_T (the last fix it logged before the end event) lags by the tracker's latency
-    # and frame period, plus the co-simulation skew between the host's reading of the UDP
-    # fixes and of the pty, which the emulator's lookahead (0.25 s) bounds
-    assert math.dist(mine["x_T"], (t_end["x"], t_end["y"])) < 0.02 + 2 * speed * (0.05 + 0.25)
+    # the host's x_T: fixes and frames are logged in arrival order, and x_T is the last fix that
+    # arrived before the end event. The tracker makes it at most 80 ms old at the end: 30 ms
+    # latency + a 20 ms frame period + one dropped frame (2 %) + the 5 ms chunk in which the
+    # emulator releases a fix or notices the end + 5 ms for the truth's own chunk. A host that
+    # reads the pty late (descheduled) has newer fixes before the end event, never older ones
+    # (fixes carry their kernel arrival stamps): x_T is then the pose at its own time, within
+    # the tracker's noise
+    arrivals = [r["host_t"] for r in log_obj_rows if r["kind"] in ("fix", "tel", "cycle", "event", "reply")]
+    assert arrivals == sorted(arrivals)
+    i_end = next(i for i, r in enumerate(log_obj_rows) if r["kind"] == "event" and r["event"] == EV_ENDED)
+    xt_row = [r for r in log_obj_rows[:i_end] if r["kind"] == "fix"][-1]
+    assert (xt_row["x_m"], xt_row["y_m"]) == mine["x_T"]
+    lag = t_end["t"] - xt_row["fix_t"]
+    assert lag <= 0.08, lag
+    assert math.dist(mine["x_T"], (t_end["x"], t_end["y"])) < 0.01 + 2 * speed * abs(lag)
     assert mine["distance_m"] > 0.2                                          # it swam
 
     cycles = [r for r in log_obj_rows if r["kind"] == "cycle"]

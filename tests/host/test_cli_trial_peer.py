@@ -68,6 +68,12 @@ def test_onboard_trial_logs_and_metrics_agree(capsys, make_peer, tmp_path, ext):
     d = math.hypot(xt["x_m"] - x0["x_m"], xt["y_m"] - x0["y_m"])
     assert summary["energy_j"] == pytest.approx(e, rel=1e-9)
     assert summary["cot"] == pytest.approx(e / (MASS_KG * G * d), rel=1e-9)
+    # fixes and the board's frames are logged in the order they arrived (host_t is each one's
+    # arrival stamp), so x_T is the last fix that arrived before the end event
+    arrivals = [r["host_t"] for r in rows if r["kind"] in ("fix", "tel", "cycle", "event", "reply")]
+    assert arrivals == sorted(arrivals)
+    assert all(r["host_t"] <= rows[end]["host_t"] for r in fixes_in)
+    assert all(r["host_t"] >= rows[end]["host_t"] for r in rows[end:] if r["kind"] == "fix")
 
     # the board saw the fixes relayed (>= 20 Hz of board time) and a tank-frame target
     fixes = [x for x in peer.log.received if isinstance(x, m.PosFix)]

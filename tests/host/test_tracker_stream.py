@@ -2,6 +2,8 @@
 
 import math
 import socket
+import sys
+import time
 
 import pytest
 
@@ -50,3 +52,35 @@ def test_port_in_use():
         host, port = tr.address
         with pytest.raises(PdfsError, match="cannot receive"):
             TrackerStream(f"udp://127.0.0.1:{port}")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="kernel receive stamps (SO_TIMESTAMPNS) are Linux's")
+def test_host_t_is_the_arrival_not_the_read():
+    # a fix read late still carries the time its datagram arrived (the trial merges fixes
+    # with the board's frames by arrival)
+    with TrackerStream("udp://127.0.0.1:0") as tr:
+        assert tr.kernel_stamps
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sent = time.monotonic()
+        tx.sendto(b"1.0 0.5 0.25 0.1\n", tr.address)
+        tx.close()
+        time.sleep(0.2)
+        read_at = time.monotonic()
+        fixes = tr.read(0.5)
+        assert len(fixes) == 1
+        assert sent - 0.001 <= fixes[0].host_t <= sent + 0.05 < read_at
+
+
+def test_an_injected_clock_stamps_at_the_read():
+    now = [42.0]
+    with TrackerStream("udp://127.0.0.1:0", clock=lambda: now[0]) as tr:
+        assert not tr.kernel_stamps          # kernel stamps convert to time.monotonic only
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        tx.sendto(b"1.0 0.5 0.25 0.1\n", tr.address)
+        tx.close()
+        fixes = []
+        for _ in range(50):
+            fixes += tr.read(0.05)
+            if fixes:
+                break
+        assert fixes[0].host_t == 42.0

@@ -4,6 +4,14 @@ Handshake; record the firmware build id and policy hash; bind the tracker stream
 the first fix (the trial frame's origin) and convert the target to the tank frame; start
 the trial; relay every fix to the board as POS_FIX; log every frame and fix as it arrives;
 end at the board's TRIAL_ENDED (Ctrl-C sends STOP first); print the summary of the log.
+
+Arrival order: the board's frames are stamped by the device's reader thread as it reads
+them, the tracker's fixes by the kernel as their datagrams arrive (tracker.py); the trial
+relays each fix as soon as it reads it, and logs fixes and frames merged by those stamps,
+taking only what is older than both the device's arrival horizon
+(:class:`~pdfs_host.arrival.ArrivalOrder`) and the last read of the tracker socket. So the
+log holds them in the order they reached this host even when the host falls behind, and
+x_T (the last fix before the end event) is the last fix that arrived before it.
 """
 
 from __future__ import annotations
@@ -225,8 +233,8 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
     writer = open_writer(ta.log, meta)
     rec = Recorder(writer, clock=dev.clock)
     status = Status()
-    q: queue.Queue = queue.Queue()
-    dev.add_listener(lambda msg, seq, t: q.put((msg, seq, t)))
+    q: queue.Queue = queue.Queue()       # (arrival stamp, "frame", (msg, seq))
+    dev.add_listener(lambda msg, seq, t: q.put((t, "frame", (msg, seq))))
     rec.link(dev.stats.crc_errors, dev.stats.framing_errors, dev.stats.bad_messages)
     outcome = Outcome()
     st = _TrialState()
@@ -258,6 +266,7 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
             _stop(dev, rec, q, st, tracker, handler)
         status.clear()
         _drain(dev, tracker, rec, q, st, DRAIN_S, handler)   # a late TRIAL_ENDED is classified too
+        _pump(dev, tracker, rec, q, st, 0.0, handler, final=True)   # what was held for the horizon
         if st.reset_unexplained:
             _ask_reset_reason(dev, rec, st)
         if not outcome.interrupted:
@@ -270,6 +279,10 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
         try:
             if st.started and not st.ended and dev.error is None:
                 _stop(dev, rec, q, st, tracker, handler)
+        except PdfsError:
+            pass
+        try:
+            _pump(dev, tracker, rec, q, st, 0.0, handler, final=True)   # what arrived until now
         except PdfsError:
             pass
         outcome.failure, outcome.hint = exc.message, exc.hint
@@ -306,12 +319,16 @@ class _TrialState:
         self.last_tel_seq: int | None = None
         self.reset_unexplained = False
         self.end_reason: int | None = None
+        self.held: list = []       # queue items stamped at or after the last arrival horizon
 
 
-def _relay(dev, rec, st, fix) -> None:
-    rec.fix(fix)
+def _relay(dev, st, fix) -> None:
+    """Send a fix to the board as POS_FIX the moment it is read (it is logged in arrival
+    order by _pump)."""
     st.last_fix = fix
     st.fixes += 1
+    if dev.error is not None:
+        return       # the link is gone (the caller reports it): the fix is logged, not sent
     age = int(min(65535, max(0, round((dev.clock() - fix.host_t) * 1000))))
     dev.send(m.PosFix(x_0p1mm=pos_to_0p1mm(fix.x), y_0p1mm=pos_to_0p1mm(fix.y),
                       yaw_1e4rad=yaw_to_1e4rad(fix.yaw), age_ms=age))
@@ -319,28 +336,54 @@ def _relay(dev, rec, st, fix) -> None:
     st.last_tx_board_t = st.board_t
 
 
-def _pump(dev, tracker, rec, q, st, timeout: float, on_frame=None) -> None:
-    """Relay fixes that arrived and log the device frames queued, waiting up to ``timeout``."""
-    for fix in tracker.read(0.0):
-        _relay(dev, rec, st, fix)
-    try:
-        item = q.get(timeout=timeout)
-    except queue.Empty:
-        item = None
-    while item is not None:
-        msg, seq, host_t = item
-        row = rec.frame(msg, seq, host_t)
-        st.last_rx_host_t = host_t
-        if row is not None and "board_t" in row:
-            st.board_t = row["board_t"]
-        if isinstance(msg, m.Event) and msg.code == EventCode.TRIAL_STARTED:
-            st.saw_trial_started = True
-        if on_frame is not None:
-            on_frame(msg, row)
+def _pump(dev, tracker, rec, q, st, timeout: float, on_frame=None, final: bool = False) -> None:
+    """Relay the fixes that arrived, and log them and the device frames queued in arrival
+    order, waiting up to ``timeout`` for a frame. Only what arrived before the horizon is
+    logged (nothing that arrived earlier can still be missing then); the rest waits for the
+    next call (``final``: log everything there is)."""
+    items = st.held
+    if not items:
         try:
-            item = q.get_nowait()
+            items.append(q.get(timeout=timeout))
         except queue.Empty:
-            item = None
+            pass
+    horizon = dev.arrivals.horizon()      # before draining: every frame stamped earlier is queued
+    while True:
+        try:
+            items.append(q.get_nowait())
+        except queue.Empty:
+            break
+    read_at = tracker.clock()
+    for fix in tracker.read(0.0):
+        _relay(dev, st, fix)
+        items.append((fix.host_t, "fix", fix))
+    # kernel-stamped fixes: every datagram that arrived before read_at has been read;
+    # stamped at the read: each is stamped before the clock below
+    horizon = min(horizon, read_at if tracker.kernel_stamps else tracker.clock())
+    if final:
+        horizon = float("inf")
+    items.sort(key=lambda it: it[0])                  # stable: a chunk's frames keep their order
+    n = next((i for i, it in enumerate(items) if it[0] >= horizon), len(items))
+    ready, st.held = items[:n], items[n:]
+    for i, (stamp, kind, payload) in enumerate(ready):
+        try:
+            if kind == "fix":
+                rec.fix(payload)
+                continue
+            msg, seq = payload
+            row = rec.frame(msg, seq, stamp)
+            st.last_rx_host_t = stamp
+            if row is not None and "board_t" in row:
+                st.board_t = row["board_t"]
+            if isinstance(msg, m.Event) and msg.code == EventCode.TRIAL_STARTED:
+                st.saw_trial_started = True
+            if on_frame is not None:
+                on_frame(msg, row)
+        except BaseException:
+            st.held[:0] = ready[i + 1:]      # not taken yet: the next call (STOP, drain) logs them
+            raise
+    if st.held and not final:
+        time.sleep(0.0005)   # held behind the reader, still queueing a chunk: microseconds
     if dev.error is not None:
         raise dev.error
 
