@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from conftest import run_pdfs
+from e2e_support import run_pdfs
 
 pytestmark = pytest.mark.slow
 

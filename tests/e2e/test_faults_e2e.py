@@ -10,7 +10,7 @@ import time
 import pytest
 from pdfs_host.protocol import FrameDecoder
 
-from conftest import pdfs_subprocess, run_pdfs
+from e2e_support import pdfs_subprocess, run_pdfs
 from logcheck import EV_BOOT, EV_ENDED, EV_STARTED, board_telemetry, row_matches, rows_of
 
 pytestmark = pytest.mark.slow
@@ -230,7 +230,7 @@ def test_link_stall_loses_frames_the_host_counts(start_emulator, capsys, tmp_pat
 def test_flash_and_trial_succeed_through_a_noisy_link(start_emulator, capsys, tmp_path):
     """The issue's example rates, all the time (handshake and upload included): the host's
     retries and the board's CRC checks carry the flash and the trial through."""
-    from conftest import REPO
+    from e2e_support import REPO
 
     emu = start_emulator(faults="corrupt=1e-3,drop=1e-4", seed=9)
     rc, out, err = run_pdfs(["flash", "--port", emu.port, "--policy", str(REPO / "models" / "policy.bin"),

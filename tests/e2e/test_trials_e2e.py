@@ -11,9 +11,7 @@ from pathlib import Path
 
 import pytest
 
-# Imported at module level: by the time a test body runs, `conftest` in sys.modules may be
-# another directory's conftest (every tests/*/conftest.py is a top-level module named conftest).
-from conftest import REPO, EmulatorProcess, run_pdfs
+from e2e_support import REPO, EmulatorProcess, run_pdfs
 from logcheck import EV_ENDED, independent_metrics, rows_of
 
 pytestmark = pytest.mark.slow

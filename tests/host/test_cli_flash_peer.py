@@ -2,7 +2,7 @@
 
 import pytest
 
-from conftest import make_blob
+from host_support import make_blob
 from pdfs_host.cli import main
 from pdfs_host.device import Device
 from pdfs_host.protocol import messages as m

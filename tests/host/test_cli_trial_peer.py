@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import make_host_policy_onnx
+from host_support import make_host_policy_onnx
 from pdfs_host.cli import main
 from pdfs_host.metrics import MASS_KG, G
 from pdfs_host.protocol import messages as m
