@@ -35,7 +35,11 @@ def independent_metrics(rows: list[dict], target: tuple[float, float]) -> dict:
     """e_pos, energy, distance, COT from the rows, as contracts.md section 9 defines them."""
     start = next(i for i, r in enumerate(rows) if r["kind"] == "event" and r["event"] == EV_STARTED)
     end = next(i for i, r in enumerate(rows) if i > start and r["kind"] == "event" and r["event"] in (EV_ENDED, EV_BOOT))
-    tel = [r for r in rows[start:end] if r["kind"] == "tel"]
+    # contracts.md 9: the samples of the trial are those whose board time lies in
+    # [t_start, t_end]; a sample taken just before the start event may be sent after it
+    t0, t1 = rows[start]["t_us"], rows[end]["t_us"]
+    tel = [r for r in rows[start:end] if r["kind"] == "tel"
+           and r["t_us"] >= t0 and (rows[end]["event"] == EV_BOOT or r["t_us"] <= t1)]
     energy = 0.0
     for a, b in zip(tel, tel[1:]):
         energy += 0.5 * (a["power_mw"] + b["power_mw"]) * 1e-3 * (b["t_us"] - a["t_us"]) * 1e-6
