@@ -36,11 +36,14 @@
 
 /* The compiled-in policy: the generated header defines the blob here (and nowhere else).
  * The export's host check builds this file against a freshly generated header instead. */
-#ifndef PDFS_POLICY_DEFAULT_HEADER
-#define PDFS_POLICY_DEFAULT_HEADER "../generated/policy_default.h"
-#endif
 #define PDFS_POLICY_DEFAULT_DEFINE_BLOB 1
+#ifdef PDFS_POLICY_DEFAULT_HEADER
 #include PDFS_POLICY_DEFAULT_HEADER
+#else
+/* A literal include, so the build's dependency scanner sees the header: a re-export then
+ * rebuilds this file (a computed #include is invisible to SCons and left stale objects). */
+#include "../generated/policy_default.h"
+#endif
 
 _Static_assert(sizeof(float) == 4, "float must be IEEE-754 binary32");
 #if defined(__BYTE_ORDER__) && defined(__ORDER_LITTLE_ENDIAN__)

@@ -95,8 +95,10 @@ static void test_onboard_policy_each_cycle(void **state)
                 assert_true(fabsf(m.obs[PDFS_OBS_A_PREV0 + k] - prev_a[k]) < 1e-6f);
             }
             assert_true(fabsf(m.obs[PDFS_OBS_T_CYC] - (float)(m.t_us - prev_t) * 1e-6f) < 1e-5f);
-            /* once per swim cycle: 1 / f of the gait in force, f in [1, 5] Hz */
-            assert_true(m.t_us - prev_t >= 190000u && m.t_us - prev_t <= 1100000u);
+            /* once per swim cycle: 1 / f of the gait in force, f in [1, 5] Hz, plus the phase
+             * the second-order frequency filter loses while nu converges (at most F * 4 / a of a
+             * cycle, a = 20 /s: 0.2 s at 1 Hz, from rest) */
+            assert_true(m.t_us - prev_t >= 190000u && m.t_us - prev_t <= 1300000u);
             assert_true(m.obs[PDFS_OBS_P_CYC] > 0.5f * 7.4f * 0.5f);
             assert_true(m.obs[PDFS_OBS_FIX_AGE] <= 0.051f);
         } else {

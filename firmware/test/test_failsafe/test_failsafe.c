@@ -132,7 +132,9 @@ static void test_stale_fix_holds_action(void **state)
     size_t mark = H.n;
     h_start(p, PDFS_MODE_ONBOARD, 2000, 500, 30000, 0, 0, 0);
     h_expect_ack(PDFS_MSG_START_TRIAL, p, 20);
-    for (int i = 0; i < 40; i++) {
+    /* 4 s: at least 3 decisions whatever gait the compiled-in policy picks (cycles of at most
+     * 1.2 s at 1 Hz from rest) */
+    for (int i = 0; i < 80; i++) {
         h_send_posfix(0.01 * i, 0.0, 0.0);
         h_run_ms(50);
     }
@@ -146,7 +148,7 @@ static void test_stale_fix_holds_action(void **state)
     assert_true(n_policy >= 3);
     /* fixes stop; the host keeps pinging: decisions after 500 ms hold the last action */
     mark = H.n;
-    for (int i = 0; i < 20; i++) {
+    for (int i = 0; i < 40; i++) {   /* 4 s: >= 2 held decisions even at 1 Hz */
         (void)h_send(PDFS_MSG_PING, NULL, 0);
         h_run_ms(100);
     }
