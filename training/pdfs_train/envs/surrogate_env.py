@@ -174,10 +174,8 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         age = torch.rand(n, generator=g) / nz.tracker_rate_hz
         eps = torch.randn(n, 5, generator=g)
         back = (nz.tracker_latency_s + age) / t_cyc
-        fix = pose_new - back[:, None] * torch.stack([pose_new[:, 0] - pose_old[:, 0], pose_new[:, 1] - pose_old[:, 1],
-                                                      torch.atan2(torch.sin(pose_new[:, 2] - pose_old[:, 2]),
-                                                                  torch.cos(pose_new[:, 2] - pose_old[:, 2]))], 1)
-        fix = fix + eps[:, :3] * self._fix_sd
+        motion = torch.cat([pose_new[:, :2] - pose_old[:, :2], d[:, ns + 2:ns + 3]], 1)   # this cycle's motion
+        fix = torch.addcmul(pose_new, back[:, None], motion, value=-1.0).addcmul_(eps[:, :3], self._fix_sd)
         fix_t = t_new - age
         u, v = O.fix_velocity(fix[:, 0], fix[:, 1], fix[:, 2], self.fix[:, 0], self.fix[:, 1], fix_t, self.fix_t,
                               torch.ones(n, dtype=torch.bool))
