@@ -48,12 +48,27 @@ def _kernel_stamps(sock: socket.socket) -> bool:
     return True
 
 
-def _arrival(ancdata, now: float) -> float:
-    """Monotonic arrival time from a datagram's kernel stamp (``now`` when it has none)."""
+def realtime_offset(tries: int = 3) -> float:
+    """``CLOCK_REALTIME - CLOCK_MONOTONIC`` now, from the tightest of a few bracketed samples:
+    a thread preempted between reading the two clocks would otherwise be off by the whole
+    preemption (milliseconds on a loaded machine), and stamp a fix that much too early."""
+    best_width, best = float("inf"), 0.0
+    for _ in range(tries):
+        m1 = time.monotonic()
+        r = time.time()
+        m2 = time.monotonic()
+        if m2 - m1 < best_width:
+            best_width, best = m2 - m1, r - 0.5 * (m1 + m2)
+    return best
+
+
+def _arrival(ancdata, now: float, offset: float | None = None) -> float:
+    """Monotonic arrival time from a datagram's kernel stamp (``now`` when it has none);
+    ``offset`` is :func:`realtime_offset`, measured once per read."""
     for level, kind, data in ancdata:
         if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
             sec, nsec = _TIMESPEC.unpack_from(data)
-            t = sec + nsec * 1e-9 - (time.time() - time.monotonic())
+            t = sec + nsec * 1e-9 - (realtime_offset() if offset is None else offset)
             return min(now, t)   # never later than the read (a realtime clock step is no arrival)
     return now
 
@@ -123,11 +138,12 @@ class TrackerStream:
         ready, _, _ = select.select([self._sock], [], [], max(0.0, timeout))
         if not ready:
             return out
+        offset = realtime_offset() if self.kernel_stamps else 0.0
         while True:
             try:
                 if self.kernel_stamps:
                     data, anc, _, _ = self._sock.recvmsg(65536, self._anc_size)
-                    now = _arrival(anc, self.clock())
+                    now = _arrival(anc, self.clock(), offset)
                 else:
                     data = self._sock.recv(65536)
                     now = self.clock()

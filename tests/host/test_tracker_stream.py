@@ -84,3 +84,15 @@ def test_an_injected_clock_stamps_at_the_read():
             if fixes:
                 break
         assert fixes[0].host_t == 42.0
+
+
+def test_realtime_offset_is_stable_and_matches_the_clocks():
+    """The kernel stamps' conversion to time.monotonic: the bracketed offset agrees with a
+    plain reading of the two clocks and varies far less than a tracker period between reads."""
+    import time as _time
+
+    from pdfs_host.tracker import realtime_offset
+
+    a, b = realtime_offset(), realtime_offset()
+    assert abs(a - b) < 1e-3
+    assert abs(a - (_time.time() - _time.monotonic())) < 5e-3
