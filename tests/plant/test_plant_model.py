@@ -61,17 +61,25 @@ def test_swims_head_first_with_the_wave_head_to_tail(drive_fn):
 
 def test_zero_gait_drifts_to_rest():
     """Setpoints 0 (servos holding straight): the fish coasts to rest. Quadratic drag makes
-    the coast slow (u ~ 1/t at the end): lateral and yaw motion die within seconds, the
-    forward speed falls below 10 % of its start within 40 s, and a fish at rest stays there."""
+    the coast slow (u = u0 / (1 + t / tau) at the end, tau = m / (k u0): a heavy, streamlined
+    body; docs/plant.md, "Coasting"): lateral and yaw motion die within seconds, the forward
+    speed halves within 10 s, falls below 10 % of its start within 90 s, and a fish at rest
+    stays there."""
     p = FishPlant(seed=0)
     p.reset(velocity=(0.3, 0.05, 0.5))
     us = []
-    for _ in range(8):
+    for _ in range(18):
         p.step(np.zeros(3), 5000)
         us.append(p.velocity_body())
     us = np.array(us)
     assert np.all(np.diff(us[:, 0]) < 0) and np.all(us[:, 0] > 0)
+    assert us[1, 0] < 0.5 * 0.3
     assert us[-1, 0] < 0.1 * 0.3
+    # the hyperbolic law of quadratic drag: 1/u grows linearly in t (within 25 % once the
+    # speed is low enough that the bow wave is gone)
+    inv = 1.0 / us[3:, 0]
+    slope = np.diff(inv)
+    assert slope.max() < 1.25 * slope.min(), slope
     assert np.all(np.abs(us[:, 1:]) < 1e-3)
     q = FishPlant(seed=0)
     q.step(np.zeros(3), 3000)

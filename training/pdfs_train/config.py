@@ -153,9 +153,11 @@ class TaskConfig:
     horizon_min: float = 5.0
     """horizon T, s"""
     horizon_max: float = 20.0
-    feasible_speed: tuple[float, float] = (0.035, 0.45)
+    feasible_speed: tuple[float, float] = (0.035, 0.36)
     """horizons are drawn so that the mean speed needed, distance / T, lies in this range
-    (m/s) as well as in [horizon_min, horizon_max]; `docs/training.md` explains why"""
+    (m/s) as well as in [horizon_min, horizon_max]: the plant cruises at 0.105-0.455 m/s
+    (docs/plant.md, sweep table) and needs about a second to get going, so a mean above
+    0.8 of the top cruise is not reachable; below 0.035 m/s a task is mostly waiting"""
     success_radius: float = 0.10
     """success: e_pos < success_radius at T"""
     swim_mode: str = "I"

@@ -158,6 +158,10 @@ class _Engine:
         self._chain = np.array([base.body("link1").pos[0], base.body("link2").pos[0],
                                 base.body("link3").pos[0], base.site("te").pos[0]])
         self.lever = float(base.site("te").pos[0] - base.body_ipos[self.link3][0])  # COM -> edge
+        hg = base.geom("head").size  # surface wave drag at the head (params.py, docs/plant.md)
+        frontal = math.pi * float(hg[1]) * float(hg[2])
+        self.k_wave = (0.5 * params.water_density * frontal * params.wave_drag_cd_max) if params.wave_drag else 0.0
+        self.inv_u_hump = 1.0 / (params.wave_drag_fr_hump * math.sqrt(params.g * params.body_length_m))
         self.dt = params.dt
         self.K = params.force_update_steps
         self.power = PowerModel(params)
@@ -263,27 +267,28 @@ class _Engine:
             mujoco.mj_getState(m, d, self.state[0], _STATE)
             rows = buf[:k].tolist()
             pw = self.power.total_power_rows(rows)
-            self.energy[0] += sum(pw) * dt
+            # every running sum adds one physics step at a time, so the sums (and the
+            # trajectory) are bitwise the same however the caller chunks its steps
+            e = float(self.energy[0])
+            for x in pw:
+                e += x * dt
+            self.energy[0] = e
             self.p_last[0] = pw[-1]
             self.sens[0] = buf[k - 1]
-            a0 = a1 = a2 = a3 = g = uu = vv = 0.0
+            acc = self.acc_sum[0]
+            cum = self.cum[0]
+            a0, a1, a2, a3 = acc.tolist()
+            g, uu, vv = cum.tolist()
             for r in rows:
                 a0 += r[6]
                 a1 += r[18]
                 a2 += r[21]
                 a3 += r[24]
-                g += r[11]
-                uu += r[12]
-                vv += r[13]
-            acc = self.acc_sum[0]
-            acc[0] += a0
-            acc[1] += a1
-            acc[2] += a2
-            acc[3] += a3
-            cum = self.cum[0]
-            cum[0] += g * dt
-            cum[1] += uu * dt
-            cum[2] += vv * dt
+                g += r[11] * dt
+                uu += r[12] * dt
+                vv += r[13] * dt
+            acc[:] = (a0, a1, a2, a3)
+            cum[:] = (g, uu, vv)
             steps += k
             self.steps[0] = steps
             nsteps -= k
@@ -326,6 +331,12 @@ class _Engine:
                 along = du[0] * cj + du[1] * sj
                 fx[j] += (self.mtot_list[j]) * du[0] - ma[j] * along * cj
                 fy[j] += (self.mtot_list[j]) * du[1] - ma[j] * along * sj
+        if self.k_wave > 0.0:
+            u0 = sn[_VEL_X[0]] - (c[0] * wx + s[0] * wy)
+            r4 = (u0 * self.inv_u_hump) ** 4
+            fw = -self.k_wave * r4 / (1.0 + r4) * abs(u0) * u0
+            fx[0] += c[0] * fw
+            fy[0] += s[0] * fw
         c3, s3 = c[3], s[3]
         vx = sn[15] - (c3 * wx + s3 * wy)
         vy = sn[16] - (-s3 * wx + c3 * wy)
@@ -390,12 +401,18 @@ class _Engine:
         self.state[ix] = state[:, -1]
         self.sens[ix] = sb[:, -1]
         pw = self.power.total_power(sb[:, :, 0:3], sb[:, :, 3:6])
-        self.energy[ix] += pw.sum(axis=1) * self.dt
+        dt = self.dt
+        e = self.energy[ix]
+        acc = self.acc_sum[ix]
+        cum = self.cum[ix]
+        for j in range(k):  # one step at a time: the same sums however the steps are chunked
+            e += pw[:, j] * dt
+            acc += sb[:, j, _ACC_X]
+            cum += sb[:, j, 11:14] * dt
+        self.energy[ix] = e
         self.p_last[ix] = pw[:, -1]
-        self.acc_sum[ix] += sb[:, :, _ACC_X].sum(axis=1)
-        self.cum[ix, 0] += sb[:, :, 11].sum(axis=1) * self.dt
-        self.cum[ix, 1] += sb[:, :, 12].sum(axis=1) * self.dt
-        self.cum[ix, 2] += sb[:, :, 13].sum(axis=1) * self.dt
+        self.acc_sum[ix] = acc
+        self.cum[ix] = cum
         self.steps[ix] += k
         due = self.steps[ix] % self.K == 0
         if due.all():
@@ -442,7 +459,14 @@ class _Engine:
             along = du[:, :1] * c + du[:, 1:2] * s
             fx += (self.m_phys + self.ma) * du[:, :1] - self.ma * along * c
             fy += (self.m_phys + self.ma) * du[:, 1:2] - self.ma * along * s
-        # 3) Lighthill's tail force at the trailing edge, with the Wagner lag and wake memory
+        # 3) surface wave drag on the head (the bow wave; params.py, docs/plant.md)
+        if self.k_wave > 0.0:
+            u0 = u[:, 0]
+            r4 = (u0 * self.inv_u_hump) ** 4
+            fw = -self.k_wave * r4 / (1.0 + r4) * np.abs(u0) * u0
+            fx[:, 0] += c[:, 0] * fw
+            fy[:, 0] += s[:, 0] * fw
+        # 4) Lighthill's tail force at the trailing edge, with the Wagner lag and wake memory
         vx = sens[:, 15] - (c3 * wind[:, 0] + s3 * wind[:, 1])  # edge velocity rel. water, fin frame
         vy = sens[:, 16] - (-s3 * wind[:, 0] + c3 * wind[:, 1])
         fxl, fyl = self.tail.update(ix, t, vx, vy)

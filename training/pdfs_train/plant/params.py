@@ -38,8 +38,24 @@ class PlantParams:
     # ---- water ------------------------------------------------------------------------
     water_density: float = 1000.0  # kg/m^3, fresh water
     water_viscosity: float = 1.0e-3  # Pa s, water at 20 C
-    drag_scale: float = 1.0  # multiplies the blunt and slender drag coefficients of the body
-    #   geoms' fluidcoef in fish.xml (MuJoCo defaults 0.5, 0.25); calibration knob, kept at 1
+    drag_scale: float = 0.45  # multiplies the blunt and slender drag coefficients of the body
+    #   geoms' fluidcoef in fish.xml (MuJoCo defaults 0.5, 0.25); calibration: the towed
+    #   straight fish has C_d A = 0.0010 m^2 (C_d 0.21 on the head's frontal area 0.0047 m^2,
+    #   a streamlined body of fineness ~2.5; Hoerner ch. 6: 0.1-0.3), which puts St at the
+    #   cheapest gaits at 0.30-0.34 (docs/plant.md)
+    # ---- surface wave drag: the fish swims at the surface (its serial radio needs the antenna
+    #   in air), so it makes a bow wave. Wave-making drag of a surface-running body rises
+    #   steeply towards the hull speed, where the wave length 2 pi U^2 / g equals the body
+    #   length (Froude number Fr = U / sqrt(g L) = 1 / sqrt(2 pi) = 0.40), and there exceeds the
+    #   submerged drag several times (Hoerner 1965, Fluid-Dynamic Drag, ch. 11; Vogel 1994,
+    #   Life in Moving Fluids, ch. 13: surface swimming up to ~5x the submerged drag). Applied at
+    #   the head: F = -1/2 rho A_f C_w(Fr) |u| u, A_f the head's frontal area,
+    #   C_w = cd_max r^4 / (1 + r^4), r = Fr / fr_hump (the low-Fr rise of wave resistance).
+    wave_drag: bool = True
+    wave_drag_cd_max: float = 8.0  # C_w at and beyond the hump (frontal area); calibration:
+    #   within the action range (U <= 0.46 m/s, r <= 0.73) the wave drag is at most 4x the
+    #   submerged drag (the literature's "up to ~5x"); the hump itself is never reached
+    wave_drag_fr_hump: float = 0.40  # hull speed
     added_mass_factor: float = 1.0  # scales the strip-theory lateral added mass of each
     #   segment, (4/3) pi rho a c^2 per ellipsoid geom (pi rho (h/2)^2 per length); the
     #   acceleration part of added mass that MuJoCo's fluid model lacks, added as body mass
@@ -91,9 +107,10 @@ class PlantParams:
     wake_max_half_period_s: float = 1.0  # no zero crossing for this long: the tail is still
 
     # ---- electrical power (what the inline INA219-class sensor reads) -----------------
-    electronics_idle_w: float = 1.0  # MCU board ~0.15 W, IMU and power sensor ~0.02 W, IR
-    #   range sensor ~0.15 W, serial radio link ~0.3-0.5 W, LED/regulator losses; a budget
-    #   estimate for the paper's head electronics
+    electronics_idle_w: float = 1.5  # MCU board ~0.15 W, IMU and power sensor ~0.02 W, IR
+    #   range sensor ~0.15 W, serial radio link ~0.3-0.5 W at 100 Hz telemetry, LEDs: ~1.0 W at
+    #   5 V, drawn through a linear 7.6 V -> 5 V regulator (efficiency 5/7.6 = 0.66): 1.5 W from
+    #   the battery; a budget estimate for the paper's head electronics
     bec_efficiency: float = 0.85  # switching regulator from the battery to the 6 V servo rail
     battery_ocv_v: float = 7.6  # 2S LiPo at mid charge (3.8 V per cell)
     battery_r_ohm: float = 0.08  # pack internal resistance plus wiring
