@@ -1,15 +1,17 @@
-"""The batched cpg_v1 (contracts.md 3) used for training, and the cycle runner's timing."""
+"""The masked use of the plant's cpg_v1 (contracts.md 3) that training relies on, and the cycle
+runner's timing."""
 
 import math
 
 import numpy as np
 
-from pdfs_train.envs.plant_runner import BatchCpg, CycleSim
+from pdfs_train.envs.plant_runner import CycleSim
+from pdfs_train.plant import Cpg
 
 
 def test_cpg_phase_lags_convergence_and_masked_steps():
-    c = BatchCpg(2)
-    c.set_action(np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 0.5]]), np.arange(2))
+    c = Cpg(2)
+    c.apply_action(np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 0.5]]), np.arange(2))
     m = np.array([True, True])
     wraps = np.zeros(2, int)
     for _ in range(3000):
@@ -41,20 +43,14 @@ def test_cycle_ends_at_the_wrap_and_fish_swim_forward():
     assert (r.p_mean > 0).all() and np.allclose(r.energy_j, r.p_mean * r.duration)
 
 
-def test_batched_cpg_equals_the_plants_reference_cpg():
-    """The training's masked CPG and the plant's NumPy port of firmware/src/core/cpg.c agree."""
-    from pdfs_train.plant import Cpg
-
-    rng = np.random.default_rng(0)
-    mine, ref = BatchCpg(4), Cpg(4)
-    for k in range(3000):
-        if k % 400 == 0:
-            a = rng.uniform(-1, 1, (4, 3))
-            mine.set_action(a, np.arange(4))
-            ref.apply_action(a)
-        if k == 2500:
-            mine.stop(np.arange(2)); ref.stop(np.arange(2))
-        m = rng.uniform(0, 1, 4) < 0.8
-        w1, w2 = mine.step(m), ref.step(m)
-        assert np.array_equal(w1, w2)
-    assert np.allclose(mine.theta(), ref.theta(), atol=1e-12)
+def test_cycle_sim_drives_the_plants_cpg_to_each_fishs_own_wrap():
+    """Fish at different frequencies finish their cycles at different steps: each oscillator
+    stops exactly at its own lead wrap (phase 0) and waits there."""
+    sim = CycleSim(3, seed=1)
+    sim.reset()
+    a = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    for _ in range(4):
+        sim.run_cycle(a)
+    assert isinstance(sim.cpg, Cpg)
+    assert np.all(sim.cpg.phi[:, 0] < 2 * math.pi * 0.006)  # within one 1 ms step of the wrap
+    assert np.all(sim.cpg.phi[:, 0] >= 0.0)

@@ -3,11 +3,11 @@ call, with the board's timing: CPG cpg_v1 at 1 kHz, servo setpoints refreshed at
 firmware's servo_rate_hz default) and held in between, IMU and power sampled at 100 Hz, the
 tracker at 50 Hz with latency, noise and dropouts.
 
-The CPG here is a batched, per-fish-masked NumPy implementation of contracts.md 3 (float64):
-fish end their cycles at different steps, so each fish's oscillator must stop exactly at its
-own wrap; `tests/training/test_plant_runner.py` checks it against the firmware's formulas
-(phase lags, convergence, cycle locking). Decisions are applied at the wrap step itself
-(contracts.md 4), so training never queues a gait.
+The CPG is the plant's `pdfs_train.plant.Cpg` (cpg_v1 in NumPy, float64, checked against the
+firmware's cpg.c by spec/vectors/cpg_v1.json), stepped with a per-fish mask: fish end their
+cycles at different steps, so each fish's oscillator stops exactly at its own wrap. Decisions
+are applied at the wrap step itself (contracts.md 4, `Cpg.apply_action`), so training never
+queues a gait.
 
 A trial starts at rest: `reset(idx)` stops fish idx (the CPG's stop law), lets them settle
 for `settle_s` of plant time, and the trial frame is the pose reached then (PlantBatch resets
@@ -23,70 +23,9 @@ import numpy as np
 
 from pdfs_train.dataset import STATE_FIELDS
 
-TWO_PI = 2.0 * math.pi
-LAG = math.pi / 3.0
-CPG_DT = 0.001
 SERVO_MS = 5          # 200 Hz servo refresh
 SAMPLE_MS = 10        # 100 Hz IMU / power
 TRACKER_MS = 20       # 50 Hz tracker
-
-
-class BatchCpg:
-    """cpg_v1 for n fish; step(mask) advances only the masked fish by 1 ms."""
-
-    def __init__(self, n: int, a: float = 20.0, a_stop: float = 40.0, w: float = 4.0):
-        self.n, self.a, self.a_stop, self.w = n, a, a_stop, w
-        self.reset(np.arange(n))
-
-    def reset(self, idx) -> None:
-        if not hasattr(self, "phi"):
-            n = self.n
-            self.phi = np.zeros((n, 3)); self.x = np.zeros((n, 3)); self.xd = np.zeros((n, 3))
-            self.tgt = np.zeros((n, 3)); self.stopping = np.zeros(n, bool)
-        self.phi[idx] = -np.arange(3) * LAG
-        self.x[idx] = 0.0; self.xd[idx] = 0.0; self.tgt[idx] = 0.0; self.stopping[idx] = False
-        self.tgt[idx, 0] = 0.0
-
-    def set_action(self, a: np.ndarray, idx) -> None:
-        """act_v1 -> targets (nu Hz, r rad, b rad), applied now (the decision at the wrap)."""
-        a = np.clip(a, -1.0, 1.0)
-        self.tgt[idx, 0] = 3.0 + 2.0 * a[:, 0]
-        self.tgt[idx, 1] = math.radians(20.0) + math.radians(10.0) * a[:, 1]
-        self.tgt[idx, 2] = math.radians(10.0) * a[:, 2]
-        self.stopping[idx] = False
-
-    def stop(self, idx) -> None:
-        self.tgt[idx, 1] = 0.0
-        self.tgt[idx, 2] = 0.0
-        self.stopping[idx] = True
-
-    def at_rest(self) -> np.ndarray:
-        return (self.tgt[:, 1] == 0.0) & (self.x[:, 1] < 1e-3) & (np.abs(self.xd[:, 1]) < 1e-3)
-
-    def step(self, m: np.ndarray) -> np.ndarray:
-        """1 ms for fish m (bool mask); returns wrapped (n,) (False where not stepped)."""
-        x, xd, tgt, phi = self.x[m], self.xd[m], self.tgt[m], self.phi[m]
-        a = np.full((len(x), 3), self.a)
-        a[self.stopping[m], 1:] = self.a_stop
-        xd = xd + CPG_DT * a * (0.25 * a * (tgt - x) - xd)
-        x = x + CPG_DT * xd
-        nu = x[:, 0]
-        base = TWO_PI * nu
-        w = self.w
-        d01 = np.sin(phi[:, 1] - phi[:, 0] + LAG)
-        d10 = np.sin(phi[:, 0] - phi[:, 1] - LAG)
-        d12 = np.sin(phi[:, 2] - phi[:, 1] + LAG)
-        d21 = np.sin(phi[:, 1] - phi[:, 2] - LAG)
-        phi = phi + CPG_DT * np.stack([base + w * d01, base + w * (d10 + d12), base + w * d21], 1)
-        wr = phi[:, 0] >= TWO_PI
-        phi[wr] -= TWO_PI
-        self.x[m], self.xd[m], self.phi[m] = x, xd, phi
-        out = np.zeros(self.n, bool)
-        out[np.nonzero(m)[0][wr]] = True
-        return out
-
-    def theta(self) -> np.ndarray:
-        return self.x[:, 2:3] + self.x[:, 1:2] * np.sin(self.phi)
 
 
 @dataclass
@@ -106,12 +45,12 @@ class CycleSim:
                  settle_s: float = 0.5, tracker_noise_m: float = 0.002, tracker_noise_yaw: float = 0.01,
                  tracker_latency_s: float = 0.03, tracker_dropout: float = 0.02, gyro_noise: float = 0.005,
                  gyro_bias_std: float = 0.005, max_cycle_s: float = 3.0):
-        from pdfs_train.plant import PlantBatch, PlantParams
+        from pdfs_train.plant import Cpg, PlantBatch, PlantParams
 
         self.n = int(n)
         self.params = params or PlantParams()
         self.batch = PlantBatch(self.n, self.params, flow or None, seed=seed % (2**63), nthread=1)
-        self.cpg = BatchCpg(self.n)
+        self.cpg = Cpg(self.n)
         self.rng = np.random.default_rng(seed)
         self.sensors = sensors
         self.settle_s = settle_s
@@ -170,7 +109,7 @@ class CycleSim:
         """Applies actions (n, 3) now and runs every fish to its next lead wrap."""
         n = self.n
         all_ix = np.arange(n)
-        self.cpg.set_action(np.asarray(actions, float), all_ix)
+        self.cpg.apply_action(np.asarray(actions, float), all_ix)
         b = self.batch
         start_pose = b.pose().copy()
         t_start = b.t.copy()
