@@ -118,9 +118,11 @@ class PPOConfig:
     clip_reward: float = 10.0
     total_steps: int = 2_000_000
     """environment steps (cycles) of this phase"""
-    kernel: str = "numpy"
-    """mini-batch update implementation: `numpy` (fast) or `torch`; both compute the same
-    gradient and Adam step (tests check them against autograd and each other)"""
+    kernel: str = "c"
+    """mini-batch update implementation: `c` (fastest: ppo/csrc/ppo_step.c, built on first use;
+    falls back to `numpy` with a logged warning where no C compiler works), `numpy` or `torch`;
+    all compute the same loss gradient, clipping and Adam step (tests check them against
+    autograd + torch.optim.Adam)"""
 
     @property
     def batch_size(self) -> int:
@@ -358,7 +360,7 @@ def _check(c: TrainConfig) -> None:
         need(p.minibatch_size >= 2 and p.batch_size % p.minibatch_size == 0,
              f"{name}.minibatch_size must be >= 2 and divide num_envs * num_steps = {p.batch_size}")
         need(0 < p.gamma <= 1 and 0 <= p.gae_lambda <= 1, f"{name}.gamma in (0, 1], gae_lambda in [0, 1]")
-        need(p.kernel in ("numpy", "torch"), f"{name}.kernel must be 'numpy' or 'torch', got '{p.kernel}'")
+        need(p.kernel in ("c", "numpy", "torch"), f"{name}.kernel must be 'c', 'numpy' or 'torch', got '{p.kernel}'")
         need(p.lr > 0 and p.update_epochs >= 1 and p.total_steps >= 0, f"{name}.lr > 0, update_epochs >= 1, total_steps >= 0")
     t = c.task
     need(0 < t.dist_min <= t.dist_max, "task.dist_min must be in (0, dist_max]")
@@ -383,10 +385,10 @@ def full_config() -> TrainConfig:
         name="full",
         dataset=DatasetConfig(n_episodes=960, cycles_per_episode=48, n_fish=32, flow_fraction=0.25),
         surrogate=SurrogateConfig(max_epochs=300),
-        ppo=PPOConfig.surrogate(total_steps=2_000_000),
+        ppo=PPOConfig.surrogate(total_steps=3_000_000),
         ppo_refine=PPOConfig.cfd(num_envs=16, num_steps=32),
-        refine=RefineConfig(rounds=6, k_surrogate_iters=2, plant_steps=2048),
-        eval=EvalConfig(episodes=48),
+        refine=RefineConfig(rounds=8, k_surrogate_iters=2, plant_steps=4096),
+        eval=EvalConfig(episodes=64),
     ).validate()
 
 
