@@ -33,7 +33,9 @@ def test_parse_the_example_and_round_trip():
     ("lateral=0.2,lateral=0.3", "given twice"),
     ("gust=0.2", "needs a mean inflow"),
     ("inflow=0.05,gust=1.5", "below 1"),
-    ("jet=3", "takes 2 to 3"),
+    ("jet=3", "takes 2 to 5"),
+    ("jet=3:1:0.2:0.5", "needs both X0 and WIDTH"),
+    ("jet=3:1:0.2:0.5:0", "plume width"),
     ("jet=3:-1", "must be > 0"),
     ("inflow=-0.1", ">= 0"),
     ("inflow=0.1,,jet=1:1", "empty part"),
@@ -118,3 +120,41 @@ def test_gusts_are_seeded(still):
     _, c = _drive("inflow=0.05,gust=0.2:0.3", seed=2)
     assert np.array_equal(a, b)
     assert np.abs(a - c).max() > 1e-4
+
+
+def test_jet_plume_round_trip_and_profile():
+    s = FlowSpec.parse("jet=1:2:0.2:0.8:0.3")
+    (j,) = s.jets
+    assert (j.x0, j.width) == (0.8, 0.3) and FlowSpec.parse(s.to_string()) == s
+    assert j.profile(np.array([0.8]))[0] == 1.0
+    assert j.profile(np.array([0.95]))[0] == pytest.approx(math.exp(-1.0))  # 1/e at half width
+    assert FlowSpec.parse("jet=1:2").jets[0].profile(None) == 1.0  # uniform jet
+
+
+def test_jet_plume_acts_only_where_the_fish_is(still):
+    """A plume far from the fish's path changes nothing; one across its path pushes it while
+    it crosses, less than a uniform jet of the same speed and window."""
+    p0, tr0 = still
+    _, far = _drive("jet=1:4:0.2:50:0.3")
+    assert np.abs(far - tr0).max() < 1e-12
+    _, near = _drive("jet=1:4:0.2:0.6:0.3")
+    _, uniform = _drive("jet=1:4:0.2")
+    dy_near = near[-1, 1] - tr0[-1, 1]
+    dy_uniform = uniform[-1, 1] - tr0[-1, 1]
+    assert 0.005 < dy_near < 0.8 * dy_uniform, (dy_near, dy_uniform)
+
+
+def test_jet_plume_same_in_the_batch_and_the_inline_plant():
+    from pdfs_train.plant import PlantBatch
+
+    flow = "jet=0.5:2:0.2:0.3:0.3"
+    p = FishPlant(flow=flow, seed=4)
+    b = PlantBatch(2, flow=flow, seed=4)
+    a = math.radians(20)
+    ph = np.array([0.0, -math.pi / 3, -2 * math.pi / 3])
+    for _ in range(600):
+        sp = a * np.sin(2 * math.pi * 3.0 * p.t + ph)
+        p.step(sp, 5)
+        b.step(sp, 5)
+    assert np.allclose(p.pose(), b.pose()[0], rtol=0, atol=1e-9)
+    assert abs(p.pose()[1]) > 1e-3  # the plume did push

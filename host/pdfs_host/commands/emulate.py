@@ -28,8 +28,9 @@ EPILOG_TAIL = """
 
 FLOW: the plant's flow perturbations (pdfs_train.plant.FlowSpec; docs/plant.md), a comma
 list of: inflow=U (mean current, m/s, towards -x), lateral=F[:AMP] (wave-maker, Hz, m/s),
-gust=FRAC[:PERIOD] (random gusts of +-FRAC of the inflow), jet=T0:DUR[:SPEED] (a cross-flow
-jet; T0 in seconds of the emulator's virtual time since it started). Example:
+gust=FRAC[:PERIOD] (random gusts of +-FRAC of the inflow), jet=T0:DUR[:SPEED[:X0:WIDTH]] (a
+cross-flow jet; T0 in seconds of the emulator's virtual time since it started; with X0:WIDTH a
+plume across the tank at x = X0 m, WIDTH m wide, felt at the fish's head). Example:
 `lateral=0.2,gust=0.2,jet=3:1.5,inflow=0.05`.
 
 Counts of every injected fault are printed on stderr at exit and kept in the status file

@@ -3,8 +3,9 @@
 The paper (appendix D, "Additional perturbation experiments") tests the fish under
 (i) lateral inflow oscillations from a wave-maker at 0.1-0.3 Hz, (ii) randomised inflow gusts
 of +-20 % of the velocity and (iii) transient cross-flow from side-mounted jets. Here each is
-a term of a spatially uniform medium velocity (tank frame, m/s) that MuJoCo's fluid model and
-the explicit tail force both see. Every term is switchable; the random parts (the wave-maker's
+a term of the medium velocity (tank frame, m/s) that MuJoCo's fluid model and the explicit
+tail force both see, uniform over the fish (MuJoCo's `opt.wind` is one vector per model); a jet
+may be a plume at a place in the tank, evaluated at the head's position. Every term is switchable; the random parts (the wave-maker's
 phase, the gust sequence) come from a seeded NumPy generator.
 
 Spec grammar (`FlowSpec.parse`), a comma-separated list of parts, in any order:
@@ -13,7 +14,7 @@ Spec grammar (`FlowSpec.parse`), a comma-separated list of parts, in any order:
     part    := "inflow=" U
              | "lateral=" F [":" AMP]
              | "gust=" FRAC [":" PERIOD]
-             | "jet=" T0 ":" DUR [":" SPEED]
+             | "jet=" T0 ":" DUR [":" SPEED [":" X0 ":" WIDTH]]
 
     inflow=U          mean current of U m/s flowing towards -x (head-on for a fish that starts
                       at yaw 0), U >= 0
@@ -24,7 +25,11 @@ Spec grammar (`FlowSpec.parse`), a comma-separated list of parts, in any order:
                       (default 1.0), raised-cosine interpolation between them. Needs inflow.
     jet=T0:DUR[:SPEED] one cross-flow jet: lateral velocity SPEED m/s (default 0.15; negative =
                       towards -y) from T0 s for DUR s, raised-cosine ramps over the first and
-                      last 20 % of DUR. May be repeated.
+                      last 20 % of DUR. May be repeated. With X0:WIDTH the jet is a plume
+                      across the tank at x = X0 m (tank frame; the fish starts at x = 0 facing
+                      +x), Gaussian in x with 1/e full width WIDTH m (a turbulent jet's
+                      self-similar profile): the fish feels SPEED exp(-(2 (x - X0) / WIDTH)^2)
+                      at its head's x. Without them it is uniform in space (a time window).
 
 Times are simulated seconds since the plant's reset. Example:
 `lateral=0.2,gust=0.2,jet=3:1.5,inflow=0.05`.
@@ -54,6 +59,17 @@ class Jet:
     t0: float
     duration: float
     speed: float = JET_SPEED_DEFAULT
+    x0: float | None = None  # plume centre, tank x (m); None: uniform in space
+    width: float = 0.0  # plume 1/e full width (m)
+
+    def profile(self, x: np.ndarray | None) -> np.ndarray | float:
+        """The plume's share of SPEED at tank positions x (1 for a uniform jet)."""
+        if self.x0 is None:
+            return 1.0
+        if x is None:
+            raise ValueError("a jet plume (jet=T0:DUR:SPEED:X0:WIDTH) needs the fish's position")
+        z = 2.0 * (np.asarray(x, dtype=float) - self.x0) / self.width
+        return np.exp(-z * z)
 
 
 @dataclass(frozen=True)
@@ -115,15 +131,21 @@ class FlowSpec:
                 if len(nums) > 1:
                     kw["gust_period"] = _positive(part, nums[1], "the gust period (s)")
             elif key == "jet":
-                _arity(part, nums, 2, 3)
+                if len(nums) == 4:
+                    raise FlowSpecError(f"{part!r}: a plume needs both X0 and WIDTH: "
+                                        "jet=T0:DUR:SPEED:X0:WIDTH, e.g. jet=3:1.5:0.15:0.8:0.3")
+                _arity(part, nums, 2, 5)
                 t0 = _nonneg(part, nums[0], "the jet start time (s)")
                 dur = _positive(part, nums[1], "the jet duration (s)")
                 speed = nums[2] if len(nums) > 2 else JET_SPEED_DEFAULT
-                jets.append(Jet(t0, dur, speed))
+                if len(nums) == 5:
+                    jets.append(Jet(t0, dur, speed, nums[3], _positive(part, nums[4], "the plume width (m)")))
+                else:
+                    jets.append(Jet(t0, dur, speed))
             else:
                 raise FlowSpecError(
                     f"unknown flow part {key!r} in {text!r}; known: inflow=U, lateral=F[:AMP], "
-                    "gust=FRAC[:PERIOD], jet=T0:DUR[:SPEED]"
+                    "gust=FRAC[:PERIOD], jet=T0:DUR[:SPEED[:X0:WIDTH]]"
                 )
         if "gust_frac" in kw and kw.get("inflow", 0.0) == 0.0:
             raise FlowSpecError(
@@ -142,7 +164,8 @@ class FlowSpec:
         if self.gust_frac is not None:
             parts.append(f"gust={self.gust_frac:g}:{self.gust_period:g}")
         for j in self.jets:
-            parts.append(f"jet={j.t0:g}:{j.duration:g}:{j.speed:g}")
+            plume = "" if j.x0 is None else f":{j.x0:g}:{j.width:g}"
+            parts.append(f"jet={j.t0:g}:{j.duration:g}:{j.speed:g}{plume}")
         return ",".join(parts) if parts else "none"
 
 
@@ -207,7 +230,13 @@ class FlowField:
         new = np.stack([r.uniform(-frac, frac, nblk) for r in self._rngs])
         self._gust = np.concatenate([self._gust, new], axis=1)
 
-    def velocity(self, t: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
+    @property
+    def needs_position(self) -> bool:
+        return any(j.x0 is not None for j in self.spec.jets)
+
+    def velocity(self, t: np.ndarray, idx: np.ndarray | None = None, x: np.ndarray | None = None) -> np.ndarray:
+        """(n, 2) world velocities at the fish's times t (n,); x (n,): their tank x (m), needed
+        only by jet plumes."""
         s = self.spec
         t = np.asarray(t, dtype=float)
         out = np.zeros((t.shape[0], 2))
@@ -228,7 +257,7 @@ class FlowField:
         if s.lateral_hz is not None:
             out[:, 1] += s.lateral_amp * np.sin(2.0 * math.pi * s.lateral_hz * t + self._lat_phase[ix])
         for j in s.jets:
-            out[:, 1] += j.speed * _window(t, j.t0, j.duration)
+            out[:, 1] += j.speed * _window(t, j.t0, j.duration) * j.profile(x)
         return out
 
 

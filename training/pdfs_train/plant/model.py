@@ -213,6 +213,7 @@ class _Engine:
         if seed is not None:
             self._rngs = self._spawn(seed)
         self.flow = FlowField(self.flow_spec, self._episode_rngs())
+        self._plume = self.flow.needs_position
         poses = np.zeros((self.n, 3)) if pose is None else _as_rows(pose, self.n, 3, "pose")
         vels = np.zeros((self.n, 3)) if velocity is None else _as_rows(velocity, self.n, 3, "velocity")
         d = self._scratch
@@ -316,7 +317,13 @@ class _Engine:
         if not still:
             h = 1e-3
             tm = t + 0.5 * self.K * self.dt
-            du = ((self.flow.velocity(np.array([tm + h]), self._ix0) - self.flow.velocity(np.array([tm - h]), self._ix0))
+            if self._plume:  # the water's velocity along the head's path (material derivative)
+                xd = st[7]
+                xm = st[1] + xd * 0.5 * self.K * self.dt
+                xa, xb = np.array([xm + xd * h]), np.array([xm - xd * h])
+            else:
+                xa = xb = None
+            du = ((self.flow.velocity(np.array([tm + h]), self._ix0, xa) - self.flow.velocity(np.array([tm - h]), self._ix0, xb))
                   / (2 * h))[0].tolist()
         for j in range(4):
             cj, sj = c[j], s[j]
@@ -354,7 +361,8 @@ class _Engine:
             xf[b, 5] = tz[j]
         xa[:] = xf
         if not still:
-            w = self.flow.velocity(np.array([t + 0.5 * self.K * self.dt]), self._ix0)
+            xm = np.array([st[1] + st[7] * 0.5 * self.K * self.dt]) if self._plume else None
+            w = self.flow.velocity(np.array([t + 0.5 * self.K * self.dt]), self._ix0, xm)
             self.wind[0] = w[0]
             self.models[0].opt.wind[0] = w[0, 0]
             self.models[0].opt.wind[1] = w[0, 1]
@@ -455,7 +463,13 @@ class _Engine:
             # 2) an accelerating medium pushes the fish (Froude-Krylov + lateral added mass)
             h = 1e-3
             tm = t + 0.5 * self.K * self.dt
-            du = (self.flow.velocity(tm + h, ix) - self.flow.velocity(tm - h, ix)) / (2 * h)
+            if self._plume:  # the water's velocity along the head's path (material derivative)
+                xd = st[:, 7]
+                xm = st[:, 1] + xd * 0.5 * self.K * self.dt
+                xa, xb = xm + xd * h, xm - xd * h
+            else:
+                xa = xb = None
+            du = (self.flow.velocity(tm + h, ix, xa) - self.flow.velocity(tm - h, ix, xb)) / (2 * h)
             along = du[:, :1] * c + du[:, 1:2] * s
             fx += (self.m_phys + self.ma) * du[:, :1] - self.ma * along * c
             fy += (self.m_phys + self.ma) * du[:, 1:2] - self.ma * along * s
@@ -484,7 +498,8 @@ class _Engine:
         if self.inline:
             self.datas[0].xfrc_applied[:] = xf[0]
         if not still:
-            w = self.flow.velocity(t + 0.5 * self.K * self.dt, ix)
+            xm = st[:, 1] + st[:, 7] * 0.5 * self.K * self.dt if self._plume else None
+            w = self.flow.velocity(t + 0.5 * self.K * self.dt, ix, xm)
             self.wind[ix] = w
             for row, i in enumerate(ix):
                 self.models[i].opt.wind[0] = w[row, 0]
