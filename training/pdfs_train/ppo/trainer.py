@@ -13,6 +13,7 @@ optimisation runs on one policy.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -22,8 +23,28 @@ import torch
 
 from pdfs_train.config import PPOConfig
 from pdfs_train.ppo.agent import Adam, Agent, clip_grad_norm_
+from pdfs_train.ppo.ckernel import CKernelUnavailable, CStep
 from pdfs_train.ppo.core import ObsNormalizer, RewardScaler, gae
 from pdfs_train.ppo.npkernel import NumpyStep
+
+_log = logging.getLogger(__name__)
+
+
+def make_step(agent: Agent, opt: Adam, kernel: str):
+    """(kernel name in use, step object or None for torch). `c` falls back to `numpy` with one
+    logged warning where the C kernel cannot be built (no compiler, build error)."""
+    if kernel == "c":
+        try:
+            return "c", CStep(agent, opt)
+        except CKernelUnavailable as e:
+            _log.warning("PPO: C update kernel unavailable (%s); using the NumPy kernel "
+                        "(same arithmetic, ~2x slower update; set ppo.kernel = \"numpy\" to silence)", e)
+            kernel = "numpy"
+    if kernel == "numpy":
+        return "numpy", NumpyStep(agent, opt)
+    if kernel == "torch":
+        return "torch", None
+    raise ValueError(f"unknown PPO kernel {kernel!r} (c, numpy or torch)")
 
 
 @dataclass
@@ -50,7 +71,7 @@ class PhaseState:
     def __init__(self, ppo: "PPO", env, cfg: PPOConfig):
         self.env, self.cfg = env, cfg
         self.opt = Adam(ppo.agent.theta, cfg.lr, eps=1e-5)
-        self.np_step = NumpyStep(ppo.agent, self.opt) if cfg.kernel == "numpy" else None
+        self.kernel, self.step = make_step(ppo.agent, self.opt, cfg.kernel)
         self.rs = RewardScaler(env.num_envs, cfg.gamma, cfg.clip_reward, cfg.norm_reward)
         raw = env.reset_tensor()
         ppo.obs_norm.update(raw)
@@ -113,20 +134,29 @@ class PPO:
             ad = adv[perm].view(k, mb)
             if cfg.norm_adv:
                 ad = Agent.normalize_minibatch_adv(ad)
-            if st.np_step is not None:
+            if st.kernel == "c":
                 on, an, ln, adn, rn, vn = (t.numpy() for t in (o, a, l, ad, r, v))
-                for i in range(k):
-                    st.np_step.step(on[i], an[i], ln[i], adn[i], rn[i], vn[i], cfg.clip_coef, cfg.ent_coef,
-                                    cfg.vf_coef, cfg.clip_vloss, cfg.max_grad_norm)
+                st.step.epoch(on, an, ln, adn, rn, vn, cfg.clip_coef, cfg.ent_coef, cfg.vf_coef, cfg.clip_vloss,
+                              cfg.max_grad_norm)
+                # statistics of the last mini-batch after the epoch's updates (CleanRL logs these)
+                pg, vl, ratio, logratio = (torch.as_tensor(z) for z in st.step.grad_stats(
+                    on[-1], an[-1], ln[-1], adn[-1], rn[-1], vn[-1], cfg.clip_coef, cfg.ent_coef, cfg.vf_coef,
+                    cfg.clip_vloss))
             else:
-                for i in range(k):
-                    ag.loss_and_grad(o[i], a[i], l[i], ad[i], r[i], v[i], cfg.clip_coef, cfg.ent_coef,
-                                     cfg.vf_coef, cfg.clip_vloss, False, stats=False)
-                    clip_grad_norm_(ag.grad, cfg.max_grad_norm)
-                    st.opt.step(ag.grad)
-            # statistics of the last mini-batch after the epoch's updates (CleanRL logs these)
-            pg, vl, ratio, logratio = ag.loss_and_grad(o[-1], a[-1], l[-1], ad[-1], r[-1], v[-1], cfg.clip_coef,
-                                                       cfg.ent_coef, cfg.vf_coef, cfg.clip_vloss, False)
+                if st.kernel == "numpy":
+                    on, an, ln, adn, rn, vn = (t.numpy() for t in (o, a, l, ad, r, v))
+                    for i in range(k):
+                        st.step.step(on[i], an[i], ln[i], adn[i], rn[i], vn[i], cfg.clip_coef, cfg.ent_coef,
+                                     cfg.vf_coef, cfg.clip_vloss, cfg.max_grad_norm)
+                else:
+                    for i in range(k):
+                        ag.loss_and_grad(o[i], a[i], l[i], ad[i], r[i], v[i], cfg.clip_coef, cfg.ent_coef,
+                                         cfg.vf_coef, cfg.clip_vloss, False, stats=False)
+                        clip_grad_norm_(ag.grad, cfg.max_grad_norm)
+                        st.opt.step(ag.grad)
+                # statistics of the last mini-batch after the epoch's updates (CleanRL logs these)
+                pg, vl, ratio, logratio = ag.loss_and_grad(o[-1], a[-1], l[-1], ad[-1], r[-1], v[-1], cfg.clip_coef,
+                                                           cfg.ent_coef, cfg.vf_coef, cfg.clip_vloss, False)
             approx_kl = float(((ratio - 1) - logratio).mean())
             stats = {"pg_loss": float(pg), "v_loss": float(vl), "approx_kl": approx_kl,
                      "clipfrac": float(((ratio - 1.0).abs() > cfg.clip_coef).float().mean()), "epochs": epoch + 1}
