@@ -218,3 +218,34 @@ def test_no_torch_in_the_plant():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        env={"PYTHONPATH": ":".join(sys.path)})
     assert r.returncode == 0, r.stderr
+
+
+def test_batch_reset_of_some_fish_leaves_the_others_and_repeats_their_episodes():
+    """reset(idx=...) restarts only those fish, each with its next flow realisation: fish 1's
+    second episode is the same whether the whole batch or fish 1 alone was reset."""
+    flow = "inflow=0.05,gust=0.2:0.3,lateral=0.2"
+    sp = np.radians([[15, -5, 20], [10, 10, -10], [0, 20, 5]])
+
+    def run(b, steps=400):
+        for _ in range(steps // 5):
+            b.step(sp, 5)
+
+    a = PlantBatch(3, seed=5, flow=flow)
+    ref = PlantBatch(3, seed=5, flow=flow)
+    run(a)
+    run(ref)
+    a.reset(idx=[1], pose=(0.1, 0.2, 0.3))
+    ref_all = PlantBatch(3, seed=5, flow=flow)
+    run(ref_all)
+    ref_all.reset(pose=(0.1, 0.2, 0.3))
+    assert a.steps.tolist() == [400, 0, 400]
+    assert np.allclose(a.pose()[1], (0.1, 0.2, 0.3)) and a.energy_j[1] == 0.0
+    run(a)
+    run(ref)
+    run(ref_all)
+    assert np.array_equal(a.pose()[[0, 2]], ref.pose()[[0, 2]])  # untouched fish go on as before
+    assert np.allclose(a.pose()[1], ref_all.pose()[1], rtol=0, atol=1e-12)  # same 2nd episode
+    with pytest.raises(ValueError, match="without idx"):
+        a.reset(seed=1, idx=[0])
+    with pytest.raises(ValueError, match="fish numbers"):
+        a.reset(idx=[3])

@@ -10,8 +10,9 @@ are applied at the wrap step itself (contracts.md 4, `Cpg.apply_action`), so tra
 queues a gait.
 
 A trial starts at rest: `reset(idx)` stops fish idx (the CPG's stop law), lets them settle
-for `settle_s` of plant time, and the trial frame is the pose reached then (PlantBatch resets
-only all fish at once; a tank trial also starts from wherever the stopped fish floats).
+for `settle_s` of plant time, and the trial frame is the pose reached then, as a tank trial
+starts from wherever the stopped fish floats (`PlantBatch.reset(idx=...)` would teleport it to
+a pose at rest instead, which no tank can do).
 """
 
 from __future__ import annotations

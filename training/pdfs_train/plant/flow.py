@@ -221,6 +221,17 @@ class FlowField:
         if spec.gust_frac is not None:
             self._extend_gusts(2)
 
+    def redraw(self, idx: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """A new realisation for fish idx from their new generators (the others keep theirs),
+        drawn in the same order as a fresh FlowField: the phase, then the gust values."""
+        frac = self.spec.gust_frac or 0.0
+        have = self._gust.shape[1]
+        for i, r in zip(np.asarray(idx).reshape(-1).tolist(), rngs):
+            self._rngs[i] = r
+            self._lat_phase[i] = r.uniform(0.0, 2.0 * math.pi)
+            if have:
+                self._gust[i] = r.uniform(-frac, frac, have)
+
     def _extend_gusts(self, need: int) -> None:
         have = self._gust.shape[1]
         if need <= have:

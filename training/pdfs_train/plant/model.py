@@ -209,36 +209,50 @@ class _Engine:
         return [np.random.default_rng(r.integers(0, 2**63)) for r in self._rngs]
 
     # ---- reset -------------------------------------------------------------------------
-    def reset(self, seed, pose, velocity=None) -> None:
-        if seed is not None:
-            self._rngs = self._spawn(seed)
-        self.flow = FlowField(self.flow_spec, self._episode_rngs())
-        self._plume = self.flow.needs_position
-        poses = np.zeros((self.n, 3)) if pose is None else _as_rows(pose, self.n, 3, "pose")
-        vels = np.zeros((self.n, 3)) if velocity is None else _as_rows(velocity, self.n, 3, "velocity")
+    def reset(self, seed, pose, velocity=None, idx=None) -> None:
+        """Fish idx (default all) back to rest at pose / with velocity, each with its next flow
+        realisation (or, for all fish, re-seeded when seed is given)."""
+        if idx is None:
+            if seed is not None:
+                self._rngs = self._spawn(seed)
+            self.flow = FlowField(self.flow_spec, self._episode_rngs())
+            self._plume = self.flow.needs_position
+            ix = np.arange(self.n)
+        else:
+            if seed is not None:
+                raise ValueError("seed re-seeds every fish: call reset(seed=...) without idx, or "
+                                 "reset(idx=...) without seed for the fish's next episode")
+            ix = np.unique(np.asarray(idx, dtype=np.int64).reshape(-1))
+            if len(ix) == 0:
+                return
+            if ix[0] < 0 or ix[-1] >= self.n:
+                raise ValueError(f"idx must be fish numbers in [0, {self.n}), got {idx!r}")
+            self.flow.redraw(ix, [np.random.default_rng(self._rngs[i].integers(0, 2**63)) for i in ix.tolist()])
+        m = len(ix)
+        poses = np.zeros((m, 3)) if pose is None else _as_rows(pose, m, 3, "pose")
+        vels = np.zeros((m, 3)) if velocity is None else _as_rows(velocity, m, 3, "velocity")
         d = self._scratch
-        all_ix = np.arange(self.n)
-        for i in range(self.n):
+        for row, i in enumerate(ix.tolist()):
             for dd in (d, self.datas[i]) if self.inline else (d,):
                 mujoco.mj_resetData(self.models[i], dd)
-                dd.qpos[:3] = poses[i]
-                cy, sy = math.cos(poses[i, 2]), math.sin(poses[i, 2])
-                u, v, r = vels[i]
+                dd.qpos[:3] = poses[row]
+                cy, sy = math.cos(poses[row, 2]), math.sin(poses[row, 2])
+                u, v, r = vels[row]
                 dd.qvel[:3] = (cy * u - sy * v, sy * u + cy * v, r)
                 mujoco.mj_forward(self.models[i], dd)
             mujoco.mj_getState(self.models[i], d, self.state[i], _STATE)
             self.sens[i] = d.sensordata
-        self.steps[:] = 0
-        self.wind[:] = 0.0
-        for mm in self.models:
-            mm.opt.wind[:] = 0.0
-        self.energy[:] = 0.0
-        self.cum[:] = 0.0
-        self.acc_sum[:] = 0.0
-        self.ctrl[:] = 0.0
-        self.tail.reset(all_ix)
-        self.p_last[:] = self.power.total_power(self.sens[:, 0:3], self.sens[:, 3:6])
-        self._update_force(all_ix)
+            self.models[i].opt.wind[:] = 0.0
+        self.steps[ix] = 0
+        self.wind[ix] = 0.0
+        self.energy[ix] = 0.0
+        self.cum[ix] = 0.0
+        self.acc_sum[ix] = 0.0
+        self.ctrl[ix] = 0.0
+        self.xfrc[ix] = 0.0
+        self.tail.reset(ix)
+        self.p_last[ix] = self.power.total_power(self.sens[ix, 0:3], self.sens[ix, 3:6])
+        self._update_force(ix)
 
     # ---- stepping ----------------------------------------------------------------------
     def step_one(self, sp, nsteps: int) -> None:
@@ -675,9 +689,12 @@ class PlantBatch:
         """Stop the rollout thread pool now (it also stops when the batch is collected)."""
         self._e.close()
 
-    def reset(self, seed: int | None = None, pose=None, velocity=None) -> None:
-        """pose, velocity: (n, 3) or (3,) (x, y, yaw) and body (u, v, r); default rest at 0."""
-        self._e.reset(_norm_seed(seed), pose, velocity)
+    def reset(self, seed: int | None = None, pose=None, velocity=None, idx=None) -> None:
+        """pose, velocity: (m, 3) or (3,) (x, y, yaw) and body (u, v, r) for the m fish reset;
+        default rest at 0. idx: reset only these fish (each to its next flow realisation, the
+        others untouched; not with seed). Fish i's sequence of episodes is the same whichever
+        other fish are reset with it."""
+        self._e.reset(_norm_seed(seed), pose, velocity, idx)
 
     def step(self, setpoints_rad, nsteps=1, idx=None) -> None:
         """Hold setpoints (n, 3) or (3,) for nsteps (int, or (len(idx),) per fish) steps.
