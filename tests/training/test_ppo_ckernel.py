@@ -2,7 +2,8 @@
 its bits do not depend on the instruction set it was built for; the trainer uses it by
 default and falls back to NumPy, with a logged warning, where it cannot be built.
 
-Tolerances (float32): gradient atol 1e-6 + rtol 1e-4 (as the torch/NumPy kernels' test: the
+Tolerances (float32): the rollout's forward pass (mean, value) atol 1e-6 + rtol 1e-5; gradient
+atol 1e-6 + rtol 1e-4 (as the torch/NumPy kernels' test: the
 sums run in another order than torch's matmuls); ratio, logratio and the losses rtol 1e-5;
 parameters after 12 clipped Adam steps atol 1e-6 (one step moves a parameter by up to ~lr =
 3e-4); the kernel's tanh within 6 ulp (4e-7 absolute) of the float64 tanh."""
@@ -60,6 +61,14 @@ def _flat_autograd_grad(ag: Agent, b, clip_vloss):
     g["cW3"][:], g["cb3"][:] = critic[4].weight.grad, critic[4].bias.grad
     g["log_std"][:] = log_std.grad
     return flat
+
+
+def test_c_forward_equals_torch_forward():
+    ag = _agent()
+    x = torch.randn(64, 12, generator=torch.Generator().manual_seed(3)) * 2
+    mu, v = ckernel.CStep(ag, Adam(ag.theta, 3e-4)).forward(x)
+    mu_t, v_t = ag.forward(x)
+    assert torch.allclose(mu, mu_t, atol=1e-6, rtol=1e-5) and torch.allclose(v, v_t, atol=1e-6, rtol=1e-5)
 
 
 @pytest.mark.parametrize("clip_vloss", [True, False])

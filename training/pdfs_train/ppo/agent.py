@@ -95,7 +95,10 @@ class Agent:
 
     def act(self, x: torch.Tensor, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Samples a ~ N(mu, std): (action, log-prob, value)."""
-        mu, v = self.forward(x)
+        return self.sample(*self.forward(x), gen)
+
+    def sample(self, mu: torch.Tensor, v: torch.Tensor, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """`act` given the forward pass (mu, v) from any kernel."""
         ls = self.p["log_std"]
         eps = torch.randn(mu.shape, generator=gen)
         a = mu + eps * ls.exp()

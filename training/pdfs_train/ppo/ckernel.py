@@ -27,6 +27,7 @@ import threading
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from pdfs_train.ppo.agent import Adam, Agent
 
@@ -130,6 +131,8 @@ def open_library(path: Path) -> ctypes.CDLL:
     lib.ppo_epoch.restype = i
     lib.ppo_grad.argtypes = [i, i, i, i, fp, fp, fp, fp, fp, fp, fp, fp, f, f, f, i, fp, fp, fp]
     lib.ppo_grad.restype = i
+    lib.ppo_forward.argtypes = [i, i, i, i, fp, fp, fp, fp]
+    lib.ppo_forward.restype = i
     lib.ppo_param_count.argtypes = [i, i, i]
     lib.ppo_param_count.restype = lg
     lib.ppo_tanh_n.argtypes = [fp, fp, lg]
@@ -190,6 +193,16 @@ class CStep:
         self.grad = agent.grad.numpy()
         self.m = opt.m.numpy()
         self.v = opt.v.numpy()
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean (B, A), value (B,)) as Agent.forward, for normalised observations x (B, O)."""
+        xn = _f32c(x.numpy() if isinstance(x, torch.Tensor) else x, "x", (np.shape(x)[0], self.O))
+        B = xn.shape[0]
+        mu, v = np.empty((B, self.A), np.float32), np.empty(B, np.float32)
+        rc = self.lib.ppo_forward(self.O, self.H, self.A, B, _ptr(self.theta), _ptr(xn), _ptr(mu), _ptr(v))
+        if rc != 0:
+            raise RuntimeError(f"ppo_forward failed ({rc})")
+        return torch.from_numpy(mu), torch.from_numpy(v)
 
     def grad_only(self, x, act, old_lp, adv, ret, old_v, clip_coef, ent_coef, vf_coef, clip_vloss):
         """Gradient into agent.grad for one mini-batch (normalised advantages); (ratio, logratio)."""

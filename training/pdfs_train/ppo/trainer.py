@@ -100,8 +100,9 @@ class PPO:
         rews = torch.empty(T, N)
         ended = torch.empty(T, N, dtype=torch.bool)
         x = st.next_obs
+        c_fwd = st.step.forward if st.kernel == "c" else None
         for t in range(T):
-            a, lp, v = ag.act(x, self.gen)
+            a, lp, v = ag.sample(*c_fwd(x), self.gen) if c_fwd else ag.act(x, self.gen)
             obs[t], acts[t], lps[t], vals[t] = x, a, lp, v
             raw, r, term, trunc, final_raw = env.step_tensor(a)
             done = term | trunc

@@ -311,43 +311,50 @@ static void transpose(float *restrict dst, const float *restrict src, int rows, 
             dst[(long)c * rows + r] = src[(long)r * cols + c];
 }
 
-/* Gradient of the PPO loss for one mini-batch of B into g (length L.n); advantages already
- * normalised. ratio/logratio (B each) may be NULL. */
-static void grad_one(const struct layout *L, const float *restrict th, float *restrict g, float *restrict s,
-                     int B, const float *restrict x, const float *restrict act, const float *restrict old_lp,
-                     const float *restrict adv, const float *restrict ret, const float *restrict old_v,
-                     float clip_coef, float ent_coef, float vf_coef, int clip_vloss,
-                     float *restrict ratio_out, float *restrict logratio_out, double *restrict losses)
+/* Scratch of one mini-batch (ppo_scratch_floats floats), carved into named arrays. */
+struct scratch {
+    float *h1, *g_z1, *h2a, *h2c, *g_z2a, *g_z2c, *mu, *g_mu, *v, *g_v, *W1T, *g_W1T, *aW2T, *cW2T, *h2aT, *h2cT, *muT, *vT;
+};
+
+static struct scratch carve(const struct layout *L, int B, float *s)
 {
     const int O = L->O, H = L->H, A = L->A, H2 = 2 * H;
-    float *h1 = s;              s += (long)B * H2;
-    float *g_z1 = s;            s += (long)B * H2;
-    float *h2a = s;             s += (long)B * H;
-    float *h2c = s;             s += (long)B * H;
-    float *g_z2a = s;           s += (long)B * H;
-    float *g_z2c = s;           s += (long)B * H;
-    float *mu = s;              s += (long)B * A;
-    float *g_mu = s;            s += (long)B * A;
-    float *v = s;               s += B;
-    float *g_v = s;             s += B;
-    float *W1T = s;             s += (long)O * H2;
-    float *g_W1T = s;           s += (long)O * H2;
-    float *aW2T = s;            s += (long)H * H;
-    float *cW2T = s;            s += (long)H * H;
-    float *h2aT = s;            s += (long)H * B;
-    float *h2cT = s;            s += (long)H * B;
-    float *muT = s;             s += (long)A * B;
-    float *vT = s;
+    struct scratch S;
+    S.h1 = s;    s += (long)B * H2;
+    S.g_z1 = s;  s += (long)B * H2;
+    S.h2a = s;   s += (long)B * H;
+    S.h2c = s;   s += (long)B * H;
+    S.g_z2a = s; s += (long)B * H;
+    S.g_z2c = s; s += (long)B * H;
+    S.mu = s;    s += (long)B * A;
+    S.g_mu = s;  s += (long)B * A;
+    S.v = s;     s += B;
+    S.g_v = s;   s += B;
+    S.W1T = s;   s += (long)O * H2;
+    S.g_W1T = s; s += (long)O * H2;
+    S.aW2T = s;  s += (long)H * H;
+    S.cW2T = s;  s += (long)H * H;
+    S.h2aT = s;  s += (long)H * B;
+    S.h2cT = s;  s += (long)H * B;
+    S.muT = s;   s += (long)A * B;
+    S.vT = s;
+    return S;
+}
 
+/* Forward pass of actor and critic for x (B x O): S->h1, h2a, h2c, mu (B x A), v (B). */
+static void forward(const struct layout *L, const float *restrict th, int B, const float *restrict x,
+                    const struct scratch *S)
+{
+    const int O = L->O, H = L->H, A = L->A, H2 = 2 * H;
+    float *h1 = S->h1, *h2a = S->h2a, *h2c = S->h2c, *mu = S->mu, *v = S->v;
+    float *W1T = S->W1T, *aW2T = S->aW2T, *cW2T = S->cW2T, *h2aT = S->h2aT, *h2cT = S->h2cT, *muT = S->muT, *vT = S->vT;
     const float *W1 = th + L->W1, *b1 = th + L->b1, *aW2 = th + L->aW2, *ab2 = th + L->ab2;
     const float *aW3 = th + L->aW3, *ab3 = th + L->ab3, *cW2 = th + L->cW2, *cb2 = th + L->cb2;
-    const float *cW3 = th + L->cW3, *cb3 = th + L->cb3, *ls = th + L->ls;
+    const float *cW3 = th + L->cW3, *cb3 = th + L->cb3;
 
     transpose(W1T, W1, H2, O);
     transpose(aW2T, aW2, H, H);
     transpose(cW2T, cW2, H, H);
-
-    /* forward */
     lincomb_rows(B, h1, H2, x, O, 1, W1T, H2, O, H2);
     for (int b = 0; b < B; b++)
         bias_tanh(h1 + (long)b * H2, b1, H2);
@@ -367,6 +374,23 @@ static void grad_one(const struct layout *L, const float *restrict th, float *re
             mu[b * A + a] = muT[(long)a * B + b] + ab3[a];
         v[b] = vT[b] + cb3[0];
     }
+}
+
+/* Gradient of the PPO loss for one mini-batch of B into g (length L.n); advantages already
+ * normalised. ratio/logratio (B each) and losses (2) may be NULL. */
+static void grad_one(const struct layout *L, const float *restrict th, float *restrict g, float *restrict s,
+                     int B, const float *restrict x, const float *restrict act, const float *restrict old_lp,
+                     const float *restrict adv, const float *restrict ret, const float *restrict old_v,
+                     float clip_coef, float ent_coef, float vf_coef, int clip_vloss,
+                     float *restrict ratio_out, float *restrict logratio_out, double *restrict losses)
+{
+    const int O = L->O, H = L->H, A = L->A, H2 = 2 * H;
+    const struct scratch S = carve(L, B, s);
+    float *h1 = S.h1, *g_z1 = S.g_z1, *h2a = S.h2a, *h2c = S.h2c, *g_z2a = S.g_z2a, *g_z2c = S.g_z2c;
+    float *mu = S.mu, *g_mu = S.g_mu, *v = S.v, *g_v = S.g_v, *g_W1T = S.g_W1T;
+    const float *aW2 = th + L->aW2, *aW3 = th + L->aW3, *cW2 = th + L->cW2, *cW3 = th + L->cW3, *ls = th + L->ls;
+
+    forward(L, th, B, x, &S);
 
     /* loss terms (as npkernel.grad_only) */
     float ls_sum = 0.0f;
@@ -488,6 +512,24 @@ int ppo_grad(int O, int H, int A, int B, const float *theta, float *grad,
         return -2;
     grad_one(&L, theta, grad, s, B, x, act, old_lp, adv, ret, old_v, clip_coef, ent_coef, vf_coef, clip_vloss,
              ratio, logratio, losses);
+    free(s);
+    return 0;
+}
+
+/* Actor mean mu (B x A) and value v (B) for x (B x O) (the rollout's forward pass). Returns 0,
+ * -1 for bad dimensions, -2 out of memory. */
+int ppo_forward(int O, int H, int A, int B, const float *theta, const float *x, float *mu, float *v)
+{
+    if (check_dims(O, H, A, B))
+        return -1;
+    struct layout L = make_layout(O, H, A);
+    float *s = malloc(sizeof(float) * ppo_scratch_floats(B, O, H, A));
+    if (!s)
+        return -2;
+    const struct scratch S = carve(&L, B, s);
+    forward(&L, theta, B, x, &S);
+    memcpy(mu, S.mu, sizeof(float) * (size_t)B * A);
+    memcpy(v, S.v, sizeof(float) * (size_t)B);
     free(s);
     return 0;
 }
