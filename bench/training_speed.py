@@ -9,7 +9,9 @@ Measures (medians over repeats):
   tracker) cycle-steps per second; surrogate_vs_plant = the ratio (target >= 1000);
 - ppo_env_steps_per_s: this project's PPO on the surrogate env with the Table 3 surrogate
   column (64 envs x 32 steps = 2048 per update, mini-batch 64, 10 epochs), updates included
-  (target >= 20,000);
+  (target >= 20,000), with the default update kernel (`ppo_kernel`: the one actually used,
+  `c` unless it fell back), the rollout / update seconds per update, and the same with the
+  NumPy kernel (`ppo_numpy_kernel_*`) as the in-run baseline of the kernel;
 - sb3_ppo_env_steps_per_s: Stable-Baselines3 PPO on the same environment with the same settings
   (VecNormalize obs + reward, clip 10; Tanh 64x64 actor and critic; same env steps).
 The machine is shared: the JSON records the load average before and after.
@@ -18,6 +20,7 @@ The machine is shared: the JSON records the load average before and after.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import statistics
@@ -86,19 +89,25 @@ def bench_plant(n_fish: int, steps: int, repeats: int) -> float:
     return statistics.median(rates)
 
 
-def bench_ppo(sur, cfg: PPOConfig, updates: int, repeats: int) -> float:
+def bench_ppo(sur, cfg: PPOConfig, updates: int, repeats: int) -> dict:
+    """Median env-steps/s over `repeats` fresh runs of `updates` updates (rollout + update),
+    with the median rollout / update seconds per update and the kernel actually used."""
     from pdfs_train.envs.surrogate_env import SurrogateVecEnv
     from pdfs_train.ppo.trainer import PPO, PhaseLog
 
-    rates = []
+    rates, roll, upd, kernel = [], [], [], None
     for r in range(repeats):
         env = SurrogateVecEnv(sur, cfg.num_envs, TaskConfig(), seed=r)
         ppo = PPO(12, 3, cfg, torch.Generator().manual_seed(r))
         st = ppo.phase(env, cfg)
+        kernel = st.kernel
         t = time.perf_counter()
         log = ppo.run_phase(st, updates * cfg.batch_size, PhaseLog("bench"))
         rates.append(log.env_steps / (time.perf_counter() - t))
-    return statistics.median(rates)
+        roll.append(log.rollout_seconds / log.updates)
+        upd.append(log.update_seconds / log.updates)
+    return {"rate": statistics.median(rates), "rollout_s": statistics.median(roll), "update_s": statistics.median(upd),
+            "kernel": kernel}
 
 
 def make_sb3_vecenv(sur, n_envs: int, seed: int):
@@ -185,8 +194,10 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     cfg = PPOConfig.surrogate()
     updates = 3 if args.quick else 8
-    ppo_rate = bench_ppo(sur, cfg, updates, 1 if args.quick else 3)
+    ppo = bench_ppo(sur, cfg, updates, 1 if args.quick else 3)
+    ppo_np = bench_ppo(sur, dataclasses.replace(cfg, kernel="numpy"), updates, 1 if args.quick else 3)
     sb3_rate = bench_sb3(sur, cfg, 1 if args.quick else 2, 1 if args.quick else 2)
+    ppo_rate = ppo["rate"]
     out = {
         "surrogate_cycle_steps_per_s": round(s_rate, 1),
         "plant_cycle_steps_per_s": round(p_rate, 2),
@@ -194,6 +205,10 @@ def main(argv=None) -> int:
         "ppo_env_steps_per_s": round(ppo_rate, 1),
         "sb3_ppo_env_steps_per_s": round(sb3_rate, 1),
         "ppo_vs_sb3": round(ppo_rate / sb3_rate, 2),
+        "ppo_kernel": ppo["kernel"],
+        "ppo_seconds_per_update": {"rollout": round(ppo["rollout_s"], 4), "update": round(ppo["update_s"], 4)},
+        "ppo_numpy_kernel_env_steps_per_s": round(ppo_np["rate"], 1),
+        "ppo_numpy_kernel_seconds_per_update": {"rollout": round(ppo_np["rollout_s"], 4), "update": round(ppo_np["update_s"], 4)},
         "settings": {"surrogate_envs": args.envs, "plant_fish": 16, "ppo": {k: getattr(cfg, k) for k in (
             "num_envs", "num_steps", "minibatch_size", "update_epochs", "lr", "kernel")},
             "torch_threads": {"surrogate": 2, "ppo": 1}, "repeats": rep, "surrogate_weights": str(args.surrogate or "fresh")},
