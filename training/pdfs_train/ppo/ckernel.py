@@ -1,12 +1,14 @@
 """The PPO update in C (`csrc/ppo_step.c`), loaded with ctypes: one call per epoch runs every
 mini-batch step (gradient, global-norm clipping, Adam) on the agent's flat float32 buffers, so
 the per-call overhead of NumPy / torch (a mini-batch of 64 on two 64x64 MLPs is mostly
-overhead) is paid 10 times per update instead of 320 times.
+overhead) is paid 10 times per update instead of 320 times. `CStep.forward` is the rollout's
+forward pass.
 
 Build: on first use, with the system C compiler (`$CC`, else `cc`, `gcc`, `clang`):
-`-O2 -ffp-contract=off -march=native -shared -fPIC` (no -ffast-math: every float operation is
-one IEEE single operation in source order; -march=native only widens the independent lanes,
-which leaves the bits unchanged). The library goes into a cache folder keyed by the source
+`-O2 -fno-fast-math -ffp-contract=off -fno-math-errno -fPIC -shared -march=native` (no
+fast-math, no FMA contraction: every float operation is one IEEE single operation in source
+order; -march=native only widens the independent lanes, which leaves the bits unchanged;
+-fno-math-errno only drops errno). The library goes into a cache folder keyed by the source
 hash, the flags, the compiler's version and the CPU (`$PDFS_CACHE_DIR`, else
 `$XDG_CACHE_HOME/pdfs`, else `~/.cache/pdfs`), `ppo_step/<key>/ppo_step.so`. `load()` raises
 `CKernelUnavailable` with the reason when there is no compiler or the build fails; the trainer
@@ -93,6 +95,8 @@ def build(native: bool = True, root: Path | None = None) -> Path:
     """The cached shared library (under `root`, default cache_root()), compiled if missing;
     native=False builds for the compiler's baseline target (tests: the bits must not change).
     Raises CKernelUnavailable."""
+    if not SOURCE.is_file():
+        raise CKernelUnavailable(f"{SOURCE} is missing (an install without the package's csrc/ data)")
     cc = _compiler()
     flags = _flags(cc, native)
     ver = _run([cc, "--version"]).stdout.splitlines()[:1]
