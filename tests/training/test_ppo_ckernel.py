@@ -86,6 +86,23 @@ def test_c_gradient_and_statistics_equal_autograd(clip_vloss):
     assert (np.abs(ratio - 1) > CLIP).any() and (np.abs(ratio - 1) <= CLIP).any()   # both branches ran
 
 
+def test_c_gradient_at_odd_sizes_equals_autograd():
+    """Sizes off the vector widths (hidden 24, batch 37, 5 inputs, 2 actions): the tail paths."""
+    ag = Agent(obs_dim=5, act_dim=2, hidden=24, gen=torch.Generator().manual_seed(2))
+    with torch.no_grad():
+        ag.theta.add_(0.05 * torch.randn(ag.theta.shape, generator=torch.Generator().manual_seed(3)))
+    g = torch.Generator().manual_seed(4)
+    B = 37
+    adv = torch.randn(B, generator=g)
+    b = (torch.randn(B, 5, generator=g), torch.randn(B, 2, generator=g), torch.randn(B, generator=g) - 1.5,
+         (adv - adv.mean()) / (adv.std() + 1e-8), torch.randn(B, generator=g), torch.randn(B, generator=g))
+    mu, v = ckernel.CStep(ag, Adam(ag.theta, 3e-4)).forward(b[0])
+    assert torch.allclose(mu, ag.forward(b[0])[0], atol=1e-6, rtol=1e-5)
+    ckernel.CStep(ag, Adam(ag.theta, 3e-4)).grad_only(*(t.numpy() for t in b), CLIP, ENT, VF, True)
+    ref = _flat_autograd_grad(ag, b, True)
+    assert torch.allclose(ag.grad, ref, atol=1e-6, rtol=1e-4), (ag.grad - ref).abs().max()
+
+
 def test_c_epoch_equals_autograd_clip_and_torch_adam():
     """12 mini-batch steps in one C call == 12 x (autograd, nn.utils.clip_grad_norm_, optim.Adam)."""
     ag = _agent(3)
