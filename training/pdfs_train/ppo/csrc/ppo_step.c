@@ -1,17 +1,19 @@
 /* PPO mini-batch steps for pdfs_train.ppo (ckernel.py loads this with ctypes).
  *
- * One call runs a whole epoch: for each mini-batch, the CleanRL PPO loss gradient (clipped
- * surrogate, optionally clipped value loss, entropy bonus) by hand, global-norm clipping and
- * torch.optim.Adam's step, on the agent's flat float32 parameter buffer. The arithmetic is
- * that of Agent.loss_and_grad + clip_grad_norm_ + Adam.step (agent.py) and of npkernel.py;
- * only the summation order of the matrix products differs (each sum runs in index order, see
- * lincomb) and tanh is a rational approximation (ppo_tanh, a couple of ulp).
+ * ppo_epoch runs a whole epoch in one call: for each mini-batch, the CleanRL PPO loss gradient
+ * (clipped surrogate, optionally clipped value loss, entropy bonus) by hand, global-norm
+ * clipping and torch.optim.Adam's step, on the agent's flat float32 parameter buffer.
+ * ppo_forward is the rollout's forward pass, ppo_grad one gradient with the statistics. The
+ * arithmetic is that of Agent.loss_and_grad + clip_grad_norm_ + Adam.step (agent.py) and of
+ * npkernel.py; only the summation order of the matrix products differs (each sum runs in index
+ * order, see lincomb_rows), the gradient norm is summed in double, and tanh is a rational
+ * approximation (tanhv, within 6 ulp).
  *
  * Floating point: build without -ffast-math and with -ffp-contract=off (ckernel.py does), so
  * every float operation is one IEEE single operation in source order. The vector code below
  * (GCC/clang vector extensions) only runs independent lanes side by side, so its result does
- * not depend on the instruction set the compiler picks: the same inputs give the same bits on
- * every x86-64 or arm64 build.
+ * not depend on the instruction set the compiler picks (tests/training/test_ppo_ckernel.py
+ * compares the x86-64 baseline build with the -march=native one bit for bit).
  *
  * Parameter layout (Agent._shapes, row-major, out x in): W1 (2H x O; rows 0..H-1 actor,
  * H..2H-1 critic), b1 (2H), aW2 (H x H), ab2 (H), aW3 (A x H), ab3 (A), cW2 (H x H), cb2 (H),
