@@ -398,7 +398,7 @@ def quick_config() -> TrainConfig:
         name="quick",
         dataset=DatasetConfig(n_episodes=60, cycles_per_episode=24, n_fish=20),
         surrogate=SurrogateConfig(max_epochs=12, patience=5, drift_k=(1, 5, 10)),
-        ppo=PPOConfig.surrogate(total_steps=300_000),
+        ppo=PPOConfig.surrogate(total_steps=600_000),
         ppo_refine=PPOConfig.cfd(num_envs=8, num_steps=32),
         refine=RefineConfig(rounds=2, k_surrogate_iters=1, plant_steps=256),
         eval=EvalConfig(episodes=16, flows=("", "lateral=0.2")),
