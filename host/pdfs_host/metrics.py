@@ -33,7 +33,7 @@ import math
 from typing import Any
 
 from pdfs_host.errors import PdfsError
-from pdfs_host.protocol.codes import EndReason, EventCode, Flag, State, enum_name
+from pdfs_host.protocol.codes import EndReason, EventCode, Flag, State, enum_name, flags_end
 from pdfs_host.trial_log import TrialLog
 
 MASS_KG = 1.4839
@@ -56,7 +56,11 @@ def _in_trial(row: dict) -> bool:
 
 
 def flags_end_reason(flags: int) -> str | None:
-    """The end reason a telemetry frame's flags imply when the TRIAL_ENDED frame was lost."""
+    """The end reason a telemetry frame's flags imply when the TRIAL_ENDED frame was lost: the
+    END field (protocol.md, flags bits 11-13), else (older firmware) the failsafe flags."""
+    end = flags_end(flags)
+    if end is not None:
+        return enum_name(EndReason, end).lower()
     if flags & Flag.HOST_TIMEOUT:
         return "host_timeout"
     if flags & Flag.IMU_FAULT:

@@ -52,6 +52,7 @@ class PeerConfig:
     max_policy_bytes: int = 16384
     register: bool = True              # write the emulator registry entry (tracker discovery)
     drop_events: tuple = ()            # event codes never sent (frames lost on the link)
+    end_field: bool = True             # flags END carries the last end reason (firmware >= this)
 
 
 @dataclass
@@ -246,6 +247,8 @@ class Peer:
         f, a, b = self.gait
         st = self.state
         flags = codes.Flag.TRIAL if st == codes.State.TRIAL else 0
+        if self.cfg.end_field:
+            flags |= (getattr(self, "last_end", 0) & 7) << codes.FLAG_END_SHIFT
         self._send(m.Telemetry(
             t_us=int(round(t * 1e6)) & 0xFFFFFFFF, tel_seq=self.tel_seq, accel=(0, 0, 16384), gyro=(0, 0, 0),
             bus_mv=7400, current_0p1ma=int(self.power_mw() / 7.4 * 10), power_mw=self.power_mw(),
@@ -259,6 +262,7 @@ class Peer:
         self._send(m.Event(t_us=int(round(self.t_board * 1e6)), code=code, value=value))
 
     def _end(self, reason: int) -> None:
+        self.last_end = int(reason) + 1
         self._event(codes.EventCode.TRIAL_ENDED, int(reason))
         self.trial = None
         self.state = codes.State.IDLE
@@ -337,6 +341,7 @@ class Peer:
                 return nack(C.E_RANGE, 4)
             self._send(ack)
             self.state = codes.State.TRIAL
+            self.last_end = 0
             self.trial = {"mode": msg.mode, "t_start": self.t_board, "horizon": msg.horizon_ms / 1000,
                           "cycle": 0, "next_cycle": self.t_board, "target": (msg.target_x_mm, msg.target_y_mm)}
             if msg.mode == 0:

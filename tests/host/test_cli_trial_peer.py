@@ -149,13 +149,16 @@ def test_corrupted_frames_are_counted_and_never_logged(capsys, make_peer, tmp_pa
     assert all(r["accel_z"] == 16384 and r["bus_mv"] == 7400 for r in rows)
 
 
-def test_lost_start_and_end_events_do_not_hang_the_trial(capsys, make_peer, tmp_path):
-    peer = make_peer(speed=5.0, drop_events=(1, 2))
+@pytest.mark.parametrize("end_field, reason", [(True, "horizon"), (False, "end_event_lost")])
+def test_lost_start_and_end_events_do_not_hang_the_trial(capsys, make_peer, tmp_path, end_field, reason):
+    """The TRIAL_ENDED frame lost: the flags' END field says how the trial ended (a board
+    without it: the reason is unknown, and said so)."""
+    peer = make_peer(speed=5.0, drop_events=(1, 2), end_field=end_field)
     log = tmp_path / "e.csv"
     rc, out, err = run_trial(capsys, peer, log)
     assert rc == 0, err
     s = json.loads(out)
-    assert s["end_reason"] == "end_event_lost"
+    assert s["end_reason"] == reason and s["end_event_lost"]
     assert s["duration_s"] == pytest.approx(3.0, abs=0.05) and 295 <= s["samples"] <= 305
     assert main(["metrics", str(log), "--json"]) == 0
     again = json.loads(capsys.readouterr().out)

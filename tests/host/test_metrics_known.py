@@ -6,7 +6,7 @@ import pytest
 
 from pdfs_host.errors import PdfsError
 from pdfs_host.metrics import MASS_KG, G, summarize, trapezoid
-from pdfs_host.protocol.codes import EventCode
+from pdfs_host.protocol.codes import EventCode, flag_names
 from pdfs_host.trial_log import TrialLog
 
 
@@ -150,3 +150,16 @@ def test_lost_end_event_takes_the_reason_from_the_flags():
     assert s["end_reason"] == "host_timeout" and s["end_event_lost"]
     assert s["duration_s"] == pytest.approx(3.0) and s["samples"] == 301
     assert s["failsafe_breakdown"] == {"HOST_TIMEOUT": 1}
+
+
+def test_lost_end_event_takes_the_reason_from_the_end_field():
+    """flags bits 11-13 carry the last end reason + 1: a horizon end is known without its event."""
+    log = build(n=400, end=False)
+    rows = log.rows
+    for r in rows:
+        if r["kind"] == "tel" and r["tel_seq"] >= 300:
+            r["state"], r["flags"] = 0, (0 + 1) << 11   # idle, END = horizon
+    s = summarize(TrialLog(None, log.meta, rows, False))
+    assert s["end_reason"] == "horizon" and s["end_event_lost"]
+    assert s["duration_s"] == pytest.approx(3.0) and s["samples"] == 301
+    assert flag_names((2 + 1) << 11 | 1 << 2) == ["HOST_TIMEOUT", "END_HOST_TIMEOUT"]

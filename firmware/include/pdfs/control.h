@@ -77,6 +77,7 @@ typedef struct {
     float action[3];        /* action in force (policy units, [-1, 1]) */
     bool stale;             /* STALE_FIX at the last decision */
     bool host_timeout_flag; /* sticky until the next trial start */
+    uint8_t last_end; /* the last trial's end reason + 1 (flags END), 0: none since start/boot */
     bool clamped;           /* a computed value was clamped since the last telemetry frame */
     /* host mode */
     uint32_t t_wrap_us;     /* time of the last decision */

@@ -80,6 +80,11 @@ enum {
     PDFS_FLAG_MODE_HOST = 1u << 9,
     PDFS_FLAG_MODE_ONBOARD = 1u << 10,
 };
+/* flags bits 11-13: END, the last trial's end reason + 1 (PDFS_END_*), 0 before any trial ended
+ * since boot and during a trial: every telemetry frame after a trial says how it ended, so a
+ * lost TRIAL_ENDED event loses nothing */
+#define PDFS_FLAG_END_SHIFT 11u
+#define PDFS_FLAG_END_MASK (7u << PDFS_FLAG_END_SHIFT)
 enum {
     PDFS_EVT_TRIAL_STARTED = 1,
     PDFS_EVT_TRIAL_ENDED = 2,

@@ -193,6 +193,7 @@ static void end_trial(pdfs_ctl_t *c, int reason, uint32_t now_us)
     pdfs_cpg_stop(&c->cpg);
     c->state = PDFS_STATE_RAMP_DOWN;
     c->host_pending = false;
+    c->last_end = (uint8_t)(reason + 1);
     pdfs_ctl_event(c, PDFS_EVT_TRIAL_ENDED, reason, now_us);
 }
 
@@ -483,6 +484,7 @@ uint16_t pdfs_ctl_flags(const pdfs_ctl_t *c)
     if (c->reset_reason == HAL_RESET_WATCHDOG) {
         f |= PDFS_FLAG_WDT_RESET;
     }
+    f |= (uint16_t)(((unsigned)c->last_end << PDFS_FLAG_END_SHIFT) & PDFS_FLAG_END_MASK);
     return f;
 }
 
@@ -628,6 +630,7 @@ int pdfs_ctl_start_trial(pdfs_ctl_t *c, const pdfs_msg_start_trial_t *m, uint32_
     c->horizon_us = m->horizon_ms * 1000u;
     c->cycle = 0;
     c->host_timeout_flag = false;
+    c->last_end = 0;
     c->host_acted = false;
     c->host_pending = false;
     c->stale = false;

@@ -108,16 +108,27 @@ static void test_horizon_and_stop_end_trial(void **state)
     assert_true(started >= 0);
     const int32_t dur = (int32_t)(event_t_us(end) - event_t_us(started));
     assert_true(abs(dur - 1000000) <= 1000);
+    /* every telemetry frame after the end carries the reason in flags END (+1); none before */
+    for (size_t i = (size_t)started; i < H.n; i++) {
+        if (H.frames[i].type == PDFS_MSG_TELEMETRY) {
+            const unsigned e = (h_telemetry(i).flags & PDFS_FLAG_END_MASK) >> PDFS_FLAG_END_SHIFT;
+            assert_int_equal(e, i > (size_t)end ? PDFS_END_HORIZON + 1u : 0u);
+        }
+    }
     h_run_ms(500);
+    assert_int_equal((h_last_telemetry().flags & PDFS_FLAG_END_MASK) >> PDFS_FLAG_END_SHIFT, PDFS_END_HORIZON + 1u);
     mark = H.n;
     start_open_loop(60000);
     h_run_ms(300);
+    /* a new trial clears it */
+    assert_int_equal(h_last_telemetry().flags & PDFS_FLAG_END_MASK, 0u);
     uint8_t reason = 0;
     h_expect_ack(PDFS_MSG_STOP, &reason, 1);
-    h_run_ms(10);
+    h_run_ms(20);
     end = h_find(PDFS_MSG_EVENT, PDFS_EVT_TRIAL_ENDED, mark);
     assert_true(end >= 0);
     assert_int_equal(event_value(end), PDFS_END_STOP);
+    assert_int_equal((h_last_telemetry().flags & PDFS_FLAG_END_MASK) >> PDFS_FLAG_END_SHIFT, PDFS_END_STOP + 1u);
 }
 
 static void test_stale_fix_holds_action(void **state)

@@ -482,7 +482,10 @@ class _FrameHandler:
                 elif st.saw_trial_tel and not st.ended:
                     # the trial is over even if its TRIAL_ENDED frame was lost: the flags say why
                     st.ended = True
-                    if msg.flags & Flag.HOST_TIMEOUT:
+                    end = codes.flags_end(msg.flags)
+                    if end is not None:
+                        self._classify(end)
+                    elif msg.flags & Flag.HOST_TIMEOUT:
                         self._classify(EndReason.HOST_TIMEOUT)
                     elif msg.flags & Flag.IMU_FAULT:
                         self._classify(EndReason.IMU_FAULT)

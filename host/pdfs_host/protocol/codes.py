@@ -120,8 +120,23 @@ class Flag(enum.IntFlag):
     MODE_ONBOARD = 1 << 10
 
 
+#: flags bits 11-13 (END): the last trial's end reason + 1, 0 before any ended / during a trial
+FLAG_END_SHIFT = 11
+FLAG_END_MASK = 7 << FLAG_END_SHIFT
+
+
+def flags_end(flags: int) -> int | None:
+    """The end reason (EndReason value) the flags' END field carries, None when it is 0."""
+    v = (flags & FLAG_END_MASK) >> FLAG_END_SHIFT
+    return v - 1 if v else None
+
+
 def flag_names(flags: int) -> list[str]:
-    return [f.name for f in Flag if flags & f.value]
+    names = [f.name for f in Flag if flags & f.value]
+    end = flags_end(flags)
+    if end is not None:
+        names.append(f"END_{enum_name(EndReason, end)}")
+    return names
 
 
 class EventCode(enum.IntEnum):
