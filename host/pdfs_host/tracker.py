@@ -6,7 +6,8 @@ udp://HOST:PORT`` binds HOST:PORT and reads it.
 ``Fix.host_t`` is the fix's arrival on this host. On Linux the kernel stamps each datagram
 as it arrives (``SO_TIMESTAMPNS``), so the arrival time does not depend on when the program
 gets round to reading the socket (a trial merges fixes with the board's frames by arrival);
-elsewhere, or with a clock other than ``time.monotonic``, it is the clock at the read.
+elsewhere, with a clock other than ``time.monotonic``, or where the kernel does not stamp
+on arrival within 0.5 s of opening, it is the clock at the read.
 """
 
 from __future__ import annotations
@@ -46,6 +47,43 @@ def _kernel_stamps(sock: socket.socket) -> bool:
     except OSError:
         return False
     return True
+
+
+def _await_arrival_stamps(timeout: float = 0.5) -> bool:
+    """Wait until the kernel stamps datagrams as they arrive; False if it does not by ``timeout``.
+
+    Linux turns receive stamping on lazily: the first ``SO_TIMESTAMPNS`` socket schedules work
+    that flips a global switch (``net_enable_timestamp``, net/core/dev.c), and a datagram that
+    arrives before that work has run is stamped when it is read instead (net/socket.c: "Race
+    occurred between timestamp enabling and packet receiving"). Seen here on about 1 fresh
+    process in 20. A stamped loopback probe, read a few ms after it is sent, tells which case
+    holds; the switch stays on while the tracker socket keeps its option set.
+    """
+    try:
+        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    except OSError:
+        return False
+    try:
+        probe.bind(("127.0.0.1", 0))
+        probe.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+        probe.settimeout(0.1)
+        anc_size = socket.CMSG_SPACE(_TIMESPEC.size)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            probe.sendto(b"p", probe.getsockname())
+            time.sleep(0.003)
+            _, anc, _, _ = probe.recvmsg(16, anc_size)
+            read_rt = time.time()
+            for level, kind, data in anc:
+                if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
+                    sec, nsec = _TIMESPEC.unpack_from(data)
+                    if read_rt - (sec + nsec * 1e-9) >= 0.0015:   # stamped on arrival, not at the read
+                        return True
+        return False
+    except OSError:
+        return False
+    finally:
+        probe.close()
 
 
 def realtime_offset(tries: int = 3) -> float:
@@ -125,7 +163,9 @@ class TrackerStream:
         sock.setblocking(False)
         self._sock = sock
         # kernel arrival stamps are CLOCK_REALTIME, converted to time.monotonic only
-        self.kernel_stamps = clock is time.monotonic and _kernel_stamps(sock)
+        # (and only once the kernel really stamps on arrival: see _await_arrival_stamps)
+        self.kernel_stamps = (clock is time.monotonic and _kernel_stamps(sock)
+                              and _await_arrival_stamps())
         self._anc_size = socket.CMSG_SPACE(_TIMESPEC.size) if self.kernel_stamps else 0
 
     @property

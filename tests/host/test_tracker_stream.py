@@ -71,6 +71,33 @@ def test_host_t_is_the_arrival_not_the_read():
         assert sent - 0.001 <= fixes[0].host_t <= sent + 0.05 < read_at
 
 
+_FRESH_PROCESS = r"""
+import socket, sys, time
+from pdfs_host.tracker import TrackerStream
+with TrackerStream("udp://127.0.0.1:0") as tr:
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sent = time.monotonic()
+    tx.sendto(b"1.0 0.5 0.25 0.1\n", tr.address)      # at once: the kernel's switch-on race
+    time.sleep(0.05)
+    (fix,) = tr.read(0.5)
+    print(tr.kernel_stamps, round(fix.host_t - sent, 4))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="kernel receive stamps (SO_TIMESTAMPNS) are Linux's")
+def test_the_first_datagram_of_a_fresh_process_is_stamped_on_arrival():
+    # Linux switches receive stamping on lazily (deferred work): without the probe in
+    # TrackerStream, a datagram sent right after the socket opened was stamped at the read in
+    # about 1 fresh process in 25 on this machine, and once in CI (host_t 0.2 s late)
+    import subprocess
+
+    for _ in range(12):
+        out = subprocess.run([sys.executable, "-c", _FRESH_PROCESS], capture_output=True,
+                             text=True, timeout=30, check=True).stdout.split()
+        assert out[0] == "True", out
+        assert float(out[1]) < 0.02, out
+
+
 def test_an_injected_clock_stamps_at_the_read():
     now = [42.0]
     with TrackerStream("udp://127.0.0.1:0", clock=lambda: now[0]) as tr:
