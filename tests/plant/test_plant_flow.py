@@ -158,3 +158,44 @@ def test_jet_plume_same_in_the_batch_and_the_inline_plant():
         b.step(sp, 5)
     assert np.allclose(p.pose(), b.pose()[0], rtol=0, atol=1e-9)
     assert abs(p.pose()[1]) > 1e-3  # the plume did push
+
+
+def _batch_run(flow, n=4, seed=7, frames=500):
+    from pdfs_train.plant import PlantBatch
+
+    b = PlantBatch(n, flow=flow, seed=seed, nthread=1)
+    a = math.radians(20)
+    ph = np.array([0.0, -math.pi / 3, -2 * math.pi / 3])
+    for k in range(frames):
+        b.step(a * np.sin(2 * math.pi * 3.0 * (k * 0.005) + ph), 5)
+        if k == frames // 2:
+            b.reset(idx=[1, 2])            # per-fish resets redraw per-fish realisations
+    return b, b.pose(), b.energy_j
+
+
+def test_per_fish_flows_give_each_fish_what_it_would_get_alone():
+    """A batch with a list of flows: fish i moves bitwise as fish i of a batch where every fish
+    has fish i's flow (same seed), resets of some fish included; specs are dealt round-robin."""
+    mix = ["", "inflow=0.05,gust=0.2", "lateral=0.2:0.1", "jet=0.5:1:0.2:0.3:0.3"]
+    b, pose, energy = _batch_run(mix)
+    assert b.flow is None and list(b.flows) == [FlowSpec.parse(s) for s in mix]
+    for i, spec in enumerate(mix):
+        _, p1, e1 = _batch_run(spec)
+        assert np.array_equal(pose[i], p1[i]), (i, spec)
+        assert energy[i] == e1[i]
+    still = _batch_run("")[1]
+    assert np.all(np.abs(pose[1:] - still[1:]).max(axis=1) > 1e-3)   # each flow did act
+
+
+def test_per_fish_flow_lists_are_checked_and_dealt_round_robin():
+    from pdfs_train.plant import PlantBatch
+
+    b = PlantBatch(5, flow=["", "lateral=0.2"], seed=0, nthread=1)
+    assert [s.is_still for s in b.flows] == [True, False, True, False, True]
+    assert PlantBatch(3, flow=["lateral=0.2"] * 3, seed=0, nthread=1).flow == FlowSpec.parse("lateral=0.2")
+    with pytest.raises(FlowSpecError, match="at most one per fish"):
+        PlantBatch(2, flow=["", "", "lateral=0.2"])
+    with pytest.raises(FlowSpecError, match="empty list"):
+        PlantBatch(2, flow=[])
+    with pytest.raises(FlowSpecError, match="unknown flow part"):
+        PlantBatch(2, flow=["", "wind=3"])

@@ -36,6 +36,10 @@ def test_config_files_json_and_toml(tmp_path):
     ('{"task": {"swim_mode": "III"}}', "swim_mode"),
     ('{"seed": "x"}', "integer"),
     ('{"base": "huge"}', "base"),
+    ('{"refine": {"flows": ["", "wind=3"]}}', "refine.flows: unknown flow part 'wind'"),
+    ('{"refine": {"flows": []}}', "refine.flows must hold 1 to"),
+    ('{"base": "quick", "refine": {"flows": ["", "", "", "", "", "", "", "", "lateral=0.2"]}}', "refine.flows must hold 1 to"),
+    ('{"eval": {"flows": ["gust=0.2"]}}', "eval.flows: gust needs a mean inflow"),
 ])
 def test_bad_config_files_name_the_field(tmp_path, text, msg):
     p = tmp_path / "c.json"

@@ -56,3 +56,20 @@ def test_rollout_observations_for_the_exporter():
     obs = rollout_observations(lambda o: np.zeros((len(o), 3)), 20, seed=0, num_envs=4)
     assert obs.shape == (20, 12) and obs.dtype == np.float32
     assert np.isfinite(obs).all() and (obs[4:, 10] > 0).all()          # after the first decisions: cycles ran
+
+
+def test_a_list_of_flows_gives_each_fish_its_own():
+    """refine.flows: the specs are dealt out to the fish round-robin; fish 0 and 2 swim in
+    still water exactly as in an all-still env, fish 1 and 3 feel the head-on current."""
+    task = TaskConfig(dist_min=1.0, dist_max=1.0, lateral_max=0.0, horizon_min=8.0, horizon_max=8.0)
+    mixed = PlantVecEnv(4, task, seed=3, flow=["", "inflow=0.1"])
+    still = PlantVecEnv(4, task, seed=3)
+    assert [s.inflow for s in mixed.sim.batch.flows] == [0.0, 0.1, 0.0, 0.1]
+    mixed.reset(); still.reset()
+    a = np.tile([0.5, 0.5, 0.0], (4, 1))
+    for _ in range(8):
+        om, *_ = mixed.step(a)
+        os_, *_ = still.step(a)
+    assert np.array_equal(om[[0, 2]], os_[[0, 2]])
+    dx = mixed.sim.pose()[:, 0] - still.sim.pose()[:, 0]
+    assert (dx[[1, 3]] < -0.1).all(), dx

@@ -215,6 +215,11 @@ class RefineConfig:
     """K: surrogate PPO updates between two plant fine-tuning phases (0: plant only)"""
     plant_steps: int = 4096
     """N_c: plant cycles collected (and trained on) per round"""
+    flows: tuple[str, ...] = ("",)
+    """FlowSpec strings for the plant fish, dealt out round-robin (fish i gets
+    flows[i % len(flows)]; at most ppo_refine.num_envs of them); ("",) is still water. The
+    paper augments training with random inflow fields (appendix D); this is that augmentation
+    on the plant, with flow sizes other than the evaluation's"""
 
 
 @dataclass
@@ -375,6 +380,18 @@ def _check(c: TrainConfig) -> None:
     need(c.refine.rounds >= 0 and c.refine.k_surrogate_iters >= 0 and c.refine.plant_steps >= 0,
          "refine.rounds, k_surrogate_iters and plant_steps must be >= 0")
     need(c.torch_threads >= 1, "torch_threads must be >= 1")
+    from pdfs_train.plant.flow import FlowSpec, FlowSpecError
+
+    need(1 <= len(c.refine.flows) <= c.ppo_refine.num_envs,
+         f"refine.flows must hold 1 to ppo_refine.num_envs = {c.ppo_refine.num_envs} specs, "
+         f"got {len(c.refine.flows)}")
+    for where, specs in (("refine.flows", c.refine.flows), ("dataset.flow_specs", c.dataset.flow_specs),
+                         ("eval.flows", c.eval.flows), ("task.flow", (c.task.flow,))):
+        for spec in specs:
+            try:
+                FlowSpec.parse(spec)
+            except FlowSpecError as exc:
+                raise ConfigError(f"{where}: {exc}") from None
 
 
 # ---- presets ---------------------------------------------------------------------------

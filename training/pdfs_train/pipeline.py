@@ -244,7 +244,9 @@ def stage_refine(run: Run) -> dict:
     ppo = load_policy(run, "policy_pretrain.pt", "pretrain")
     sur = Surrogate.load(run.need("surrogate.pt", "surrogate"))
     s_env = SurrogateVecEnv(sur, cfg.ppo.num_envs, cfg.task, cfg.obs_noise, seed=derive_seed(cfg.seed, "refine-sur-env"))
-    p_env = PlantVecEnv(cfg.ppo_refine.num_envs, cfg.task, seed=derive_seed(cfg.seed, "refine-plant-env"))
+    flows = list(rc.flows) if tuple(rc.flows) != ("",) else None   # None: task.flow for every fish
+    p_env = PlantVecEnv(cfg.ppo_refine.num_envs, cfg.task, seed=derive_seed(cfg.seed, "refine-plant-env"),
+                        flow=flows)
     st_s = ppo.phase(s_env, cfg.ppo) if rc.k_surrogate_iters > 0 else None
     st_p = ppo.phase(p_env, cfg.ppo_refine)
     log_s, log_p = PhaseLog("refine-surrogate"), PhaseLog("refine-plant")

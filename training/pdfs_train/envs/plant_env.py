@@ -24,7 +24,10 @@ from pdfs_train.seeding import derive_seed, np_rng
 class PlantVecEnv(gym.vector.VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, num_envs: int, task: TaskConfig, seed: int = 0, flow: str | None = None, params=None):
+    def __init__(self, num_envs: int, task: TaskConfig, seed: int = 0, flow: str | list[str] | None = None,
+                 params=None):
+        """flow: one FlowSpec string for every fish, or a list dealt out round-robin (fish i
+        gets flow[i % len(flow)]); None: `task.flow`."""
         self.num_envs = int(num_envs)
         self.task = task
         self.alpha, self.beta = task.alpha_beta

@@ -42,7 +42,7 @@ class CycleResult:
 
 
 class CycleSim:
-    def __init__(self, n: int, flow: str = "", seed: int = 0, params=None, sensors: bool = False,
+    def __init__(self, n: int, flow: str | list[str] = "", seed: int = 0, params=None, sensors: bool = False,
                  settle_s: float = 0.5, tracker_noise_m: float = 0.002, tracker_noise_yaw: float = 0.01,
                  tracker_latency_s: float = 0.03, tracker_dropout: float = 0.02, gyro_noise: float = 0.005,
                  gyro_bias_std: float = 0.005, max_cycle_s: float = 3.0):

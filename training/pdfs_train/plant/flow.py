@@ -282,3 +282,69 @@ def _window(t: np.ndarray, t0: float, dur: float) -> np.ndarray:
     w = np.where(up, 0.5 - 0.5 * np.cos(math.pi * x / ramp), w)
     w = np.where(dn, 0.5 - 0.5 * np.cos(math.pi * (dur - x) / ramp), w)
     return w
+
+
+class FlowMix:
+    """Per-fish flows: fish i lives in `specs[i]` (a FlowField per distinct spec, over its fish).
+
+    The same interface as FlowField. Fish i's realisation is drawn from its own generator in
+    the same order as in a FlowField of its spec alone, so it does not depend on which other
+    fish, under which flows, share the batch.
+    """
+
+    def __init__(self, specs: list[FlowSpec], rngs: list[np.random.Generator]):
+        if len(specs) != len(rngs):
+            raise ValueError(f"{len(specs)} flow specs for {len(rngs)} fish; give one per fish")
+        self.specs = list(specs)
+        self.n = len(rngs)
+        uniq: list[FlowSpec] = []
+        for s in self.specs:
+            if s not in uniq:
+                uniq.append(s)
+        self.group = np.array([uniq.index(s) for s in self.specs], dtype=np.int64)
+        self.local = np.zeros(self.n, dtype=np.int64)
+        self.members = []
+        for g in range(len(uniq)):
+            m = np.nonzero(self.group == g)[0]
+            self.local[m] = np.arange(len(m))
+            self.members.append(m)
+        self.fields = [FlowField(s, [rngs[i] for i in m.tolist()]) for s, m in zip(uniq, self.members)]
+
+    def redraw(self, idx: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        idx = np.asarray(idx).reshape(-1)
+        for g, f in enumerate(self.fields):
+            rows = np.nonzero(self.group[idx] == g)[0]
+            if len(rows):
+                f.redraw(self.local[idx[rows]], [rngs[r] for r in rows.tolist()])
+
+    @property
+    def needs_position(self) -> bool:
+        return any(f.needs_position for f in self.fields)
+
+    def velocity(self, t: np.ndarray, idx: np.ndarray | None = None, x: np.ndarray | None = None) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        ix = np.arange(self.n) if idx is None else np.asarray(idx)
+        out = np.zeros((t.shape[0], 2))
+        g_of = self.group[ix]
+        for g, f in enumerate(self.fields):
+            rows = np.nonzero(g_of == g)[0]
+            if len(rows) == 0:
+                continue
+            xr = None if x is None or not f.needs_position else np.asarray(x)[rows]
+            out[rows] = f.velocity(t[rows], self.local[ix[rows]], xr)
+        return out
+
+
+def per_fish_specs(flow, n: int) -> list[FlowSpec] | FlowSpec:
+    """One FlowSpec for all n fish (a spec, a string or None), or a list of n specs when `flow`
+    is a sequence: of length n, or shorter and then dealt out round-robin (fish i gets
+    flow[i % len(flow)]). A list whose specs are all equal collapses to that one spec."""
+    if flow is None or isinstance(flow, (str, FlowSpec)):
+        return flow if isinstance(flow, FlowSpec) else FlowSpec.parse(flow)
+    items = [f if isinstance(f, FlowSpec) else FlowSpec.parse(f) for f in flow]
+    if not items:
+        raise FlowSpecError("an empty list of flows; give at least one spec (\"\" for still water)")
+    if len(items) > n:
+        raise FlowSpecError(f"{len(items)} flows for {n} fish; give at most one per fish")
+    specs = [items[i % len(items)] for i in range(n)]
+    return specs[0] if all(s == specs[0] for s in specs) else specs

@@ -20,12 +20,13 @@ from __future__ import annotations
 import copy
 import math
 import os
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from .flow import FlowField, FlowSpec
+from .flow import FlowField, FlowMix, FlowSpec, per_fish_specs
 from .params import PlantParams
 from .power import PowerModel
 from .wake import TailForce
@@ -129,7 +130,7 @@ def _as_rows(x, n: int, width: int, what: str) -> np.ndarray:
 class _Engine:
     """n fish. `inline` steps one MjData per fish in this thread; otherwise mujoco.rollout."""
 
-    def __init__(self, n: int, params: PlantParams, flow: FlowSpec | str | None, seed, inline: bool,
+    def __init__(self, n: int, params: PlantParams, flow: FlowSpec | str | None | Sequence, seed, inline: bool,
                  nthread: int | None = None):
         if n < 1:
             raise ValueError(f"need at least one fish, got n={n}")
@@ -137,8 +138,11 @@ class _Engine:
             raise ValueError("force_update_steps must be >= 1")
         self.p = params
         self.n = n
-        self.flow_spec = flow if isinstance(flow, FlowSpec) else FlowSpec.parse(flow)
-        self._still = self.flow_spec.is_still and self.flow_spec.gust_frac is None
+        spec = per_fish_specs(flow, n)
+        # one spec for every fish (flow_spec), or one per fish (flow_specs; flow_spec None)
+        self.flow_spec = spec if isinstance(spec, FlowSpec) else None
+        self.flow_specs = [spec] * n if isinstance(spec, FlowSpec) else spec
+        self._still = all(s.is_still and s.gust_frac is None for s in self.flow_specs)
         base = load_model(params)
         # in still water all fish share one MjModel (cache-friendly); with a flow each fish
         # needs its own copy for its own opt.wind
@@ -215,7 +219,8 @@ class _Engine:
         if idx is None:
             if seed is not None:
                 self._rngs = self._spawn(seed)
-            self.flow = FlowField(self.flow_spec, self._episode_rngs())
+            rngs = self._episode_rngs()
+            self.flow = FlowField(self.flow_spec, rngs) if self.flow_spec is not None else FlowMix(self.flow_specs, rngs)
             self._plume = self.flow.needs_position
             ix = np.arange(self.n)
         else:
@@ -669,12 +674,15 @@ class FishPlant:
 class PlantBatch:
     """n independent fish stepped together (mujoco.rollout on a thread pool).
 
-    Fish i draws its randomness from child i of `np.random.SeedSequence(seed)`. Accessors
+    Fish i draws its randomness from child i of `np.random.SeedSequence(seed)`. `flow` is one
+    spec for every fish, or a list of specs (one per fish, or fewer dealt out round-robin).
+    Accessors
     return arrays with a leading fish axis; `t`, `energy_j` are (n,) since fish stepped
     through `step(..., idx=...)` or the CycleRunner can be at different times.
     """
 
-    def __init__(self, n: int, params: PlantParams | None = None, flow: FlowSpec | str | None = None,
+    def __init__(self, n: int, params: PlantParams | None = None,
+                 flow: FlowSpec | str | None | Sequence[FlowSpec | str] = None,
                  seed: int | None = 0, nthread: int | None = None):
         self.params = params or PlantParams()
         self.n = int(n)
@@ -682,8 +690,15 @@ class PlantBatch:
         self._all = np.arange(self.n)
 
     @property
-    def flow(self) -> FlowSpec:
+    def flow(self) -> FlowSpec | None:
+        """The flow of every fish; None when they have different flows (see `flows`)."""
         return self._e.flow_spec
+
+    @property
+    def flows(self) -> tuple[FlowSpec, ...]:
+        """Each fish's flow: `flow` may be a list of specs, one per fish or fewer dealt out
+        round-robin (fish i gets flow[i % len(flow)])."""
+        return tuple(self._e.flow_specs)
 
     def close(self) -> None:
         """Stop the rollout thread pool now (it also stops when the batch is collected)."""
