@@ -396,6 +396,15 @@ def _check(c: TrainConfig) -> None:
 
 # ---- presets ---------------------------------------------------------------------------
 
+REFINE_FLOWS = ("", "", "", "lateral=0.12:0.07", "lateral=0.28:0.04", "inflow=0.03,gust=0.2",
+                "inflow=0.07,gust=0.3:0.7", "inflow=0.04,lateral=0.17:0.05")
+"""The full preset's refinement flows, two of its 16 plant fish each: still water for 6, the
+others the paper's perturbation kinds at sizes around (not at) the evaluation's (lateral 0.2 Hz
+at 0.05 m/s, inflow 0.05 m/s with +-20 % gusts), so the evaluation stays out of sample. Jets
+are left out: a jet's window is in plant time since the batch started, and the fish's later
+trials start after it (evaluation trials all start at 0)."""
+
+
 def full_config() -> TrainConfig:
     """What produced the shipped policy (about an hour on a shared 2-core machine)."""
     return TrainConfig(
@@ -404,7 +413,7 @@ def full_config() -> TrainConfig:
         surrogate=SurrogateConfig(max_epochs=300),
         ppo=PPOConfig.surrogate(total_steps=3_000_000),
         ppo_refine=PPOConfig.cfd(num_envs=16, num_steps=32),
-        refine=RefineConfig(rounds=8, k_surrogate_iters=2, plant_steps=4096),
+        refine=RefineConfig(rounds=8, k_surrogate_iters=2, plant_steps=4096, flows=REFINE_FLOWS),
         eval=EvalConfig(episodes=64),
     ).validate()
 
