@@ -70,3 +70,15 @@ def test_cli_without_torch_says_how_to_install(tmp_path):
             f"sys.exit(main(['train', 'dataset', '--out', {str(tmp_path)!r}]))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and "pip install -e '.[train]'" in r.stderr
+
+
+def test_every_config_file_in_the_repo_loads():
+    """docs/results.md quotes runs of these files: each must still load and validate."""
+    from pathlib import Path
+
+    files = sorted((Path(__file__).parents[2] / "training" / "pdfs_train" / "configs").glob("*.toml"))
+    assert len(files) >= 6
+    for f in files:
+        c = load_config(f)
+        assert c.name == f.stem, f
+        assert c.eval.seed_offset + c.seed == 10_000, f        # every run is judged on the same tasks
