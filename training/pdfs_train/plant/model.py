@@ -676,9 +676,8 @@ class PlantBatch:
 
     Fish i draws its randomness from child i of `np.random.SeedSequence(seed)`. `flow` is one
     spec for every fish, or a list of specs (one per fish, or fewer dealt out round-robin).
-    Accessors
-    return arrays with a leading fish axis; `t`, `energy_j` are (n,) since fish stepped
-    through `step(..., idx=...)` or the CycleRunner can be at different times.
+    Accessors return arrays with a leading fish axis; `t`, `energy_j` are (n,) since fish
+    stepped through `step(..., idx=...)` or the CycleRunner can be at different times.
     """
 
     def __init__(self, n: int, params: PlantParams | None = None,
