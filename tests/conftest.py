@@ -4,6 +4,8 @@
   Python where they are not, host/ and training/ are put on sys.path so imports still work.
 * `REPO_ROOT` / the `repo_root` fixture: the checkout's root, for tests that need files
   outside the packages (platformio.ini, firmware/, models/).
+* `summary_line` fixture: a test hands it a line (a figure it measured, the CPU it ran on)
+  and the line is printed in pytest's terminal summary, whether the test passed or not.
 * Marker `slow` (registered in pyproject.toml): tests that take more than a few seconds.
   They run by default (scripts/test_all.sh runs everything); `pytest -m "not slow"`
   leaves them out while iterating.
@@ -33,3 +35,23 @@ def venv_bin(name: str) -> Path | None:
     """The console script `name` next to the running interpreter, if installed."""
     candidate = Path(sys.executable).parent / name
     return candidate if candidate.is_file() else None
+
+
+_SUMMARY: list[str] = []
+
+
+@pytest.fixture(scope="session")
+def summary_line():
+    """Call with a line to print in the terminal summary ("figures reported by the tests")."""
+    def add(line: str) -> None:
+        _SUMMARY.append(line)
+        print(line)
+
+    return add
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _SUMMARY:
+        terminalreporter.section("figures reported by the tests")
+        for line in _SUMMARY:
+            terminalreporter.write_line(line)

@@ -73,7 +73,17 @@ def test_shipped_models_are_reproduced(tmp_path, repo_root):
     )
     pipeline.export(repo_root / args.checkpoint, opts)
     for name in ARTIFACTS:
+        if name == "manifest.json":
+            continue
         assert (tmp_path / args.out / name).read_bytes() == (repo_root / args.out / name).read_bytes(), name
+    # The manifest records one figure of torch's own float kernels, whose rounding differs
+    # between CPUs (1.19e-6 on an AVX-512 Xeon, 1.43e-6 on an AVX2 EPYC for the same
+    # checkpoint): that one is compared against its tolerance, every other byte exactly.
+    # (The onnxruntime float figures and the calibration were bit-identical on both CPUs.)
+    made, shipped = (json.loads((root / args.out / "manifest.json").read_text()) for root in (tmp_path, repo_root))
+    for doc in (made, shipped):
+        assert doc["checks"].pop("onnx_vs_torch_max_abs") <= onnx_export.ONNX_VS_TORCH_TOLERANCE
+    assert made == shipped
     for path in (args.header, args.vectors_header):
         assert (tmp_path / path).read_bytes() == (repo_root / path).read_bytes(), path
 

@@ -26,7 +26,7 @@ from typing import Callable
 
 import numpy as np
 
-from pdfs_host.artifacts import int8_reference
+from pdfs_host.artifacts import int8_bounds, int8_reference
 from pdfs_host.artifacts.blob import pack_blob, parse_blob
 from pdfs_host.errors import PdfsError
 from pdfs_train.export import EXPORTER_NAME, EXPORTER_VERSION, c_check, calibration, cheader, manifest, onnx_export
@@ -145,12 +145,16 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
         int8_onnx = quant.quantize(float_onnx, cal, settings)
         blob = pack_blob(quant.extract_params(int8_onnx))
         parsed = parse_blob(blob)
+        name = "per-channel" if per_channel else "per-tensor"
+        try:  # no weight code may saturate onnxruntime's int16-pair kernels on any CPU
+            int8_bounds.check_ort_safe(parsed.params, f"the int8 policy ({name} weights)")
+        except PdfsError as exc:
+            raise ExportCheckError(exc.message, report, hint=exc.hint) from None
         ort_out = quant.run(quant.session(int8_onnx), check_obs)
         ref_out = int8_reference.infer(parsed.params, check_obs)
         bad = int((ort_out.view(np.uint32) != ref_out.view(np.uint32)).any(axis=1).sum())
         err_all = np.abs(ref_out - float_check)
         err, err_cal = err_all[in_eval], err_all[is_cal]
-        name = "per-channel" if per_channel else "per-tensor"
         log(
             f"int8 ({name}): reference vs onnxruntime {quant.ORT_OPT_LEVEL_NAME}: {len(check_obs)} inputs, {bad} mismatches; "
             f"|int8 - float| action max {err.max():.4g}, mean {err.mean():.3g} "
@@ -159,7 +163,11 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
         candidates.append((float(err.mean()), per_channel, int8_onnx, blob, parsed, bad, float(err.max()), ort_out, err_cal))
     candidates.sort(key=lambda c: (c[0], c[1]))
     mean_err, per_channel, int8_onnx, blob, parsed, bad, max_err, ort_out, err_cal = candidates[0]
+    bounds = int8_bounds.layer_bounds(parsed.params)
     report.update(
+        weight_code_max_abs=max(b.weight_code_max_abs for b in bounds),
+        weight_code_bound=int8_bounds.WEIGHT_CODE_MAX,
+        int16_pair_sum_max=max(b.pair_bound for b in bounds),
         per_channel=per_channel,
         per_channel_choice=opts.per_channel,
         int8_ref_vs_ort_inputs=len(check_obs),
@@ -187,6 +195,10 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
         by_level[level] = int((other.view(np.uint32) != ort_out.view(np.uint32)).any(axis=1).sum())
     report["ort_other_levels_vs_pinned_mismatches"] = by_level
     log("onnxruntime at other optimization levels vs the pinned one: " + ", ".join(f"{k} {v}" for k, v in by_level.items()))
+    log(
+        f"int8 weight codes: max |w| {report['weight_code_max_abs']} <= {int8_bounds.WEIGHT_CODE_MAX}, so an int16 pair sum "
+        f"stays within {report['int16_pair_sum_max']} <= {int8_bounds.INT16_MAX} (exact on CPUs with and without VNNI)"
+    )
     if bad:
         raise ExportCheckError(
             f"the int8 reference differs from onnxruntime on {bad} of {len(check_obs)} inputs",
@@ -272,7 +284,7 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
         "int8_ref_vs_ort_mismatches", "int8_vs_float_action_max_abs", "int8_vs_float_action_mean_abs",
         "int8_vs_float_inputs", "int8_vs_float_action_max_abs_calibration", "int8_vs_float_action_mean_abs_calibration",
         "calibration_count", "vectors", "c_vs_ref_mismatches", "c_vs_ref_bulk_inputs", "c_vs_ref_bulk_mismatches",
-        "ort_other_levels_vs_pinned_mismatches",
+        "ort_other_levels_vs_pinned_mismatches", "weight_code_max_abs", "weight_code_bound", "int16_pair_sum_max",
     )}
     inputs = []  # the calibration file (and its description) is listed, not rewritten
     if opts.calibration is not None:

@@ -1,8 +1,8 @@
 """policy.onnx -> policy_int8.onnx with onnxruntime's own tooling, and the blob parameters.
 
 `quantize_static`: QDQ format, int8 activations (asymmetric, MinMax calibration) and int8
-weights (symmetric, zero point 0), per-tensor or per-channel (axis 0 of the [out, in]
-weights), only the three Gemms quantized (`op_types_to_quantize=["Gemm"]`): the
+weights (symmetric, zero point 0, 7-bit range [-64, 64]: `reduce_range=True`), per-tensor or
+per-channel (axis 0 of the [out, in] weights), only the three Gemms quantized (`op_types_to_quantize=["Gemm"]`): the
 normalisation (Sub, Mul, Clip) and the final Clip stay float32 as contracts.md 6 says.
 
 Exactness is only defined with the onnxruntime version and the session optimization level
@@ -10,6 +10,11 @@ pinned (shared/notes/int8-exactness.md): at ORT_ENABLE_ALL onnxruntime fuses
 DQ -> Gemm -> Q into com.microsoft QGemm (int32 accumulate, float32 multiplier
 `(s_x * s_w) / s_y`, round half to even), which is the arithmetic the blob encodes.
 Every session here is made by `session()` with `ORT_OPT_LEVEL` and one thread.
+
+The 7-bit weights are what makes the answer the same on every CPU: without VNNI, MLAS adds
+two u8 x s8 products in a saturating int16, and 8-bit weights overflow it
+(`pdfs_host.artifacts.int8_bounds` has the derivation; the exporter checks the bound on every
+model it writes).
 
 `extract_params` reads the quantized graph back into `PolicyParams` (the blob's numbers):
 scales, zero points, int8 weights, int32 biases, M = float32(float32(s_x * s_w[o]) / s_y),
@@ -30,32 +35,29 @@ import onnx
 import onnxruntime as ort
 from onnx import TensorProto, helper, numpy_helper
 
+from pdfs_host.artifacts import ort_check
 from pdfs_host.artifacts.blob import ACT_V1_GAIN, ACT_V1_OFFSET, LayerParams, PolicyParams
 from pdfs_host.errors import PdfsError
 from pdfs_train.export.onnx_export import INPUT_NAME, OPSET, read_metadata, set_metadata
 
 ORT_VERSION = ort.__version__
-ORT_OPT_LEVEL_NAME = "ORT_ENABLE_ALL"
+ORT_OPT_LEVEL_NAME = ort_check.ORT_OPT_LEVEL_NAME
 ORT_OPT_LEVEL = getattr(ort.GraphOptimizationLevel, ORT_OPT_LEVEL_NAME)
 PINNED_ORT_VERSION = "1.32.0"
 CALIBRATE_METHOD = "MinMax"
 CALIBRATION_BATCH = 256
+REDUCE_RANGE = True
+"""weights in [-64, 64] so that no onnxruntime int8 kernel saturates (int8_bounds)"""
 
 
 def session(model: bytes | str | Path) -> ort.InferenceSession:
-    """An onnxruntime CPU session with the pinned optimization level and one thread."""
-    options = ort.SessionOptions()
-    options.graph_optimization_level = ORT_OPT_LEVEL
-    options.intra_op_num_threads = 1
-    options.inter_op_num_threads = 1
-    options.log_severity_level = 3
-    source = model if isinstance(model, bytes) else str(model)
-    return ort.InferenceSession(source, options, providers=["CPUExecutionProvider"])
+    """An onnxruntime CPU session with the pinned optimization level and one thread (the same
+    sessions `pdfs doctor` and `pdfs_host.artifacts.ort_check` use)."""
+    return ort_check.session(model)
 
 
 def run(sess: ort.InferenceSession, obs: np.ndarray, chunk: int = 16384) -> np.ndarray:
-    out = [sess.run(None, {INPUT_NAME: np.ascontiguousarray(obs[i : i + chunk], dtype=np.float32)})[0] for i in range(0, len(obs), chunk)]
-    return np.concatenate(out)
+    return ort_check.run(sess, obs, chunk)
 
 
 def check_ort_version() -> None:
@@ -84,7 +86,8 @@ class QuantSettings:
         return {
             "format": "QDQ",
             "activation_type": "QInt8 (asymmetric)",
-            "weight_type": "QInt8 (symmetric, zero point 0)",
+            "weight_type": "QInt8 (symmetric, zero point 0, 7-bit codes [-64, 64]: reduce_range)",
+            "reduce_range": REDUCE_RANGE,
             "per_channel": self.per_channel,
             "calibrate_method": CALIBRATE_METHOD,
             "op_types_to_quantize": ["Gemm"],
@@ -122,6 +125,7 @@ def quantize(float_onnx: bytes, calibration: np.ndarray, settings: QuantSettings
                 activation_type=QuantType.QInt8,
                 weight_type=QuantType.QInt8,
                 calibrate_method=CalibrationMethod.MinMax,
+                reduce_range=REDUCE_RANGE,
                 extra_options=extra,
             )
         finally:
