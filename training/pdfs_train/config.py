@@ -231,7 +231,8 @@ class EvalConfig:
     seed_offset: int = 10_000
     """evaluation tasks use seed + seed_offset (never the training draws)"""
     controllers: tuple[str, ...] = ("policy", "policy_int8", "fixed_gait", "pid")
-    """which controllers to evaluate (policy_int8 needs the export stage's policy_int8.onnx)"""
+    """which controllers to evaluate (policy_int8 needs the export stage's policy.bin, run by the
+    int8 reference: the board's arithmetic)"""
 
 
 @dataclass

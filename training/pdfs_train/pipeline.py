@@ -386,9 +386,9 @@ def stage_evaluate(run: Run) -> dict:
     name = "policy_refine.pt" if run.path("policy_refine.pt").exists() else "policy_pretrain.pt"
     ppo = load_policy(run, name, "refine")
     ds = run.path("dataset.npz")
-    int8 = run.path("export") / "policy_int8.onnx"
+    int8 = run.path("export") / "policy.bin"  # run by the int8 reference: the board's arithmetic
     res = evaluate_all(ppo, run.cfg, dataset_path=ds if ds.exists() else None, log=run.log,
-                       int8_onnx=int8 if int8.exists() else None)
+                       int8_blob=int8 if int8.exists() else None)
     res["policy"] = name
     return res
 
