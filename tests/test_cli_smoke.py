@@ -76,6 +76,20 @@ def test_doctor_json_in_process(capsys):
     assert bool(missing) != report["deploy_complete"]
 
 
+def test_doctor_reports_the_cpu_int8_features_and_exactness(capsys):
+    """The CPU's int8 features (what onnxruntime's int8 kernel is here) and onnxruntime vs
+    the int8 reference on the shipped model: exact on this CPU, whichever it is."""
+    cli.main(["doctor", "--json"])
+    report = json.loads(capsys.readouterr().out)
+    feats = report["cpu_int8"]
+    for key in ("avx2", "avx512bw", "avx512_vnni", "avx_vnni", "amx_int8", "asimddp", "int16_pairs", "mlas_int8_kernel"):
+        assert key in feats
+    checks = {c["name"]: c for c in report["checks"]}
+    assert checks["cpu int8"]["detail"].count(" yes") + checks["cpu int8"]["detail"].count(" no") >= 5
+    exact = checks["int8 exactness"]
+    assert exact["ok"] and " 0 of 5000 inputs differ" in exact["detail"], (exact, feats)
+
+
 def test_unknown_command_subprocess():
     out = run_pdfs("frobnicate")
     assert out.returncode == 2

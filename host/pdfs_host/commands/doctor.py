@@ -5,7 +5,9 @@ imported, so it is fast and works without torch), the C toolchains, and Platform
 dir with the offline `tool-scons` package. Exits 0 when the deploy set is complete:
 everything needed to build the firmware, flash it and run trials against the board or
 the emulator. Training (torch) and the firmware unit tests (cmocka) are reported but
-optional.
+optional. It also reports the CPU's int8 features (AVX2, AVX-512BW, AVX-512 VNNI, AVX-VNNI,
+AMX; arm64 dot product and i8mm: which onnxruntime int8 kernel runs here) and whether
+onnxruntime's int8 answer for the shipped model equals the int8 reference here.
 """
 
 from __future__ import annotations
@@ -179,6 +181,37 @@ def check_upload_tools() -> Check:
                  False, "flashing a real board", hint)
 
 
+SHIPPED_MODELS = Path(__file__).resolve().parents[3] / "models"
+ORT_CHECK_INPUTS = 5000
+
+
+def check_cpu_int8() -> list[Check]:
+    """The CPU's int8 features, and onnxruntime vs the int8 reference on the shipped model."""
+    from pdfs_host import cpu_features
+
+    feats = cpu_features.int8_features()
+    checks = [Check("cpu int8", True, cpu_features.describe(feats), False, "")]
+    int8_onnx, blob = SHIPPED_MODELS / "policy_int8.onnx", SHIPPED_MODELS / "policy.bin"
+    purpose = "onnxruntime int8 = the board's arithmetic here"
+    if not (int8_onnx.is_file() and blob.is_file()):
+        checks.append(Check("int8 exactness", False, f"no shipped model at {SHIPPED_MODELS}", False, purpose,
+                            "run from a checkout that has models/"))
+        return checks
+    try:
+        from pdfs_host.artifacts import ort_check
+
+        res = ort_check.compare(int8_onnx, blob, n=ORT_CHECK_INPUTS, seed=0)
+    except (ImportError, PdfsError) as exc:
+        checks.append(Check("int8 exactness", False, f"not checked: {exc}", False, purpose, SETUP_HINT))
+        return checks
+    ok = res["mismatches"] == 0
+    detail = (f"onnxruntime {res['onnxruntime']} vs the int8 reference on models/policy.bin: "
+              f"{res['mismatches']} of {res['inputs']} inputs differ")
+    hint = "" if ok else "re-export the policy with this checkout's `pdfs export` (7-bit weights); see docs/export.md"
+    checks.append(Check("int8 exactness", ok, detail, False, purpose, hint))
+    return checks
+
+
 def run_checks() -> list[Check]:
     checks = [check_python()]
     checks += check_packages()
@@ -188,6 +221,9 @@ def run_checks() -> list[Check]:
     checks.append(check_cmocka())
     checks += check_platformio()
     checks.append(check_upload_tools())
+    checks.append(check_compiler("qemu-x86_64", False, "int8 exactness tests on CPUs without VNNI",
+                                 "apt-get install qemu-user"))
+    checks += check_cpu_int8()
     return checks
 
 
@@ -205,7 +241,10 @@ def run(args) -> int:
     checks = run_checks()
     missing = [c for c in checks if c.required and not c.ok]
     if args.json:
+        from pdfs_host import cpu_features
+
         print(json.dumps({"version": __version__, "deploy_complete": not missing,
+                          "cpu_int8": cpu_features.int8_features(),
                           "checks": [asdict(c) for c in checks]}, indent=2))
     else:
         print(f"pdfs {__version__} doctor")
