@@ -72,12 +72,25 @@ def _run(cmd: list[str]) -> subprocess.CompletedProcess:
 
 
 def _cpu_id() -> str:
+    """What -march=native compiles for: the CPUID features (pdfs_host.cpu_features reads the
+    instruction itself, so a process under qemu-user gets the emulated CPU's, where the host's
+    /proc/cpuinfo would name the host's and a library built for it could fault), plus the
+    /proc/cpuinfo lines where there is no CPUID (arm64)."""
+    parts = []
     try:
-        with open("/proc/cpuinfo") as f:
-            lines = [ln for ln in f if ln.startswith(("model name", "flags", "Features", "CPU part"))]
-        return "".join(sorted(set(lines)))
-    except OSError:
-        return platform.processor()
+        from pdfs_host import cpu_features
+
+        parts.append(repr(sorted(cpu_features.int8_features().items())))
+    except Exception as e:  # the cache key only: never fail the build over it
+        parts.append(f"no cpu_features: {e}")
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        try:
+            with open("/proc/cpuinfo") as f:
+                lines = [ln for ln in f if ln.startswith(("model name", "flags", "Features", "CPU part"))]
+            parts.append("".join(sorted(set(lines))))
+        except OSError:
+            parts.append(platform.processor())
+    return "\n".join(parts)
 
 
 def _flags(cc: str, native: bool) -> list[str]:
