@@ -47,6 +47,11 @@ uint32_t hal_time_ms(void);
 uint32_t hal_irq_save(void);
 void hal_irq_restore(uint32_t state);
 
+/* The target, for HEALTH: board ("blackpill_f411ce", "emulator") and MCU ("STM32F411CE",
+ * "host") names, NUL-terminated, at most 16 and 12 characters. */
+const char *hal_board_name(void);
+const char *hal_mcu_name(void);
+
 /* Status LED (board PC13); no-op in the simulation. */
 void hal_led_set(bool on);
 
@@ -120,7 +125,11 @@ typedef enum {
     HAL_RESET_SOFTWARE = 2,
     HAL_RESET_PIN = 3,
     HAL_RESET_BROWN_OUT = 4,
+    HAL_RESET_UNKNOWN = 5, /* no reset flag set (the board cannot tell: never guessed) */
+    HAL_RESET_FAULT = 6,   /* a fault handler recorded a fault and reset (hal_fault_last) */
 } hal_reset_reason_t;
+
+#define HAL_RESET_REASON_COUNT 7u
 
 #define HAL_WATCHDOG_TIMEOUT_MS 2000u
 
@@ -133,6 +142,42 @@ void hal_watchdog_kick(void);
 /* Software reset (reported as HAL_RESET_SOFTWARE). On the board this does not return; the
  * simulation performs the reset when the main loop iteration that called it returns. */
 void hal_system_reset(void);
+
+/* ---- clocks and faults (reported in HEALTH, protocol.md) --------------------------- */
+
+/* Where SYSCLK comes from, as the clock tree actually runs (board: read back from RCC). */
+typedef enum {
+    HAL_CLOCK_HSE_PLL = 0, /* crystal -> PLL: the intended 100 MHz */
+    HAL_CLOCK_HSI_PLL = 1, /* the crystal did not start: internal RC -> PLL */
+    HAL_CLOCK_HSI = 2,     /* the PLL did not lock either: internal RC alone (16 MHz) */
+    HAL_CLOCK_HSE = 3,     /* crystal alone (not configured by this firmware) */
+    HAL_CLOCK_HOST = 4,    /* the simulation: no clock tree */
+} hal_clock_source_t;
+
+typedef struct {
+    uint32_t sysclk_hz, hclk_hz, pclk1_hz, pclk2_hz;
+    uint8_t source;     /* hal_clock_source_t */
+    bool hse_failed;    /* the crystal was asked for and did not become ready */
+    bool pll_failed;    /* the PLL was asked for and did not lock */
+} hal_clock_info_t;
+
+/* The clock tree computed from the registers (as CMSIS's SystemCoreClockUpdate), after
+ * hal_init; the same numbers the UART, I2C and timer set-up used. */
+void hal_clock_info(hal_clock_info_t *out);
+
+/* A fault (HardFault, MemManage, BusFault, UsageFault) recorded by the board's handlers in
+ * memory that survives the reset they then perform (protocol.md HEALTH). */
+typedef struct {
+    uint32_t count;      /* faults since power-on (this one included) */
+    uint8_t exception;   /* 3 HardFault, 4 MemManage, 5 BusFault, 6 UsageFault */
+    uint32_t pc, lr, psr; /* the stacked frame of the faulting context (0 if the stack was bad) */
+    uint32_t cfsr, hfsr, mmfar, bfar; /* SCB fault status and address registers */
+    uint32_t uptime_ms;  /* hal_time_ms() when it happened */
+} hal_fault_record_t;
+
+/* The fault that caused the last reset, if any: copies it and returns true (from boot on,
+ * until the next fault); false after any other reset. */
+bool hal_fault_last(hal_fault_record_t *out);
 
 #ifdef __cplusplus
 }

@@ -6,9 +6,9 @@
  * Pins:  LED PC13 (active low) | USART1 TX PA9, RX PA10 (AF7) | I2C1 SCL PB6, SDA PB7 (AF4,
  *        open drain, external 4.7 k pull-ups on the sensor boards) | servos TIM3 CH1 PA6,
  *        CH2 PA7, CH3 PB0 (AF2).
- * Clocks: 25 MHz HSE -> PLL (M 12, N 96, P 2) -> SYSCLK 100 MHz; AHB 100, APB1 50 (timers
- *        100), APB2 100 MHz. HSI (16 MHz, M 8, N 100, P 2) if the crystal does not start.
- * Timers (all counting 1 MHz from the 100 MHz timer clock):
+ * Clocks: hal_clock.c (100 MHz from the crystal, or the HSI fallbacks); every prescaler here
+ *        is computed from the tree read back from RCC (board.h), never assumed.
+ * Timers (all counting 1 MHz from the APB1 timer clock, 100 MHz when the PLL runs):
  *        TIM5 32-bit free running: hal_time_us()
  *        TIM2 update 1 kHz        -> app_isr_tick_1khz()    priority 1
  *        TIM3 PWM frame 50-333 Hz -> app_isr_servo_frame()  priority 2 (update interrupt)
@@ -18,59 +18,16 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "board.h"
 #include "hal/hal.h"
 #include "pdfs/app.h"
 #include "stm32f411_regs.h"
 
-#define TIMER_CLOCK_HZ 100000000u
-#define CLOCK_WAIT_LOOPS 500000u /* HSE / PLL start-up: a few ms at most (datasheet 6.3.6) */
+#define WAIT_LOOPS 500000u /* bounded register waits (IWDG update: a few LSI periods) */
 
 static volatile uint32_t g_ms;
 static hal_reset_reason_t g_reset_reason;
 
-/* from hal_uart.c / hal_i2c.c */
-void hal_board_uart_init(void);
-void hal_board_i2c_init(void);
-
-/* ---- clocks -------------------------------------------------------------------------- */
-
-static bool wait_set(volatile uint32_t *reg, uint32_t mask, uint32_t want)
-{
-    for (uint32_t i = 0; i < CLOCK_WAIT_LOOPS; i++) {
-        if ((*reg & mask) == want) {
-            return true;
-        }
-    }
-    return false;
-}
-
-static void clock_init(void)
-{
-    RCC_APB1ENR |= RCC_APB1ENR_PWR;
-    PWR_CR = (PWR_CR & ~(3u << 14)) | PWR_CR_VOS_SCALE1; /* 100 MHz needs scale 1 (5.1.3) */
-    FLASH_ACR = FLASH_ACR_LATENCY_3WS | FLASH_ACR_PRFTEN | FLASH_ACR_ICEN | FLASH_ACR_DCEN;
-    RCC_CFGR = RCC_CFGR_PPRE1_DIV2; /* AHB /1, APB1 /2, APB2 /1, still on HSI */
-
-    uint32_t pllcfgr;
-    RCC_CR |= RCC_CR_HSEON;
-    if (wait_set(&RCC_CR, RCC_CR_HSERDY, RCC_CR_HSERDY)) {
-        /* 25 MHz / 12 = 2.08 MHz VCO input (0.95..2.1), x96 = 200 MHz, /2 = 100 MHz, Q 4 */
-        pllcfgr = RCC_PLLCFGR_SRC_HSE | 12u | (96u << 6) | (0u << 16) | (4u << 24);
-    } else {
-        RCC_CR &= ~RCC_CR_HSEON;
-        /* 16 MHz / 8 = 2 MHz, x100 = 200 MHz, /2 = 100 MHz */
-        pllcfgr = 8u | (100u << 6) | (0u << 16) | (4u << 24);
-    }
-    RCC_CR &= ~RCC_CR_PLLON;
-    (void)wait_set(&RCC_CR, RCC_CR_PLLRDY, 0u);
-    RCC_PLLCFGR = pllcfgr;
-    RCC_CR |= RCC_CR_PLLON;
-    if (!wait_set(&RCC_CR, RCC_CR_PLLRDY, RCC_CR_PLLRDY)) {
-        return; /* stay on HSI 16 MHz: slow, but alive (the timings in docs assume 100) */
-    }
-    RCC_CFGR = (RCC_CFGR & ~3u) | RCC_CFGR_SW_PLL;
-    (void)wait_set(&RCC_CFGR, RCC_CFGR_SWS_MASK, RCC_CFGR_SWS_PLL);
-}
 
 /* ---- GPIO ---------------------------------------------------------------------------- */
 
@@ -105,6 +62,16 @@ static void gpio_init(void)
     pin_mode(GPIOA_BASE, 6, MODE_AF, 2, false);  /* TIM3 CH1 */
     pin_mode(GPIOA_BASE, 7, MODE_AF, 2, false);  /* TIM3 CH2 */
     pin_mode(GPIOB_BASE, 0, MODE_AF, 2, false);  /* TIM3 CH3 */
+}
+
+const char *hal_board_name(void)
+{
+    return "blackpill_f411ce";
+}
+
+const char *hal_mcu_name(void)
+{
+    return "STM32F411CE";
 }
 
 void hal_led_set(bool on)
@@ -147,7 +114,7 @@ static void nvic_enable(uint32_t irq, uint8_t priority)
 static void timer_periodic(uint32_t base, uint32_t period_us)
 {
     TIM_CR1(base) = 0;
-    TIM_PSC(base) = TIMER_CLOCK_HZ / 1000000u - 1u; /* 1 MHz */
+    TIM_PSC(base) = board_tim_apb1_hz() / 1000000u - 1u; /* 1 MHz */
     TIM_ARR(base) = period_us - 1u;
     TIM_EGR(base) = TIM_EGR_UG; /* load PSC / ARR */
     TIM_SR(base) = 0;
@@ -186,7 +153,7 @@ static void pwm_init(uint32_t rate_hz)
 {
     RCC_APB1ENR |= RCC_APB1ENR_TIM3;
     TIM_CR1(TIM3_BASE) = TIM_CR1_ARPE;
-    TIM_PSC(TIM3_BASE) = TIMER_CLOCK_HZ / 1000000u - 1u;
+    TIM_PSC(TIM3_BASE) = board_tim_apb1_hz() / 1000000u - 1u;
     if (rate_hz < HAL_SERVO_RATE_MIN_HZ || rate_hz > HAL_SERVO_RATE_MAX_HZ) {
         rate_hz = HAL_SERVO_RATE_MIN_HZ;
     }
@@ -208,7 +175,7 @@ static void timers_init(uint32_t servo_rate_hz)
     RCC_APB1ENR |= RCC_APB1ENR_TIM2 | RCC_APB1ENR_TIM4 | RCC_APB1ENR_TIM5;
     /* TIM5: free-running microseconds */
     TIM_CR1(TIM5_BASE) = 0;
-    TIM_PSC(TIM5_BASE) = TIMER_CLOCK_HZ / 1000000u - 1u;
+    TIM_PSC(TIM5_BASE) = board_tim_apb1_hz() / 1000000u - 1u;
     TIM_ARR(TIM5_BASE) = 0xFFFFFFFFu;
     TIM_EGR(TIM5_BASE) = TIM_EGR_UG;
     TIM_CNT(TIM5_BASE) = 0;
@@ -239,6 +206,11 @@ void TIM4_IRQHandler(void)
 
 /* ---- watchdog and reset -------------------------------------------------------------- */
 
+/* RCC_CSR reset flags (RM0383 6.3.21), most specific first. POR sets PINRSTF and BORRSTF as
+ * well, and any reset pulses NRST, so PINRSTF alone means the pin. No flag at all (QEMU,
+ * whose RCC reads 0, or flags cleared by a debugger) is unknown, not guessed, unless the
+ * firmware itself asked for the reset (a mark in .noinit, hal_fault.c). A software reset
+ * that follows a recorded fault is reported as the fault. */
 static hal_reset_reason_t read_reset_flags(void)
 {
     const uint32_t csr = RCC_CSR;
@@ -247,15 +219,21 @@ static hal_reset_reason_t read_reset_flags(void)
         return HAL_RESET_WATCHDOG;
     }
     if (csr & RCC_CSR_SFTRSTF) {
-        return HAL_RESET_SOFTWARE;
+        return board_fault_pending() ? HAL_RESET_FAULT : HAL_RESET_SOFTWARE;
     }
-    if (csr & RCC_CSR_PORRSTF) { /* POR sets BORRSTF and PINRSTF too: test it first */
+    if (csr & RCC_CSR_PORRSTF) {
         return HAL_RESET_POWER_ON;
     }
     if (csr & RCC_CSR_BORRSTF) {
         return HAL_RESET_BROWN_OUT;
     }
-    return HAL_RESET_PIN;
+    if (csr & RCC_CSR_PINRSTF) {
+        return HAL_RESET_PIN;
+    }
+    if (board_fault_pending()) {
+        return HAL_RESET_FAULT;
+    }
+    return board_sw_reset_requested() ? HAL_RESET_SOFTWARE : HAL_RESET_UNKNOWN;
 }
 
 hal_reset_reason_t hal_reset_reason(void)
@@ -277,7 +255,7 @@ void hal_watchdog_start(uint32_t timeout_ms)
     IWDG_KR = IWDG_KEY_ACCESS;
     IWDG_PR = 4u; /* /64 */
     IWDG_RLR = reload;
-    for (uint32_t i = 0; i < CLOCK_WAIT_LOOPS && IWDG_SR != 0u; i++) {
+    for (uint32_t i = 0; i < WAIT_LOOPS && IWDG_SR != 0u; i++) {
     }
     IWDG_KR = IWDG_KEY_RELOAD;
 }
@@ -289,6 +267,7 @@ void hal_watchdog_kick(void)
 
 void hal_system_reset(void)
 {
+    board_note_sw_reset();
     __asm__ volatile("dsb" ::: "memory");
     SCB_AIRCR = SCB_AIRCR_RESET;
     __asm__ volatile("dsb" ::: "memory");
@@ -301,8 +280,9 @@ void hal_system_reset(void)
 void hal_init(uint32_t servo_rate_hz)
 {
     (void)hal_irq_save();
+    board_fault_init();
     g_reset_reason = read_reset_flags();
-    clock_init();
+    board_clock_init();
     gpio_init();
     timers_init(servo_rate_hz);
     hal_board_uart_init();

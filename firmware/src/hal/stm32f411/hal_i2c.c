@@ -11,19 +11,27 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "board.h"
 #include "hal/hal.h"
 #include "stm32f411_regs.h"
 
-#define PCLK1_MHZ 50u
+#define I2C_FAST_HZ 400000u
 
 static void i2c_configure(void)
 {
+    /* timing from PCLK1 as the clock tree runs (board.h; 18.6.2, 18.6.8, 18.6.9): FREQ in
+     * MHz (2..50); fast mode, duty 2: Thigh + Tlow = 3 CCR / PCLK1, CCR rounded up so the
+     * bus never exceeds 400 kHz (50 MHz: 42 -> 397 kHz; 16 MHz: 14 -> 381 kHz; 8 MHz: 7);
+     * TRISE = 300 ns x PCLK1 + 1 (50 MHz: 16) */
+    const uint32_t pclk1 = board_clocks()->pclk1_hz;
+    uint32_t mhz = pclk1 / 1000000u;
+    mhz = mhz < 2u ? 2u : (mhz > 50u ? 50u : mhz);
+    uint32_t ccr = (pclk1 + 3u * I2C_FAST_HZ - 1u) / (3u * I2C_FAST_HZ);
+    ccr = ccr < 1u ? 1u : (ccr > 0xFFFu ? 0xFFFu : ccr);
     I2C_CR1 = 0;
-    I2C_CR2 = PCLK1_MHZ; /* FREQ, MHz */
-    /* fast mode, duty 2: Thigh + Tlow = 3 CCR / PCLK1 -> CCR = 50 MHz / (3 x 400 kHz) = 42
-     * (397 kHz); TRISE = 300 ns x 50 MHz + 1 = 16 (18.6.8, 18.6.9) */
-    I2C_CCR = I2C_CCR_FS | 42u;
-    I2C_TRISE = 16u;
+    I2C_CR2 = mhz; /* FREQ, MHz */
+    I2C_CCR = I2C_CCR_FS | ccr;
+    I2C_TRISE = mhz * 300u / 1000u + 1u;
     I2C_CR1 = I2C_CR1_PE;
 }
 

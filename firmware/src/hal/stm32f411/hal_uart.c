@@ -4,13 +4,19 @@
  * lost); TXE -> next byte of the TX ring, TXE interrupt off when the ring is empty.
  * hal_uart_write takes whole frames only. Single producer / single consumer per ring:
  * indices are written by one side each, so no lock beyond the TXEIE enable.
+ *
+ * Starting TX: on silicon, setting TXEIE while TXE is set raises the interrupt at once.
+ * QEMU's USART (netduinoplus2) never raises TXE: only RXNE interrupts. So a write also sets
+ * the USART1 interrupt pending in the NVIC (harmless on silicon: the handler finds TXE and
+ * sends), and the handler sends while TXE stays set (on silicon: the first byte goes
+ * straight to the shift register, so up to two bytes per interrupt; under QEMU, whose
+ * TXE always reads 1, the whole ring at once).
  */
 #include <stdint.h>
 
+#include "board.h"
 #include "hal/hal.h"
 #include "stm32f411_regs.h"
-
-#define APB2_HZ 100000000u
 
 PDFS_STATIC_ASSERT((HAL_UART_RX_RING & (HAL_UART_RX_RING - 1u)) == 0u, "RX ring: power of two");
 PDFS_STATIC_ASSERT((HAL_UART_TX_RING & (HAL_UART_TX_RING - 1u)) == 0u, "TX ring: power of two");
@@ -25,9 +31,10 @@ void hal_board_uart_init(void)
 {
     RCC_APB2ENR |= RCC_APB2ENR_USART1;
     USART_CR1 = 0;
-    /* oversampling 16: USARTDIV = f / (16 baud); BRR = mantissa << 4 | fraction (19.3.4);
-     * rounded: 100 MHz / 115200 = 868.06 -> 868 = 54.25 -> 0x364, error 0.006 % */
-    USART_BRR = (APB2_HZ + HAL_UART_BAUD / 2u) / HAL_UART_BAUD;
+    /* oversampling 16: USARTDIV = f / (16 baud); BRR = mantissa << 4 | fraction (19.3.4),
+     * f = PCLK2 as the clock tree runs (board.h), rounded: 100 MHz / 115200 = 868.06 -> 868
+     * (0x364, error 0.006 %); on the HSI fallback 16 MHz / 115200 = 138.9 -> 139 (0.08 %) */
+    USART_BRR = (board_clocks()->pclk2_hz + HAL_UART_BAUD / 2u) / HAL_UART_BAUD;
     USART_CR2 = 0;
     USART_CR3 = 0;
     g_rx_head = g_rx_tail = g_tx_head = g_tx_tail = 0;
@@ -53,7 +60,8 @@ void USART1_IRQHandler(void)
             }
         }
     }
-    if ((USART_CR1 & USART_CR1_TXEIE) && (sr & USART_SR_TXE)) {
+    /* bounded: at most one ring's worth per interrupt, whatever TXE reads */
+    for (uint32_t n = 0; n < HAL_UART_TX_RING && (USART_CR1 & USART_CR1_TXEIE) && (USART_SR & USART_SR_TXE); n++) {
         const uint32_t tail = g_tx_tail;
         if (tail != g_tx_head) {
             USART_DR = g_tx[tail & (HAL_UART_TX_RING - 1u)];
@@ -101,6 +109,7 @@ int hal_uart_write(const uint8_t *buf, size_t n)
     g_tx_head = head; /* publish after the bytes */
     const uint32_t irq = hal_irq_save();
     USART_CR1 |= USART_CR1_TXEIE;
+    NVIC_ISPR(IRQN_USART1 / 32u) = 1u << (IRQN_USART1 % 32u); /* start TX under QEMU too */
     hal_irq_restore(irq);
     return 0;
 }

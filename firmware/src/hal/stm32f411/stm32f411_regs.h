@@ -32,6 +32,14 @@
 #define RCC_CFGR_SWS_MASK (3u << 2)
 #define RCC_CFGR_SWS_PLL (2u << 2)
 #define RCC_CFGR_PPRE1_DIV2 (4u << 10)
+#define RCC_CFGR_SWS_HSE (1u << 2)
+#define RCC_CFGR_HPRE_SHIFT 4u  /* 4 bits: 0xxx /1, 1000 /2 .. 1111 /512 (6.3.3) */
+#define RCC_CFGR_PPRE1_SHIFT 10u /* 3 bits: 0xx /1, 100 /2 .. 111 /16 */
+#define RCC_CFGR_PPRE2_SHIFT 13u
+#define RCC_PLLCFGR_M_MASK 0x3Fu       /* bits 5:0 */
+#define RCC_PLLCFGR_N_SHIFT 6u         /* bits 14:6 */
+#define RCC_PLLCFGR_N_MASK 0x1FFu
+#define RCC_PLLCFGR_P_SHIFT 16u        /* bits 17:16: 00 /2, 01 /4, 10 /6, 11 /8 */
 #define RCC_AHB1ENR_GPIOA (1u << 0)
 #define RCC_AHB1ENR_GPIOB (1u << 1)
 #define RCC_AHB1ENR_GPIOC (1u << 2)
@@ -185,8 +193,18 @@
 
 /* ---- Cortex-M4 core (PM0214 4.2, 4.4) ----------------------------------------------- */
 #define NVIC_ISER(n) REG32(0xE000E100u + 4u * (n))
+#define NVIC_ISPR(n) REG32(0xE000E200u + 4u * (n)) /* set-pending (PM0214 4.3.4) */
 #define NVIC_IPR_BYTE(irq) (*(volatile uint8_t *)(uintptr_t)(0xE000E400u + (irq)))
 #define SCB_AIRCR REG32(0xE000ED0Cu)
+/* fault status and address registers, system handler control (PM0214 4.4.9-4.4.17) */
+#define SCB_SHCSR REG32(0xE000ED24u)
+#define SCB_SHCSR_MEMFAULTENA (1u << 16)
+#define SCB_SHCSR_BUSFAULTENA (1u << 17)
+#define SCB_SHCSR_USGFAULTENA (1u << 18)
+#define SCB_CFSR REG32(0xE000ED28u)
+#define SCB_HFSR REG32(0xE000ED2Cu)
+#define SCB_MMFAR REG32(0xE000ED34u)
+#define SCB_BFAR REG32(0xE000ED38u)
 #define SCB_AIRCR_RESET (0x05FA0000u | (1u << 2)) /* VECTKEY | SYSRESETREQ */
 
 /* interrupt numbers (RM0383 table 37) */
