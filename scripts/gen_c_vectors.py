@@ -88,7 +88,7 @@ def _field(fields: dict, key: str, where: str):
 def _fields_init(type_: int, fields: dict, where: str) -> str:
     f = lambda k: _field(fields, k, where)  # noqa: E731
     ints = lambda k: "{" + ", ".join(str(int(v)) for v in f(k)) + "}"  # noqa: E731
-    if type_ in (0x01, 0x02, 0x0C, 0x0D, 0x0E):
+    if type_ in (0x01, 0x02, 0x0C, 0x0D, 0x0E, 0x10):
         return ".kind = PV_EMPTY"
     if type_ == 0x03:
         return f".kind = PV_GAIT, .u.gait = {{{f('freq_mhz')}, {f('amp_cdeg')}, {f('bias_cdeg')}}}"
@@ -154,6 +154,17 @@ def _fields_init(type_: int, fields: dict, where: str) -> str:
             f"{f('t_us')}u, {f('cycle')}, {f('decided_by')}, {{{obs}}}, {ints('action')}, "
             f"{f('freq_mhz')}, {f('amp_cdeg')}, {f('bias_cdeg')}}}"
         )
+    if type_ == 0x86:
+        if len(f("target").encode()) > 16 or len(f("mcu").encode()) > 12:
+            raise VectorError(f"{where}: target / mcu too long")
+        words = ", ".join(f"{f(k)}u" for k in ("fault_pc", "fault_lr", "fault_psr", "fault_cfsr", "fault_hfsr",
+                                                  "fault_mmfar", "fault_bfar", "fault_uptime_ms"))
+        return (
+            ".kind = PV_HEALTH, .u.health = {"
+            f"{f('req_type')}, {f('req_seq')}, {f('clock_source')}, {f('clock_flags')}, {f('sysclk_hz')}u, "
+            f"{f('hclk_hz')}u, {f('pclk1_hz')}u, {f('pclk2_hz')}u, {_c_str(f('target'))}, {_c_str(f('mcu'))}, "
+            f"{f('fault_count')}u, {f('fault_exception')}, {words}}}"
+        )
     if type_ == 0x8F:
         return (
             f".kind = PV_NACK, .u.nack = {{{f('req_type')}, {f('req_seq')}, {f('error')}, {f('detail')}}}"
@@ -176,6 +187,7 @@ def protocol_header(src: Path, rel: Path) -> str:
         raise VectorError(f"{rel}: version {data.get('version')!r}, this generator reads version 1")
     out = _header("protocol", rel, digest, "protocol v1 vectors (docs/protocol.md, 'Test vectors').")
     out += [
+        '#include "pdfs/health.h"',
         '#include "pdfs/proto.h"',
         "",
         "typedef struct { const uint8_t *data; uint16_t len; uint16_t crc; } pv_crc16_t;",
@@ -183,7 +195,7 @@ def protocol_header(src: Path, rel: Path) -> str:
         "typedef enum {",
         "    PV_EMPTY, PV_GAIT, PV_SET_ACTION, PV_START_TRIAL, PV_STOP, PV_POS_FIX, PV_PARAM_GET,",
         "    PV_PARAM_SET, PV_POLICY_BEGIN, PV_POLICY_CHUNK, PV_ACK, PV_INFO, PV_TELEMETRY,",
-        "    PV_PARAM_VALUE, PV_EVENT, PV_CYCLE, PV_NACK",
+        "    PV_PARAM_VALUE, PV_EVENT, PV_CYCLE, PV_NACK, PV_HEALTH",
         "} pv_kind_t;",
         "typedef struct {",
         "    const char *name;",
@@ -208,6 +220,7 @@ def protocol_header(src: Path, rel: Path) -> str:
         "        pdfs_msg_event_t event;",
         "        pdfs_msg_cycle_t cycle;",
         "        pdfs_msg_nack_t nack;",
+        "        pdfs_msg_health_t health;",
         "    } u;",
         "} pv_frame_t;",
         "typedef enum { PV_BAD_NONE, PV_BAD_CRC, PV_BAD_FRAMING, PV_BAD_NACK } pv_bad_kind_t;",

@@ -91,6 +91,7 @@ def sample_messages() -> list[tuple[str, int, m.Message]]:
         ("policy_commit", 13, m.PolicyCommit()),
         ("policy_revert", 14, m.PolicyRevert()),
         ("reboot", 255, m.Reboot()),
+        ("get_health", 15, m.GetHealth()),
         ("ack", 0, m.Ack(req_type=0x03, req_seq=2)),
         ("info_sim", 1, m.Info(req_type=0x01, req_seq=0, proto_version=1, fw_major=1, fw_minor=2,
                                fw_patch=3, reset_reason=2, state=0, build_id="a1b2c3d-sim",
@@ -113,6 +114,14 @@ def sample_messages() -> list[tuple[str, int, m.Message]]:
                                   0.3125, 2.0),
                              action=(-3333, 5000, 10000), freq_mhz=2333, amp_cdeg=2500,
                              bias_cdeg=1000)),
+        ("health_after_fault", 9, m.Health(req_type=0x10, req_seq=15, clock_source=2, clock_flags=3,
+                                           sysclk_hz=16_000_000, hclk_hz=16_000_000, pclk1_hz=16_000_000,
+                                           pclk2_hz=16_000_000, target="blackpill_f411ce", mcu="STM32F411CE",
+                                           fault_count=2, fault_exception=5, fault_pc=0x0800_12F2,
+                                           fault_lr=0x0800_120D, fault_psr=0x6100_0000, fault_cfsr=0x8200,
+                                           fault_hfsr=0, fault_mmfar=0, fault_bfar=0xCCCC_CCC0,
+                                           fault_uptime_ms=123_456)),
+        ("event_fault", 10, m.Event(t_us=2_000, code=10, value=5)),
         ("nack_range", 7, m.Nack(req_type=0x03, req_seq=2, error=4, detail=1)),
         ("nack_policy_spec", 8, m.Nack(req_type=0x0C, req_seq=13, error=9, detail=0)),
     ]
@@ -140,7 +149,7 @@ def frame_vectors() -> list[dict]:
 def bad_vectors() -> list[dict]:
     good_a = m.Ping().encode(20)
     good_b = m.Ack(req_type=2, req_seq=20).encode(21)
-    tel = sample_messages()[18][2].encode(2)
+    tel = next(msg for name, _, msg in sample_messages() if name == "telemetry").encode(2)
     # (name, wire, expected error, crc_errors, framing_errors, valid frames [(type, seq)])
     flip = bytearray(tel)
     flip[10] ^= 0x04                                    # one bit in the payload

@@ -32,6 +32,11 @@ enum {
     PDFS_MSG_POLICY_COMMIT = 0x0C,
     PDFS_MSG_POLICY_REVERT = 0x0D,
     PDFS_MSG_REBOOT = 0x0E,
+    PDFS_MSG_GET_HEALTH = 0x10, /* pdfs/health.h */
+    /* test builds only (PDFS_TEST_COMMANDS, env blackpill_f411ce_faulttest): fault on purpose,
+     * payload kind:u8 (1 load from an unmapped address, 2 undefined instruction); elsewhere
+     * it is an unknown type like any other */
+    PDFS_MSG_DEBUG_FAULT = 0x3E,
 };
 /* device -> host */
 enum {
@@ -41,6 +46,7 @@ enum {
     PDFS_MSG_PARAM_VALUE = 0x83,
     PDFS_MSG_EVENT = 0x84,
     PDFS_MSG_CYCLE = 0x85,
+    PDFS_MSG_HEALTH = 0x86, /* pdfs/health.h */
     PDFS_MSG_NACK = 0x8F,
 };
 
@@ -95,6 +101,7 @@ enum {
     PDFS_EVT_BOOT = 7,
     PDFS_EVT_POLICY_ACTIVE = 8,
     PDFS_EVT_RX_OVERFLOW = 9,
+    PDFS_EVT_FAULT = 10, /* after BOOT when the last reset was a recorded CPU fault: value = exception */
 };
 enum {
     PDFS_END_HORIZON = 0,

@@ -38,6 +38,11 @@ int pdfs_sim_init(const char *flash_path, uint32_t seed);
  * firmware boots again and reports `reason` (protocol.md reset reasons) in its next INFO. */
 void pdfs_sim_reset(int reason);
 
+/* A CPU fault as the board's handlers treat it (hal_fault.c): a record (exception 3
+ * HardFault .. 6 UsageFault, the faulting pc) kept across the reset that follows; the
+ * firmware boots with reset reason 6 (fault) and reports the record (FAULT event, HEALTH). */
+void pdfs_sim_fault(int exception, uint32_t pc);
+
 /* Advance virtual time by us microseconds, running the firmware as the board would. */
 void pdfs_sim_advance_us(uint32_t us);
 uint64_t pdfs_sim_time_us(void);

@@ -27,6 +27,10 @@ void app_init(void)
      * (the TX ring is empty after a reset: this cannot fail) */
     (void)pdfs_link_send_delimiter(&a->link);
     pdfs_ctl_init(&a->ctl, (uint8_t)why, hal_time_us());
+    hal_fault_record_t fault;
+    if (hal_fault_last(&fault)) { /* after BOOT: why the last reset happened (HEALTH has it all) */
+        pdfs_ctl_event(&a->ctl, PDFS_EVT_FAULT, fault.exception, hal_time_us());
+    }
     a->rx_lost_reported = hal_uart_rx_lost();
     hal_watchdog_start(HAL_WATCHDOG_TIMEOUT_MS);
     a->ready = 1;

@@ -4,6 +4,7 @@
 
 #include <string.h>
 
+#include "pdfs/health.h"
 #include "pdfs/proto.h"
 
 static void ack(pdfs_link_t *link, const pdfs_frame_t *f)
@@ -90,6 +91,31 @@ void pdfs_cmd_handle(pdfs_cmd_state_t *st, pdfs_ctl_t *ctl, pdfs_link_t *link,
             ack(link, f);
         }
         return;
+#if defined(PDFS_TEST_COMMANDS) && PDFS_TEST_COMMANDS
+    case PDFS_MSG_DEBUG_FAULT:
+        if (f->len != 1u || f->payload[0] < 1u || f->payload[0] > 2u) {
+            nack(st, link, f, f->len != 1u ? PDFS_E_BAD_LENGTH : PDFS_E_RANGE, 0);
+            return;
+        }
+        if (f->payload[0] == 1u) {
+            /* 0xCCCCCCC0: external device region, nothing there on the F411 (BusFault) */
+            (void)*(volatile uint32_t *)(uintptr_t)0xCCCCCCC0u;
+        }
+        __builtin_trap(); /* UDF: UsageFault (UNDEFINSTR); also the end of kind 1 if it read */
+#endif
+    case PDFS_MSG_GET_HEALTH: {
+        if (!empty(st, link, f)) {
+            return;
+        }
+        pdfs_msg_health_t h;
+        pdfs_health_fill(&h);
+        h.req_type = f->type;
+        h.req_seq = f->seq;
+        uint8_t p[PDFS_LEN_HEALTH];
+        const size_t n = pdfs_msg_encode_health(p, &h);
+        (void)pdfs_link_send(link, PDFS_MSG_HEALTH, p, n);
+        return;
+    }
     case PDFS_MSG_SET_GAIT: {
         pdfs_msg_gait_t m;
         rc = pdfs_msg_decode_gait(f->payload, f->len, &m);

@@ -12,6 +12,7 @@
 #include <cmocka.h>
 
 #include "pdfs/frame.h"
+#include "pdfs/health.h"
 #include "pdfs/proto.h"
 #include "../vectors/protocol_vectors.h"
 
@@ -55,6 +56,9 @@ static void test_device_messages_encode(void **state)
         case PV_EVENT:
             n = pdfs_msg_encode_event(p, &v->u.event);
             break;
+        case PV_HEALTH:
+            n = pdfs_msg_encode_health(p, &v->u.health);
+            break;
         case PV_CYCLE:
             n = pdfs_msg_encode_cycle(p, &v->u.cycle);
             break;
@@ -64,7 +68,7 @@ static void test_device_messages_encode(void **state)
         check_encoded(v, p, n);
         seen++;
     }
-    assert_true(seen >= 7); /* every device -> host type is in the vectors */
+    assert_true(seen >= 8); /* every device -> host type is in the vectors */
 }
 
 static void test_device_messages_decode_roundtrip(void **state)
@@ -86,6 +90,14 @@ static void test_device_messages_decode_roundtrip(void **state)
             assert_int_equal(pdfs_msg_decode_info(v->payload, v->payload_len, &m), 0);
             check_encoded(v, p, pdfs_msg_encode_info(p, &m));
             assert_string_equal(m.spec_id, v->u.info.spec_id);
+        } else if (v->kind == PV_HEALTH) {
+            pdfs_msg_health_t h;
+            assert_int_equal(pdfs_msg_decode_health(v->payload, v->payload_len, &h), 0);
+            check_encoded(v, p, pdfs_msg_encode_health(p, &h));
+            assert_memory_equal(h.target, v->u.health.target, sizeof h.target);
+            assert_int_equal(h.fault_bfar, v->u.health.fault_bfar);
+            assert_int_equal(pdfs_msg_decode_health(v->payload, v->payload_len - 1u, &h),
+                             PDFS_E_BAD_LENGTH);
         }
     }
 }

@@ -36,7 +36,10 @@ static struct {
     /* reset */
     hal_reset_reason_t reset_reason;
     int pending_reset; /* -1 none */
-    uint32_t reset_counts[5];
+    uint32_t reset_counts[HAL_RESET_REASON_COUNT];
+    /* faults (pdfs_sim_fault): the record survives the reset it causes, as .noinit does */
+    hal_fault_record_t fault;
+    bool fault_pending, have_fault;
     uint32_t seed;
     uint32_t servo_frames;
     bool in_app;
@@ -122,6 +125,50 @@ void hal_system_reset(void)
     S.pending_reset = HAL_RESET_SOFTWARE;
 }
 
+/* ---- clocks and faults --------------------------------------------------------------- */
+
+static void board_boot(hal_reset_reason_t why);
+
+const char *hal_board_name(void)
+{
+    return "emulator";
+}
+
+const char *hal_mcu_name(void)
+{
+    return "host";
+}
+
+void hal_clock_info(hal_clock_info_t *out)
+{
+    /* the simulation runs no clock tree; it models the board's intended one */
+    *out = (hal_clock_info_t){.sysclk_hz = 100000000u, .hclk_hz = 100000000u, .pclk1_hz = 50000000u,
+                              .pclk2_hz = 100000000u, .source = HAL_CLOCK_HOST};
+}
+
+bool hal_fault_last(hal_fault_record_t *out)
+{
+    if (S.have_fault) {
+        *out = S.fault;
+    }
+    return S.have_fault;
+}
+
+void pdfs_sim_fault(int exception, uint32_t pc)
+{
+    if (!S.initialised) {
+        return;
+    }
+    const uint32_t count = S.fault.count + 1u;
+    S.fault = (hal_fault_record_t){.count = count, .exception = (uint8_t)exception, .pc = pc,
+                                   .cfsr = exception == 3 ? 0u : 1u << 16, /* UNDEFINSTR-like */
+                                   .hfsr = exception == 3 ? 1u << 30 : 0u, /* FORCED */
+                                   .uptime_ms = hal_time_ms()};
+    S.fault_pending = true;
+    S.reset_counts[HAL_RESET_FAULT]++;
+    board_boot(HAL_RESET_FAULT);
+}
+
 /* ---- board init ---------------------------------------------------------------------- */
 
 void hal_init(uint32_t servo_rate_hz)
@@ -143,6 +190,11 @@ void hal_init(uint32_t servo_rate_hz)
  * device models' physical inputs and the host side of the line are kept. */
 static void board_boot(hal_reset_reason_t why)
 {
+    S.have_fault = S.fault_pending && why == HAL_RESET_FAULT;
+    S.fault_pending = false;
+    if (why == HAL_RESET_POWER_ON || why == HAL_RESET_BROWN_OUT) {
+        S.fault.count = 0; /* RAM lost its contents */
+    }
     S.reset_reason = why;
     S.pending_reset = -1;
     S.stall_until_ns = 0;
@@ -191,8 +243,8 @@ void pdfs_sim_reset(int reason)
     if (!S.initialised) {
         return;
     }
-    if (reason < 0 || reason > 4) {
-        reason = HAL_RESET_PIN;
+    if (reason < 0 || reason >= (int)HAL_RESET_REASON_COUNT || reason == HAL_RESET_FAULT) {
+        reason = HAL_RESET_PIN; /* a fault reset comes from pdfs_sim_fault, with its record */
     }
     S.reset_counts[reason]++;
     board_boot((hal_reset_reason_t)reason);
@@ -282,7 +334,7 @@ void pdfs_sim_stall_ms(uint32_t ms)
 
 uint32_t pdfs_sim_reset_count(int reason)
 {
-    return (reason >= 0 && reason <= 4) ? S.reset_counts[reason] : 0u;
+    return (reason >= 0 && reason < (int)HAL_RESET_REASON_COUNT) ? S.reset_counts[reason] : 0u;
 }
 
 uint32_t pdfs_sim_servo_frame_count(void)
