@@ -3,7 +3,8 @@
 #
 #   1. apt packages: the ARM cross toolchain, newlib, cmocka, clang with its libFuzzer
 #      runtime (libclang-rt-14-dev: --no-install-recommends leaves it out of clang), gcc,
-#      qemu-user (the int8 exactness tests run onnxruntime under `qemu-x86_64 -cpu Haswell`)
+#      qemu-user (the int8 exactness tests run onnxruntime under `qemu-x86_64 -cpu Haswell`),
+#      qemu-system-arm (the board ELF under QEMU: `pdfs emulate --qemu`, tests/qemu)
 #      (installed only when dpkg says they are missing; `apt-get update` only when apt
 #      cannot find one of them)
 #   2. .venv (created if missing) with `pip install -e '.[train,dev]'`, re-run only when
@@ -26,7 +27,7 @@ info() { [ "${PDFS_SETUP_QUIET:-0}" = 1 ] || say "$@"; }
 die() { echo "setup: error: $*" >&2; exit 1; }
 
 # --- 1. apt packages ---------------------------------------------------------------
-APT_PACKAGES=(gcc libc6-dev gcc-arm-none-eabi libnewlib-arm-none-eabi libcmocka-dev clang libclang-rt-14-dev qemu-user)
+APT_PACKAGES=(gcc libc6-dev gcc-arm-none-eabi libnewlib-arm-none-eabi libcmocka-dev clang libclang-rt-14-dev qemu-user qemu-system-arm)
 
 missing=()
 for pkg in "${APT_PACKAGES[@]}"; do

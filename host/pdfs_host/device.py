@@ -32,7 +32,7 @@ from pdfs_host.protocol.framing import PROTOCOL_VERSION, FrameDecoder
 from pdfs_host.transport import Transport
 
 SUPPORTED_SPEC = "obs_v1"
-REPLY_TYPES = (m.Ack, m.Nack, m.Info, m.ParamValue)
+REPLY_TYPES = (m.Ack, m.Nack, m.Info, m.ParamValue, m.Health)
 
 Listener = Callable[[m.Message, int, float], None]
 
@@ -160,7 +160,7 @@ class Device:
     def request(self, msg: m.Message, *, timeout: float | None = None, retries: int | None = None,
                 nack_hint: str | None = None,
                 on_retry_nack: Callable[[m.Nack], bool] | None = None) -> m.Message:
-        """Send ``msg`` and return its reply (ACK, INFO or PARAM_VALUE).
+        """Send ``msg`` and return its reply (ACK, INFO, PARAM_VALUE or HEALTH).
 
         Resends with a new seq after each ``timeout`` up to ``retries`` more times; a reply
         to any attempt counts. A NACK raises :class:`DeviceNack`, unless it answers a retry

@@ -45,13 +45,16 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def register(port: str, tracker_url: str, pid: int | None = None) -> Path:
-    """Record that ``port`` is served by this process (or ``pid``) with ``tracker_url``.
+def register(port: str, tracker_url: str | None, pid: int | None = None, kind: str | None = None) -> Path:
+    """Record that ``port`` is served by this process (or ``pid``) with ``tracker_url`` (None:
+    no tracker, e.g. the board firmware under QEMU; ``kind`` says what serves it).
 
     Written atomically; returns the file's path (remove it with :func:`unregister`)."""
     path = entry_path(port)
     path.parent.mkdir(parents=True, exist_ok=True)
     doc = {"port": port_key(port), "tracker": tracker_url, "pid": os.getpid() if pid is None else pid}
+    if kind:
+        doc["kind"] = kind
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(json.dumps(doc) + "\n")
     os.replace(tmp, path)

@@ -79,10 +79,92 @@ def register(subparsers) -> None:
     p.add_argument("--chunk-ms", type=int, default=5, metavar="MS",
                    help="lockstep chunk of virtual time, 1..5 ms (default 5, one servo frame)")
     p.add_argument("--quiet", action="store_true", help="no event lines on stderr")
+    q = p.add_argument_group("the board firmware under QEMU (docs/firmware.md)")
+    q.add_argument("--qemu", action="store_true",
+                   help="run the exact board build (firmware.elf) under qemu-system-arm instead of the HIL emulator; "
+                        "same port, same commands (no plant: the sensors are absent, as QEMU models no I2C)")
+    q.add_argument("--elf", type=Path, metavar="FILE", default=None,
+                   help="the board ELF (default .pio/build/blackpill_f411ce/firmware.elf, built when missing)")
+    q.add_argument("--icount", type=int, metavar="N", default=None,
+                   help="QEMU -icount shift=N,sleep=off: repeatable instruction timing")
+    q.add_argument("--qemu-log", type=Path, metavar="FILE", default=None, help="QEMU's own output to FILE")
     p.set_defaults(func=run)
 
 
+HIL_ONLY = (("faults", ""), ("flow", None), ("realtime", False), ("tracker", None), ("flash", None),
+            ("volatile_flash", False), ("baud", None), ("status", None), ("tx_capture", None))
+
+
+def run_qemu(args) -> int:
+    """`pdfs emulate --qemu`: the board ELF under QEMU behind a pty (and --tcp), registered."""
+    from pdfs_host import emulator_registry as registry
+    from pdfs_host.emulator import qemu_board
+    from pdfs_host.emulator.pty_port import PtyPort, TcpPort
+
+    for name, default in HIL_ONLY:
+        if getattr(args, name) != default:
+            raise PdfsError(f"--{name.replace('_', '-')} does not apply to --qemu",
+                            hint="QEMU runs the board firmware alone: no plant, tracker, flow or injected faults")
+    if args.elf is None:
+        elf = qemu_board.default_elf()
+        if not elf.is_file():
+            elf = qemu_board.build_elf(quiet=args.quiet)
+    else:
+        elf = args.elf
+    qemu_board.check_board_elf(elf)
+    qemu_board.qemu_path()
+    if args.icount is not None and not 0 <= args.icount <= 10:
+        raise PdfsError(f"--icount {args.icount}: must be 0..10")
+    if args.port_file:
+        args.port_file.unlink(missing_ok=True)
+    stop = {"flag": False}
+
+    def _stop(signum, frame):
+        stop["flag"] = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _stop)
+    ports, registered = [], []
+    board = None
+    try:
+        t0 = __import__("time").monotonic()
+        board = qemu_board.QemuBoard(elf, icount=args.icount, log_path=args.qemu_log)
+        pty = PtyPort()
+        ports.append(pty)
+        tcp = TcpPort(args.tcp, host=args.bind) if args.tcp is not None else None
+        if tcp:
+            ports.append(tcp)
+        for port in [pty.path] + ([tcp.url] if tcp else []):
+            registry.register(port, None, kind="the board firmware under QEMU")
+            registered.append(port)
+        if args.port_file:
+            tmp = Path(f"{args.port_file}.tmp{os.getpid()}")
+            tmp.write_text(pty.path + "\n")
+            os.replace(tmp, args.port_file)
+        print(pty.path, flush=True)
+        if not args.quiet:
+            print(f"pdfs emulate: port {pty.path}" + (f", {tcp.url}" if tcp else "") + f"; {elf} under "
+                  f"{qemu_board.QEMU} -M {qemu_board.MACHINE}" + (f" -icount shift={args.icount}" if args.icount is not None else "")
+                  + f" (started in {__import__('time').monotonic() - t0:.2f} s); Ctrl-C stops", file=sys.stderr, flush=True)
+        qemu_board.bridge(board, ports, lambda: stop["flag"])
+    finally:
+        for port in registered:
+            _unregister_mine(registry, port)
+        for p in ports:
+            p.close()
+        if board is not None:
+            board.close()
+            if not args.quiet:
+                print(f"pdfs emulate: QEMU stopped; board sent {board.bytes_from_board} bytes, host "
+                      f"{board.bytes_to_board}", file=sys.stderr, flush=True)
+    return 0
+
+
 def run(args) -> int:
+    if args.qemu:
+        return run_qemu(args)
+    if args.elf is not None or args.icount is not None or args.qemu_log is not None:
+        raise PdfsError("--elf, --icount and --qemu-log need --qemu")
     from pdfs_host import emulator_registry as registry
     from pdfs_host.emulator.faults import FaultSpec
     from pdfs_host.emulator.pty_port import PtyPort, TcpPort

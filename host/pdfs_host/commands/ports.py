@@ -39,8 +39,10 @@ def list_emulators() -> list[dict]:
                 continue
             if emulator_registry.lookup(doc["port"]) is None:
                 continue  # stale: its process is gone
-            out.append({"port": doc["port"], "vid_pid": None, "description": f"pdfs emulator (pid {doc.get('pid')}), "
-                        f"tracker {doc.get('tracker')}", "serial_number": None, "kind": "emulator"})
+            what = doc.get("kind") or "pdfs emulator"
+            tracker = f"tracker {doc['tracker']}" if doc.get("tracker") else "no tracker"
+            out.append({"port": doc["port"], "vid_pid": None, "description": f"{what} (pid {doc.get('pid')}), {tracker}",
+                        "serial_number": None, "kind": "emulator"})
     return out
 
 

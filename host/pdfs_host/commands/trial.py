@@ -122,6 +122,9 @@ def resolve_tracker(port: str, tracker: str | None) -> str:
     if entry is None:
         raise PdfsError(f"no tracker stream known for {port}",
                         hint="pass --tracker udp://HOST:PORT, the address the tank's tracker bridge sends its fixes to")
+    if not entry.get("tracker"):
+        raise PdfsError(f"no tracker stream known for {port}: it is {entry.get('kind') or 'an emulator'} without a tank",
+                        hint="pass --tracker udp://HOST:PORT, the address a tracker (or a test's fake one) sends fixes to")
     return entry["tracker"]
 
 
@@ -137,6 +140,18 @@ _START_HINTS = {
                        "ends an orphaned trial) or power-cycle the board",
     ErrorCode.E_RANGE: "target must be within +-2147 km and the horizon 1..120 s; the gait within act_v1",
 }
+
+
+def faulted_sensors(tel) -> str:
+    """Which sensors the board reports faulted (the last TELEMETRY flags), in words."""
+    from pdfs_host.protocol.codes import Flag
+
+    if tel is None:
+        return "no telemetry arrived yet to say which sensor"
+    names = [name for flag, name in ((Flag.IMU_FAULT, "the IMU (MPU-6050)"), (Flag.POWER_FAULT, "the power sensor (INA219)"))
+             if tel.flags & flag]
+    return (" and ".join(names) + (" does" if len(names) == 1 else " do") + " not answer on I2C") if names else \
+        "the last telemetry frame shows no sensor fault"
 
 
 class _Terminate(Exception):
@@ -431,6 +446,8 @@ def _start(dev, rec, ta: TrialArgs, target_tank, st) -> None:
         code = getattr(exc, "code", None)
         if code is not None and code in _START_HINTS:
             exc.hint = _START_HINTS[ErrorCode(code)]
+        if code == ErrorCode.E_SENSOR:
+            exc.message = f"{exc.message}: {faulted_sensors(dev.last_telemetry)}"
         raise
     st.started = True
     st.last_tx_host_t = dev.clock()

@@ -22,12 +22,15 @@ class MsgType(enum.IntEnum):
     POLICY_COMMIT = 0x0C
     POLICY_REVERT = 0x0D
     REBOOT = 0x0E
+    GET_HEALTH = 0x10
+    DEBUG_FAULT = 0x3E  # test builds only (blackpill_f411ce_faulttest); not in MESSAGES
     ACK = 0x80
     INFO = 0x81
     TELEMETRY = 0x82
     PARAM_VALUE = 0x83
     EVENT = 0x84
     CYCLE = 0x85
+    HEALTH = 0x86
     NACK = 0x8F
 
 
@@ -149,6 +152,7 @@ class EventCode(enum.IntEnum):
     BOOT = 7
     POLICY_ACTIVE = 8
     RX_OVERFLOW = 9
+    FAULT = 10
 
 
 class EndReason(enum.IntEnum):
@@ -165,6 +169,24 @@ class ResetReason(enum.IntEnum):
     SOFTWARE = 2
     EXTERNAL_PIN = 3
     BROWN_OUT = 4
+    UNKNOWN = 5
+    FAULT = 6
+
+
+class ClockSource(enum.IntEnum):
+    HSE_PLL = 0
+    HSI_PLL = 1
+    HSI = 2
+    HSE = 3
+    HOST = 4
+
+
+class FaultException(enum.IntEnum):
+    NONE = 0
+    HARDFAULT = 3
+    MEMMANAGE = 4
+    BUSFAULT = 5
+    USAGEFAULT = 6
 
 
 class DecidedBy(enum.IntEnum):

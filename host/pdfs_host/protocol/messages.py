@@ -265,6 +265,22 @@ class Reboot(Message):
     TYPE: ClassVar[int] = MsgType.REBOOT
 
 
+@dataclass(frozen=True)
+class GetHealth(Message):
+    TYPE: ClassVar[int] = MsgType.GET_HEALTH
+
+
+@dataclass(frozen=True)
+class DebugFault(Message):
+    """Test builds only (env blackpill_f411ce_faulttest): fault on purpose (kind 1 unmapped
+    load, 2 undefined instruction). Not in MESSAGES: not part of the protocol a board speaks
+    (a production build answers E_UNKNOWN_TYPE), and no reply ever comes."""
+
+    TYPE: ClassVar[int] = MsgType.DEBUG_FAULT
+    LAYOUT: ClassVar = _layout(("kind", "B"))
+    kind: int
+
+
 # ---------------------------------------------------------------- device to host
 
 
@@ -386,6 +402,48 @@ class Cycle(Message):
 
 
 @dataclass(frozen=True)
+class Health(Message):
+    """GET_HEALTH's reply (firmware/include/pdfs/health.h): target, clock tree, last fault."""
+
+    TYPE: ClassVar[int] = MsgType.HEALTH
+    LAYOUT: ClassVar = _layout(
+        ("req_type", "B"), ("req_seq", "B"), ("clock_source", "B"), ("clock_flags", "B"),
+        ("sysclk_hz", "I"), ("hclk_hz", "I"), ("pclk1_hz", "I"), ("pclk2_hz", "I"),
+        ("target", "16s:str"), ("mcu", "12s:str"), ("fault_count", "I"), ("fault_exception", "B"),
+        ("pad", "3s"), ("fault_pc", "I"), ("fault_lr", "I"), ("fault_psr", "I"), ("fault_cfsr", "I"),
+        ("fault_hfsr", "I"), ("fault_mmfar", "I"), ("fault_bfar", "I"), ("fault_uptime_ms", "I"))
+    req_type: int
+    req_seq: int
+    clock_source: int
+    clock_flags: int
+    sysclk_hz: int
+    hclk_hz: int
+    pclk1_hz: int
+    pclk2_hz: int
+    target: str
+    mcu: str
+    fault_count: int
+    fault_exception: int
+    fault_pc: int
+    fault_lr: int
+    fault_psr: int
+    fault_cfsr: int
+    fault_hfsr: int
+    fault_mmfar: int
+    fault_bfar: int
+    fault_uptime_ms: int
+    pad: bytes = bytes(3)
+
+    @property
+    def hse_failed(self) -> bool:
+        return bool(self.clock_flags & 1)
+
+    @property
+    def pll_failed(self) -> bool:
+        return bool(self.clock_flags & 2)
+
+
+@dataclass(frozen=True)
 class Nack(Message):
     TYPE: ClassVar[int] = MsgType.NACK
     LAYOUT: ClassVar = _layout(("req_type", "B"), ("req_seq", "B"), ("error", "B"), ("pad", "B"),
@@ -400,8 +458,8 @@ class Nack(Message):
 MESSAGES: dict[int, type[Message]] = {
     cls.TYPE: cls
     for cls in (Hello, Ping, SetGait, SetAction, StartTrial, Stop, PosFix, ParamGet, ParamSet,
-                PolicyBegin, PolicyChunk, PolicyCommit, PolicyRevert, Reboot, Ack, Info,
-                Telemetry, ParamValue, Event, Cycle, Nack)
+                PolicyBegin, PolicyChunk, PolicyCommit, PolicyRevert, Reboot, GetHealth, Ack, Info,
+                Telemetry, ParamValue, Event, Cycle, Health, Nack)
 }
 
 HOST_TO_DEVICE = tuple(t for t in MESSAGES if 0x01 <= t <= 0x3F)
@@ -409,6 +467,7 @@ DEVICE_TO_HOST = tuple(t for t in MESSAGES if 0x80 <= t <= 0xBF)
 
 assert all(MESSAGES[t].payload_size() <= MAX_PAYLOAD for t in MESSAGES)
 assert Info.payload_size() == 72 and Telemetry.payload_size() == 48 and Cycle.payload_size() == 68
+assert Health.payload_size() == 88
 
 
 def decode_message(frame: Frame) -> Message:
