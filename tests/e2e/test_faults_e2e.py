@@ -246,3 +246,26 @@ def test_flash_and_trial_succeed_through_a_noisy_link(start_emulator, capsys, tm
     sent = board_telemetry(emu.capture)
     for r in (r for r in rows_of(log) if r["kind"] == "tel"):
         assert any(row_matches(r, t) for t in sent[r["tel_seq"]]), r
+
+
+def test_cpu_fault_mid_trial_is_recorded_and_pdfs_info_reports_it(start_emulator, capsys, tmp_path):
+    """The sim HAL's model of the board's fault handlers (hal_fault.c): the record survives
+    the reset it causes; the trial ends with reset reason 6 (fault), the FAULT event follows
+    BOOT, and `pdfs info` shows the record."""
+    emu = start_emulator(faults="cpu_fault=2")
+    log = tmp_path / "fault.csv"
+    rc, summary, err = _trial(emu.port, log, 5, capsys)
+    assert rc == 3
+    assert "the board reset during the trial (reset reason fault)" in err
+    assert summary["end_reason"] == "board_reset" and summary["resets"] == 1
+    rows = rows_of(log)
+    i_start = next(i for i, r in enumerate(rows) if r["kind"] == "event" and r["event"] == EV_STARTED)
+    i_boot = _reset_index(rows, i_start)
+    assert rows[i_boot]["value"] == 6                                   # BOOT, reset reason fault
+    assert any(r["kind"] == "event" and r["event"] == 10 and r["value"] == 3 for r in rows[i_boot:])  # FAULT, HardFault
+    rc, out, err = run_pdfs(["info", "--port", emu.port, "--json"], capsys)
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert doc["reset_reason"] == "fault" and doc["faults_since_power_on"] == 1
+    assert doc["last_fault"]["exception"] == "hardfault" and doc["last_fault"]["hfsr"] == "0x40000000"
+    assert doc["target"] == {"board": "emulator", "mcu": "host"} and doc["clock"]["source"] == "host"

@@ -59,7 +59,7 @@ def test_parse_errors_name_the_item(bad, words):
 
 def test_help_text_documents_every_fault():
     for name in ("corrupt=", "drop=", "_rx", "_tx", "stall=", "imu_fail=", "imu_hang=", "power_fail=",
-                 "power_hang=", "reset=", "brownout=", "fw_stall=", "@"):
+                 "power_hang=", "reset=", "brownout=", "fw_stall=", "cpu_fault=", "@"):
         assert name in SPEC_HELP
 
 

@@ -18,7 +18,7 @@
 extern "C" {
 #endif
 
-#define PDFS_SIM_API_VERSION 1
+#define PDFS_SIM_API_VERSION 2 /* 2: pdfs_sim_fault */
 
 enum pdfs_sim_device { PDFS_SIM_DEV_IMU = 0, PDFS_SIM_DEV_POWER = 1 };
 enum pdfs_sim_fault {

@@ -49,6 +49,7 @@ TIMED_KINDS = {
     "reset": (False, False),
     "brownout": (False, False),
     "fw_stall": (True, True),
+    "cpu_fault": (False, False),
 }
 
 SPEC_HELP = """\
@@ -74,6 +75,8 @@ SPEC is a comma list of items (no spaces needed; spaces are ignored):
       brownout=T         board reset, reset reason 4 (brown-out)
       fw_stall=T:D       the firmware's main loop stalls for D s (interrupts keep running):
                          the watchdog must reset the board
+      cpu_fault=T        the firmware takes a HardFault: the fault record survives the reset
+                         that follows, reset reason 6, a FAULT event, HEALTH holds the record
       Timed events are armed at every trial start and fire at most once per trial, while
       that trial runs.
 

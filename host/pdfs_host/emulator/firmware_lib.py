@@ -26,7 +26,7 @@ import numpy as np
 
 from pdfs_host.errors import PdfsError
 
-SIM_API_VERSION = 1          # PDFS_SIM_API_VERSION in sim_api.h
+SIM_API_VERSION = 2          # PDFS_SIM_API_VERSION in sim_api.h
 DEV_IMU, DEV_POWER = 0, 1    # enum pdfs_sim_device
 FAULT_NONE, FAULT_NACK, FAULT_HANG = 0, 1, 2   # enum pdfs_sim_fault
 
@@ -210,6 +210,10 @@ class FirmwareLib:
     def reset(self, reason: int) -> None:
         self._lib.pdfs_sim_reset(int(reason))
 
+    def cpu_fault(self, exception: int, pc: int) -> None:
+        """A CPU fault as the board's handlers treat it: recorded, then reset (reason 6)."""
+        self._lib.pdfs_sim_fault(int(exception), int(pc))
+
     # -- time ------------------------------------------------------------------------------
     def advance_us(self, us: int) -> None:
         self._advance(us)
@@ -274,6 +278,7 @@ _SIGNATURES = {
     "pdfs_sim_api_version": (ctypes.c_int, []),
     "pdfs_sim_init": (ctypes.c_int, [ctypes.c_char_p, ctypes.c_uint32]),
     "pdfs_sim_reset": (None, [ctypes.c_int]),
+    "pdfs_sim_fault": (None, [ctypes.c_int, ctypes.c_uint32]),
     "pdfs_sim_advance_us": (None, [ctypes.c_uint32]),
     "pdfs_sim_time_us": (ctypes.c_uint64, []),
     "pdfs_sim_uart_rx": (ctypes.c_size_t, [ctypes.c_char_p, ctypes.c_size_t]),

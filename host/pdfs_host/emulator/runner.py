@@ -72,7 +72,11 @@ RX_PENDING_MAX = 512          # host bytes read ahead of the board's line; the r
 REALTIME_SLIP_S = 0.2         # realtime mode re-anchors when it falls this far behind
 STATUS_EVERY_S = 0.5
 
-RESET_REASONS = {0: "power-on", 1: "watchdog", 2: "software", 3: "external pin", 4: "brown-out"}
+RESET_REASONS = {0: "power-on", 1: "watchdog", 2: "software", 3: "external pin", 4: "brown-out", 5: "unknown",
+                 6: "CPU fault"}
+
+
+SIM_FAULT_PC = 0x0800_0000  # the simulation has no program counter to record: the flash base stands in
 
 
 def default_flash_path() -> Path:
@@ -306,6 +310,12 @@ class Emulator:
             for notice in self.monitor.board_reset():
                 self._notice(notice)
             self._event(f"fault: board reset (reason {reason}, {RESET_REASONS[reason]})")
+        elif kind == "cpu_fault":
+            self.fw.cpu_fault(3, SIM_FAULT_PC)
+            self.counts.resets += 1
+            for notice in self.monitor.board_reset():
+                self._notice(notice)
+            self._event("fault: the firmware takes a HardFault (recorded, board reset with reason 6)")
         elif kind == "fw_stall":
             self.fw.stall_ms(round(dur * 1000))
             self.counts.fw_stalls += 1
