@@ -18,6 +18,7 @@ the plant's own step count, from the latest sensor values, and held in between.
 from __future__ import annotations
 
 import copy
+import logging
 import math
 import os
 from collections.abc import Sequence
@@ -26,12 +27,42 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
+from . import cstep
 from .flow import FlowField, FlowMix, FlowSpec, per_fish_specs
 from .params import PlantParams
 from .power import PowerModel
 from .wake import TailForce
 
-__all__ = ["FishPlant", "PlantBatch", "load_model", "SENSOR_LAYOUT"]
+__all__ = ["FishPlant", "PlantBatch", "load_model", "SENSOR_LAYOUT", "BACKENDS"]
+
+_log = logging.getLogger(__name__)
+
+#: the engines that step the plant: "c" (csrc/plant_step.c: the stepping loop and the explicit
+#: force, power and flow model in C, every fish's steps in one call, threads for a batch) and
+#: "python" (this module: the oracle the C engine is tested against)
+BACKENDS = ("c", "python")
+_fallback_logged = False
+
+
+def resolve_backend(backend: str | None) -> str:
+    """The engine to use: `backend` if given; else $PDFS_PLANT_BACKEND if set; else "c" when
+    its kernel builds here, "python" (with one logged warning) when it does not."""
+    global _fallback_logged
+    explicit = backend is not None or bool(os.environ.get("PDFS_PLANT_BACKEND"))
+    name = backend if backend is not None else (os.environ.get("PDFS_PLANT_BACKEND") or "c")
+    if name not in BACKENDS:
+        raise ValueError(f"plant backend must be one of {', '.join(BACKENDS)}, got {name!r}")
+    if name == "c":
+        try:
+            cstep.load()
+        except cstep.PlantBackendUnavailable as e:
+            if explicit:
+                raise
+            if not _fallback_logged:
+                _log.warning("C plant kernel unavailable, using the Python engine: %s", e)
+                _fallback_logged = True
+            return "python"
+    return name
 
 #: sensordata layout of fish.xml (checked at load)
 SENSOR_LAYOUT = {
@@ -131,7 +162,7 @@ class _Engine:
     """n fish. `inline` steps one MjData per fish in this thread; otherwise mujoco.rollout."""
 
     def __init__(self, n: int, params: PlantParams, flow: FlowSpec | str | None | Sequence, seed, inline: bool,
-                 nthread: int | None = None):
+                 nthread: int | None = None, backend: str | None = None):
         if n < 1:
             raise ValueError(f"need at least one fish, got n={n}")
         if params.force_update_steps < 1:
@@ -171,8 +202,12 @@ class _Engine:
         self.power = PowerModel(params)
         self.tail = TailForce(n, params)
         self.inline = inline
+        self.backend = resolve_backend(backend)
+        self._c = None  # the C engine's link (cstep.CLink) when backend == "c"
         self._scratch = mujoco.MjData(base)
-        if inline:
+        if self.backend == "c":  # one MjData per fish, stepped in C
+            self.datas = [mujoco.MjData(mm) for mm in self.models]
+        elif inline:
             self.datas = [mujoco.MjData(mm) for mm in self.models]
             self._buf = np.zeros((1, self.K, self.nsens))
         else:
@@ -190,6 +225,9 @@ class _Engine:
         self.wind = np.zeros((n, 2))
         self.ctrl = np.zeros((n, 3))
         self._rngs = self._spawn(seed)
+        if self.backend == "c":
+            nt = 1 if inline else (min(os.cpu_count() or 1, n) if nthread is None else nthread)
+            self._c = cstep.CLink(self, nthread=nt)
         self.reset(None, None)
 
     def close(self) -> None:
@@ -233,12 +271,14 @@ class _Engine:
             if ix[0] < 0 or ix[-1] >= self.n:
                 raise ValueError(f"idx must be fish numbers in [0, {self.n}), got {idx!r}")
             self.flow.redraw(ix, [np.random.default_rng(self._rngs[i].integers(0, 2**63)) for i in ix.tolist()])
+        if self._c is not None:
+            self._c.set_flow()
         m = len(ix)
         poses = np.zeros((m, 3)) if pose is None else _as_rows(pose, m, 3, "pose")
         vels = np.zeros((m, 3)) if velocity is None else _as_rows(velocity, m, 3, "velocity")
         d = self._scratch
         for row, i in enumerate(ix.tolist()):
-            for dd in (d, self.datas[i]) if self.inline else (d,):
+            for dd in (d, self.datas[i]) if self.inline or self._c is not None else (d,):
                 mujoco.mj_resetData(self.models[i], dd)
                 dd.qpos[:3] = poses[row]
                 cy, sy = math.cos(poses[row, 2]), math.sin(poses[row, 2])
@@ -257,7 +297,10 @@ class _Engine:
         self.xfrc[ix] = 0.0
         self.tail.reset(ix)
         self.p_last[ix] = self.power.total_power(self.sens[ix, 0:3], self.sens[ix, 3:6])
-        self._update_force(ix)
+        if self._c is not None:
+            self._c.update_force(ix)
+        else:
+            self._update_force(ix)
 
     # ---- stepping ----------------------------------------------------------------------
     def step_one(self, sp, nsteps: int) -> None:
@@ -273,6 +316,10 @@ class _Engine:
             s1 = c1 + min(max(s1 - c1, -dq), dq)
             s2 = c2 + min(max(s2 - c2, -dq), dq)
         self.ctrl[0] = (s0, s1, s2)
+        if self._c is not None:
+            if nsteps > 0:
+                self._c.step1(0, nsteps)
+            return
         m, d = self.models[0], self.datas[0]
         d.ctrl[:] = self.ctrl[0]
         buf = self._buf[0]
@@ -403,6 +450,11 @@ class _Engine:
         remaining = np.broadcast_to(np.asarray(nsteps, dtype=np.int64), idx.shape).copy()
         if np.any(remaining < 0):
             raise ValueError("nsteps must be >= 0")
+        if self._c is not None:
+            live = remaining > 0
+            if live.any():
+                self._c.step(idx[live], remaining[live])
+            return
         while True:
             live = remaining > 0
             if not live.any():
@@ -582,10 +634,15 @@ class FishPlant:
     """
 
     def __init__(self, params: PlantParams | None = None, flow: FlowSpec | str | None = None,
-                 seed: int | None = 0):
+                 seed: int | None = 0, backend: str | None = None):
         self.params = params or PlantParams()
-        self._e = _Engine(1, self.params, flow, _norm_seed(seed), inline=True)
+        self._e = _Engine(1, self.params, flow, _norm_seed(seed), inline=True, backend=backend)
         self._ix = np.zeros(1, dtype=np.int64)
+
+    @property
+    def backend(self) -> str:
+        """The engine stepping this fish: "c" or "python" (`BACKENDS`, `resolve_backend`)."""
+        return self._e.backend
 
     @property
     def flow(self) -> FlowSpec:
@@ -682,11 +739,17 @@ class PlantBatch:
 
     def __init__(self, n: int, params: PlantParams | None = None,
                  flow: FlowSpec | str | None | Sequence[FlowSpec | str] = None,
-                 seed: int | None = 0, nthread: int | None = None):
+                 seed: int | None = 0, nthread: int | None = None, backend: str | None = None):
         self.params = params or PlantParams()
         self.n = int(n)
-        self._e = _Engine(self.n, self.params, flow, _norm_seed(seed), inline=False, nthread=nthread)
+        self._e = _Engine(self.n, self.params, flow, _norm_seed(seed), inline=False, nthread=nthread,
+                          backend=backend)
         self._all = np.arange(self.n)
+
+    @property
+    def backend(self) -> str:
+        """The engine stepping these fish: "c" or "python" (`BACKENDS`, `resolve_backend`)."""
+        return self._e.backend
 
     @property
     def flow(self) -> FlowSpec | None:

@@ -1,0 +1,314 @@
+"""The plant's stepping loop and explicit force model in C (`csrc/plant_step.c`), via ctypes.
+
+`CLink(engine)` binds one `_Engine` (model.py) to the C kernel: the kernel reads and writes the
+engine's own NumPy arrays (state, sensors, energy, running sums, applied forces, the tail
+force's lag and wake states) and steps one mjData per fish with MuJoCo's C API, so one call
+runs every physics step of a `step()` for every fish, on `nthread` threads, outside Python.
+The Python engine (backend "python") is the oracle it is tested against
+(tests/plant/test_plant_cbackend.py).
+
+Build: on first use, with the system C compiler (`$CC`, else `cc`, `gcc`, `clang`), against the
+headers and the libmujoco that ship in the installed `mujoco` package:
+`-O2 -fno-fast-math -ffp-contract=off -fno-math-errno -fPIC -shared -pthread` (no fast-math, no
+FMA contraction: each double operation is one IEEE operation in source order; no -march=native:
+the same bits on every x86-64, and a cache entry valid on any CPU). The library goes into a
+cache folder keyed by the source hash, the flags, the compiler's version and MuJoCo's version
+and path (`$PDFS_CACHE_DIR`, else `$XDG_CACHE_HOME/pdfs`, else `~/.cache/pdfs`; the same root
+as the PPO kernel, `ppo/ckernel.py`), `plant_step/<key>/plant_step.so`. `load()` raises
+`PlantBackendUnavailable` with the reason when there is no compiler, no MuJoCo headers or the
+build fails; the plant then logs one warning and runs the Python engine (model.py).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import platform
+import shutil
+import subprocess
+import threading
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+__all__ = ["PlantBackendUnavailable", "CLink", "load", "build", "library_path"]
+
+SOURCE = Path(__file__).resolve().parent / "csrc" / "plant_step.c"
+ABI = 1
+FLAGS = ["-O2", "-fno-fast-math", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared", "-pthread"]
+ERRORS = {-1: "a gust table is shorter than the times stepped (FlowField._extend_gusts was not called)"}
+H_FLOW = 1e-3  # the medium's central difference in the force update (model.py, plant_step.c)
+
+_lock = threading.Lock()
+_lib: ctypes.CDLL | None = None
+_lib_path: Path | None = None
+
+
+class PlantBackendUnavailable(RuntimeError):
+    """The C plant kernel cannot be built or loaded here (the message says why)."""
+
+
+def cache_root() -> Path:
+    """The build cache (the PPO kernel's, ppo/ckernel.py; not imported: the plant has no torch)."""
+    if os.environ.get("PDFS_CACHE_DIR"):
+        return Path(os.environ["PDFS_CACHE_DIR"])
+    if os.environ.get("XDG_CACHE_HOME"):
+        return Path(os.environ["XDG_CACHE_HOME"]) / "pdfs"
+    return Path.home() / ".cache" / "pdfs"
+
+
+def _compiler() -> str:
+    if os.environ.get("CC"):
+        path = shutil.which(os.environ["CC"])
+        if not path:
+            raise PlantBackendUnavailable(f"$CC={os.environ['CC']!r} is not an executable compiler")
+        return path
+    for cand in ("cc", "gcc", "clang"):
+        path = shutil.which(cand)
+        if path:
+            return path
+    raise PlantBackendUnavailable("no C compiler found (cc, gcc, clang; or set $CC)")
+
+
+def _mujoco_paths() -> tuple[Path, Path]:
+    """(include folder, libmujoco) of the installed mujoco package: the library the bindings
+    themselves load, so the kernel and the bindings share one MuJoCo."""
+    pkg = Path(mujoco.__file__).resolve().parent
+    inc = pkg / "include"
+    libs = sorted(pkg.glob("libmujoco.so*"))
+    if not (inc / "mujoco" / "mujoco.h").is_file() or not libs:
+        raise PlantBackendUnavailable(f"the mujoco package at {pkg} has no include/mujoco/mujoco.h or libmujoco.so")
+    return inc, libs[-1]
+
+
+def build(root: Path | None = None) -> Path:
+    """The cached shared library (under `root`, default cache_root()), compiled if missing.
+    Raises PlantBackendUnavailable."""
+    if not SOURCE.is_file():
+        raise PlantBackendUnavailable(f"{SOURCE} is missing (an install without the package's csrc/ data)")
+    cc = _compiler()
+    inc, libmj = _mujoco_paths()
+    r = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=60)
+    ver = r.stdout.splitlines()[:1]
+    h = hashlib.sha256()
+    for part in (SOURCE.read_bytes(), " ".join(FLAGS).encode(), "".join(ver).encode(), mujoco.__version__.encode(),
+                 str(libmj).encode(), platform.machine().encode()):
+        h.update(part)
+        h.update(b"\0")
+    out_dir = (root or cache_root()) / "plant_step" / h.hexdigest()[:16]
+    lib = out_dir / "plant_step.so"
+    if lib.exists():
+        return lib
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise PlantBackendUnavailable(f"cannot create the cache folder {out_dir}: {e} (set PDFS_CACHE_DIR)") from e
+    tmp = out_dir / f"plant_step.{os.getpid()}.tmp.so"
+    cmd = [cc, *FLAGS, f"-I{inc}", "-o", str(tmp), str(SOURCE), str(libmj), f"-Wl,-rpath,{libmj.parent}", "-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    if r.returncode != 0:
+        tmp.unlink(missing_ok=True)
+        raise PlantBackendUnavailable(f"compiling {SOURCE.name} with {cc} failed: {r.stderr.strip()[:2000]}")
+    os.replace(tmp, lib)  # atomic: concurrent builders leave one complete file
+    return lib
+
+
+_fp = ctypes.c_void_p
+_d = ctypes.c_double
+_i = ctypes.c_int32
+
+
+class _Flow(ctypes.Structure):
+    """plant_flow (plant_step.c)."""
+    _fields_ = [("inflow", _d), ("lat_hz", _d), ("lat_amp", _d), ("lat_phase", _d), ("gust_frac", _d),
+                ("gust_period", _d), ("active", _i), ("has_lat", _i), ("has_gust", _i), ("plume", _i),
+                ("njet", _i), ("pad_", _i), ("gust", _fp), ("ngust", ctypes.c_int64), ("jets", _fp)]
+
+
+class _Ctx(ctypes.Structure):
+    """plant_ctx (plant_step.c)."""
+    _fields_ = ([(k, _i) for k in ("n", "nstate", "nsens", "nbody", "K", "still", "plume", "pad_")]
+                + [(k, _d) for k in ("dt", "pw_c", "pw_inv_c", "pw_inv_eta_g", "pw_p_idle_servo", "pw_k_friction",
+                                     "pw_inv_eta_bec", "pw_p_idle", "pw_p_max")]
+                + [("ma", _d * 4), ("mtot", _d * 4), ("body", _i * 4)]
+                + [(k, _d) for k in ("lever", "k_wave", "inv_u_hump", "tf_m", "tf_inv_b", "tf_vmin", "alpha_up",
+                                     "alpha_dn", "loss_up", "loss_dn", "min_half", "max_half")]
+                + [("wagner", _i), ("memory", _i), ("models", _fp), ("datas", _fp)]
+                + [(k, _fp) for k in ("state", "sens", "energy", "p_last", "acc_sum", "cum", "xfrc", "wind", "ctrl",
+                                      "steps", "z1", "z2", "w_prev", "t_prev", "t_cross", "f_tail", "f_wake", "eta",
+                                      "flow")])
+
+
+def open_library(path: Path) -> ctypes.CDLL:
+    """ctypes handle on a built library, with the argument types declared and the struct
+    layouts checked against the C compiler's."""
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as e:
+        raise PlantBackendUnavailable(f"loading {path} failed: {e}") from e
+    if lib.plant_abi() != ABI:
+        raise PlantBackendUnavailable(f"{path} has ABI {lib.plant_abi()}, expected {ABI}")
+    lib.plant_ctx_size.restype = ctypes.c_long
+    lib.plant_flow_size.restype = ctypes.c_long
+    if lib.plant_ctx_size() != ctypes.sizeof(_Ctx) or lib.plant_flow_size() != ctypes.sizeof(_Flow):
+        raise PlantBackendUnavailable(f"{path}: struct layout differs from cstep.py's "
+                                      f"({lib.plant_ctx_size()}/{ctypes.sizeof(_Ctx)}, "
+                                      f"{lib.plant_flow_size()}/{ctypes.sizeof(_Flow)})")
+    lib.plant_step.argtypes = [_fp, ctypes.c_int, _fp, _fp, ctypes.c_int]
+    lib.plant_step.restype = ctypes.c_int
+    lib.plant_update_force.argtypes = [_fp, ctypes.c_int, _fp]
+    lib.plant_update_force.restype = ctypes.c_int
+    return lib
+
+
+def load() -> ctypes.CDLL:
+    """The loaded library (built on first use). Raises PlantBackendUnavailable."""
+    global _lib, _lib_path
+    with _lock:
+        if _lib is None:
+            path = build()
+            _lib, _lib_path = open_library(path), path
+        return _lib
+
+
+def library_path() -> Path | None:
+    return _lib_path
+
+
+def _ptr(a: np.ndarray) -> int:
+    if not (a.flags.c_contiguous and a.dtype in (np.float64, np.int64)):
+        raise TypeError("the C plant kernel needs C-contiguous float64 / int64 arrays")
+    return a.ctypes.data
+
+
+class CLink:
+    """One engine's context for the C kernel. The engine's arrays must stay the same objects
+    (they are only ever assigned into); `set_flow` after every change of the flow realisation."""
+
+    def __init__(self, eng, nthread: int = 1, lib: ctypes.CDLL | None = None):
+        self.lib = lib or load()
+        self.eng = eng
+        self.nthread = max(1, int(nthread))
+        p, pw, tf = eng.p, eng.power, eng.tail
+        c = _Ctx()
+        c.n, c.nstate, c.nsens, c.nbody, c.K = eng.n, eng.nstate, eng.nsens, eng.nbody, eng.K
+        c.still = int(eng._still)
+        c.dt = eng.dt
+        c.pw_c, c.pw_inv_c, c.pw_inv_eta_g = pw.c, pw.inv_c, pw.inv_eta_g
+        c.pw_p_idle_servo, c.pw_k_friction, c.pw_inv_eta_bec = pw.p_idle_servo, pw.k_friction, pw.inv_eta_bec
+        c.pw_p_idle, c.pw_p_max = pw.p_idle, float(pw.p_max) if math.isfinite(pw.p_max) else 1e308
+        c.ma[:] = eng.ma_list
+        c.mtot[:] = eng.mtot_list
+        c.body[:] = eng.body_list
+        c.lever, c.k_wave, c.inv_u_hump = eng.lever, eng.k_wave, eng.inv_u_hump
+        c.tf_m, c.tf_inv_b, c.tf_vmin = tf.m, tf.inv_b, tf.v_min
+        c.alpha_up, c.alpha_dn, c.loss_up, c.loss_dn = tf.alpha_up, tf.alpha_dn, tf.loss_up, tf.loss_dn
+        c.min_half, c.max_half = tf.min_half, tf.max_half
+        c.wagner, c.memory = int(tf.wagner), int(tf.memory)
+        del p
+        self._models = (ctypes.c_void_p * eng.n)(*[m._address for m in eng.models])
+        self._datas = (ctypes.c_void_p * eng.n)(*[d._address for d in eng.datas])
+        c.models = ctypes.addressof(self._models)
+        c.datas = ctypes.addressof(self._datas)
+        for k in ("state", "sens", "energy", "p_last", "acc_sum", "cum", "xfrc", "wind", "ctrl", "steps"):
+            setattr(c, k, _ptr(getattr(eng, k)))
+        for k in ("z1", "z2", "w_prev", "t_prev", "t_cross", "f_tail", "f_wake", "eta"):
+            setattr(c, k, _ptr(getattr(tf, k)))
+        self._flows = (_Flow * eng.n)()
+        c.flow = ctypes.addressof(self._flows)
+        self.ctx = c
+        self._cp = ctypes.addressof(c)
+        self._keep: list = []
+        self._gust_fields: list = []  # (field, period, its fish as (engine index, local row))
+        self._idx1 = np.zeros(1, dtype=np.int64)
+        self._ns1 = np.zeros(1, dtype=np.int64)
+        self._p_idx1, self._p_ns1 = self._idx1.ctypes.data, self._ns1.ctypes.data
+        self._p_all = None
+
+    # ---- flows ---------------------------------------------------------------------------
+    def set_flow(self) -> None:
+        """Copy the engine's flow realisation (specs, wave-maker phases, gust tables, jets)."""
+        eng = self.eng
+        self.ctx.plume = int(bool(getattr(eng, "_plume", False)))
+        flow = eng.flow
+        if hasattr(flow, "fields"):  # FlowMix
+            groups = [(f, [(int(i), int(flow.local[i])) for i in m]) for f, m in zip(flow.fields, flow.members)]
+        else:
+            groups = [(flow, [(i, i) for i in range(eng.n)])]
+        self._keep = []
+        self._gust_fields = []
+        for field, fish in groups:
+            s = field.spec
+            jets = np.array([[j.t0, j.duration, j.speed, 0.0 if j.x0 is None else j.x0, j.width,
+                              0.0 if j.x0 is None else 1.0] for j in s.jets], dtype=float).reshape(-1, 6)
+            self._keep.append(jets)
+            for i, loc in fish:
+                f = self._flows[i]
+                f.active = int(not (s.is_still and s.gust_frac is None))
+                f.inflow = s.inflow
+                f.has_lat = int(s.lateral_hz is not None)
+                f.lat_hz = s.lateral_hz or 0.0
+                f.lat_amp = s.lateral_amp
+                f.lat_phase = float(field._lat_phase[loc])
+                f.has_gust = int(s.gust_frac is not None)
+                f.gust_frac = s.gust_frac or 0.0
+                f.gust_period = s.gust_period
+                f.plume = int(any(j.x0 is not None for j in s.jets))
+                f.njet = len(s.jets)
+                f.jets = jets.ctypes.data if len(s.jets) else None
+            if s.gust_frac is not None:
+                self._gust_fields.append([field, s.gust_period, fish, None])
+        for g in self._gust_fields:
+            self._point_gusts(g)
+
+    def _point_gusts(self, g) -> None:
+        field, _, fish, _ = g
+        tab = field._gust
+        g[3] = tab
+        for i, loc in fish:
+            self._flows[i].gust = tab.ctypes.data + loc * tab.strides[0]
+            self._flows[i].ngust = tab.shape[1]
+
+    def _ensure_gusts(self, t_max: float) -> None:
+        """Gust values for every time the kernel may ask up to plant time t_max (FlowField
+        draws value k as the k-th draw of the fish's stream, so drawing ahead changes nothing)."""
+        for g in self._gust_fields:
+            field, period = g[0], g[1]
+            field._extend_gusts(int(math.floor(t_max / period)) + 3)
+            if field._gust is not g[3]:
+                self._point_gusts(g)
+
+    def _t_max(self, steps_end: float) -> float:
+        e = self.eng
+        return steps_end * e.dt + 0.5 * e.K * e.dt + 2 * H_FLOW
+
+    # ---- stepping ------------------------------------------------------------------------
+    def step(self, idx: np.ndarray, nsteps: np.ndarray) -> None:
+        """Fish idx (int64) by nsteps (int64, same length) steps; ctrl rows already set."""
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        ns = np.ascontiguousarray(nsteps, dtype=np.int64)
+        if self._gust_fields:
+            self._ensure_gusts(self._t_max(float((self.eng.steps[idx] + ns).max())))
+        self._check(self.lib.plant_step(self._cp, len(idx), idx.ctypes.data, ns.ctypes.data, self.nthread))
+
+    def step1(self, i: int, nsteps: int) -> None:
+        """One fish (the FishPlant path: no array allocation per call)."""
+        if self._gust_fields:
+            self._ensure_gusts(self._t_max(float(self.eng.steps[i] + nsteps)))
+        self._idx1[0] = i
+        self._ns1[0] = nsteps
+        self._check(self.lib.plant_step(self._cp, 1, self._p_idx1, self._p_ns1, 1))
+
+    def update_force(self, idx: np.ndarray) -> None:
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        if self._gust_fields:
+            self._ensure_gusts(self._t_max(float(self.eng.steps[idx].max())))
+        self._check(self.lib.plant_update_force(self._cp, len(idx), idx.ctypes.data))
+
+    @staticmethod
+    def _check(rc: int) -> None:
+        if rc != 0:
+            raise RuntimeError(f"the C plant kernel failed ({rc}): {ERRORS.get(rc, 'unknown error')}")
