@@ -159,6 +159,8 @@ def open_library(path: Path) -> ctypes.CDLL:
                                       f"{lib.plant_flow_size()}/{ctypes.sizeof(_Flow)})")
     lib.plant_step.argtypes = [_fp, ctypes.c_int, _fp, _fp, ctypes.c_int]
     lib.plant_step.restype = ctypes.c_int
+    lib.plant_step1.argtypes = [_fp, ctypes.c_int, ctypes.c_int64, _d, _d, _d]
+    lib.plant_step1.restype = ctypes.c_int
     lib.plant_update_force.argtypes = [_fp, ctypes.c_int, _fp]
     lib.plant_update_force.restype = ctypes.c_int
     return lib
@@ -223,10 +225,7 @@ class CLink:
         self._cp = ctypes.addressof(c)
         self._keep: list = []
         self._gust_fields: list = []  # (field, period, its fish as (engine index, local row))
-        self._idx1 = np.zeros(1, dtype=np.int64)
-        self._ns1 = np.zeros(1, dtype=np.int64)
-        self._p_idx1, self._p_ns1 = self._idx1.ctypes.data, self._ns1.ctypes.data
-        self._p_all = None
+        self._step1 = self.lib.plant_step1
 
     # ---- flows ---------------------------------------------------------------------------
     def set_flow(self) -> None:
@@ -294,13 +293,13 @@ class CLink:
             self._ensure_gusts(self._t_max(float((self.eng.steps[idx] + ns).max())))
         self._check(self.lib.plant_step(self._cp, len(idx), idx.ctypes.data, ns.ctypes.data, self.nthread))
 
-    def step1(self, i: int, nsteps: int) -> None:
-        """One fish (the FishPlant path: no array allocation per call)."""
+    def step1(self, i: int, nsteps: int, s0: float, s1: float, s2: float) -> None:
+        """One fish at setpoints (s0, s1, s2) (the FishPlant path: plain arguments, no arrays)."""
         if self._gust_fields:
             self._ensure_gusts(self._t_max(float(self.eng.steps[i] + nsteps)))
-        self._idx1[0] = i
-        self._ns1[0] = nsteps
-        self._check(self.lib.plant_step(self._cp, 1, self._p_idx1, self._p_ns1, 1))
+        rc = self._step1(self._cp, i, nsteps, s0, s1, s2)
+        if rc:
+            self._check(rc)
 
     def update_force(self, idx: np.ndarray) -> None:
         idx = np.ascontiguousarray(idx, dtype=np.int64)

@@ -81,6 +81,7 @@ _ACC_X = [6, 18, 21, 24]  # sensordata: axial (x) acceleration of head, link1..3
 _VEL_X = [12, 27, 30, 33]  # sensordata: x velocity of head, link1..3 COM (y follows)
 _VEL_Y = [13, 28, 31, 34]
 _CUM = [11, 12, 13]  # gyro z, head u, head v: integrated for the cycle statistics
+INTEGRATORS = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "euler": mujoco.mjtIntegrator.mjINT_EULER}
 _G = 9.80665  # standard gravity for the IMU's specific force (the sensor sees true g)
 
 
@@ -125,6 +126,9 @@ def load_model(p: PlantParams) -> mujoco.MjModel:
             b.inertia = b.inertia + np.array([iz, iz, iz])
     m = spec.compile()
     m.opt.timestep = p.dt
+    if p.integrator not in INTEGRATORS:
+        raise ValueError(f"PlantParams.integrator must be one of {', '.join(INTEGRATORS)}, got {p.integrator!r}")
+    m.opt.integrator = INTEGRATORS[p.integrator]
     m.opt.density = p.water_density
     m.opt.viscosity = p.water_viscosity
     kp = p.servo_kp_nm_rad
@@ -315,11 +319,10 @@ class _Engine:
             s0 = c0 + min(max(s0 - c0, -dq), dq)
             s1 = c1 + min(max(s1 - c1, -dq), dq)
             s2 = c2 + min(max(s2 - c2, -dq), dq)
-        self.ctrl[0] = (s0, s1, s2)
         if self._c is not None:
-            if nsteps > 0:
-                self._c.step1(0, nsteps)
+            self._c.step1(0, nsteps, s0, s1, s2)
             return
+        self.ctrl[0] = (s0, s1, s2)
         m, d = self.models[0], self.datas[0]
         d.ctrl[:] = self.ctrl[0]
         buf = self._buf[0]

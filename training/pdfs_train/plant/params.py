@@ -28,6 +28,10 @@ class PlantParams:
     #   5 physics steps (5 ms, zero-order hold) on a fixed grid of the plant's own step count,
     #   so a trajectory does not depend on how a caller chunks step(); 5 ms is 40 updates per
     #   cycle at 5 Hz (docs/plant.md: speed within 1 % of updating every step)
+    integrator: str = "implicitfast"  # MuJoCo's integrator (fish.xml's): "implicitfast"
+    #   (implicit in the velocity-dependent fluid and damping forces, MuJoCo's advice for fluid
+    #   models; the calibrated plant) or "euler" (semi-implicit, implicit in joint damping only:
+    #   about 40 % cheaper a step; docs/plant.md, "Throughput", says what it changes)
     mjcf: str = str(MJCF_PATH)  # the MJCF kept in the repo
 
     # ---- body (paper, appendix D and table 5) -----------------------------------------

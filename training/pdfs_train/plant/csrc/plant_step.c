@@ -402,6 +402,16 @@ int plant_step(const plant_ctx *c, int m, const int64_t *idx, const int64_t *nst
     return rc;
 }
 
+/* One fish i by nsteps steps at setpoints (s0, s1, s2), written into its ctrl row first: the
+ * one-fish path (FishPlant), one call with plain arguments. */
+int plant_step1(const plant_ctx *c, int i, int64_t nsteps, double s0, double s1, double s2) {
+    double *ctrl = c->ctrl + 3 * i;
+    ctrl[0] = s0;
+    ctrl[1] = s1;
+    ctrl[2] = s2;
+    return nsteps > 0 ? step_fish(c, i, nsteps) : 0;
+}
+
 /* The explicit forces and medium velocity of fish idx[0..m) from their current state and
  * sensors (what reset does after placing them). */
 int plant_update_force(const plant_ctx *c, int m, const int64_t *idx) {
