@@ -1,16 +1,22 @@
-"""Reference-plant throughput: simulated seconds per wall second, one fish and batches.
+"""Reference-plant throughput: simulated seconds per wall second, one fish and batches, the C
+engine against the Python one (today's model) in the same run.
 
-    .venv/bin/python bench/plant_speed.py [--json] [--seconds S] [--batch 16,64]
+    .venv/bin/python bench/plant_speed.py [--json] [--seconds S] [--batch 16,64] [--repeats R]
 
-Measures (best of `--repeats` runs, each `--seconds` of plant time per fish, a 3 Hz 20 deg
-gait from precomputed setpoints so that only the plant is timed):
-- one_fish_chunk{2,5}: FishPlant.step(setpoints, nsteps=2 or 5), the emulator's lockstep
-  pattern (target >= 50x real time at 2-5 ms chunks);
-- one_fish_step1: nsteps=1 calls (the worst case);
-- batch_N: PlantBatch(N).step(setpoints, 5), aggregate fish-seconds per wall second (target
-  >= 200x) and the ratio to one_fish_chunk5 measured in the same process;
-- raw_mj_step: bare mujoco.mj_step on the same model (the floor: what the engine alone costs).
-The machine may be shared: the JSON records the load average before and after.
+Every case runs `--repeats` times, the cases interleaved (so a change of load hits them
+alike), and reports the median; ratios are medians of the per-repeat ratios. A 3 Hz 20 deg
+travelling wave from precomputed setpoints, so that only the plant is timed. Keys:
+- python_one_fish_x_realtime: FishPlant(backend="python").step(sp, 5), today's model;
+- one_fish_x_realtime: the same with the C engine (default), and one_fish_vs_python;
+  one_fish_chunk2, one_fish_step1: nsteps=2 and 1 calls (the emulator's 2-5 ms chunks, the
+  worst case);
+- batch{N}_x_realtime: PlantBatch(N).step(sp, 5) with the C engine, aggregate fish-seconds
+  per wall second on all cores (threads in C); python_batch64_x_realtime: the Python engine
+  (mujoco.rollout on a thread pool);
+- *_euler_*: the same with PlantParams(integrator="euler"), the cheaper MuJoCo step offered
+  beside the calibrated implicitfast (docs/plant.md, "Throughput");
+- raw_mj_step, raw_mj_step_euler: bare mujoco.mj_step on the same model, one core (the floor).
+The machine may be shared: the JSON records the CPU, the load average before and after.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -31,6 +39,8 @@ import mujoco  # noqa: E402
 
 from pdfs_train.plant import FishPlant, PlantBatch, PlantParams, load_model  # noqa: E402
 
+EULER = PlantParams(integrator="euler")
+
 
 def setpoints(nsteps: int, chunk: int, n: int | None = None) -> np.ndarray:
     t = np.arange(0, nsteps, chunk) * 1e-3
@@ -39,28 +49,30 @@ def setpoints(nsteps: int, chunk: int, n: int | None = None) -> np.ndarray:
     return sp if n is None else np.repeat(sp[:, None, :], n, axis=1)
 
 
-def time_one(seconds: float, chunk: int) -> float:
-    p = FishPlant(seed=0)
+def time_one(seconds: float, chunk: int, backend: str, params: PlantParams | None = None) -> float:
+    p = FishPlant(params, seed=0, backend=backend)
     nsteps = int(round(seconds / p.params.dt))
-    sps = setpoints(nsteps, chunk)
+    sps = [tuple(float(v) for v in row) for row in setpoints(nsteps, chunk)]
     t0 = time.perf_counter()
     for sp in sps:
         p.step(sp, chunk)
     return p.t / (time.perf_counter() - t0)
 
 
-def time_batch(seconds: float, n: int, chunk: int = 5) -> float:
-    b = PlantBatch(n, seed=0)
+def time_batch(seconds: float, n: int, backend: str, params: PlantParams | None = None, chunk: int = 5) -> float:
+    b = PlantBatch(n, params, seed=0, backend=backend)
     nsteps = int(round(seconds / b.params.dt))
     sps = setpoints(nsteps, chunk, n)
     t0 = time.perf_counter()
     for sp in sps:
         b.step(sp, chunk)
-    return float(b.t.sum()) / (time.perf_counter() - t0)
+    v = float(b.t.sum()) / (time.perf_counter() - t0)
+    b.close()
+    return v
 
 
-def time_raw(seconds: float) -> float:
-    m = load_model(PlantParams())
+def time_raw(seconds: float, params: PlantParams | None = None) -> float:
+    m = load_model(params or PlantParams())
     d = mujoco.MjData(m)
     nsteps = int(round(seconds / m.opt.timestep))
     d.ctrl[:] = (0.1, 0.2, 0.3)
@@ -69,41 +81,70 @@ def time_raw(seconds: float) -> float:
     return d.time / (time.perf_counter() - t0)
 
 
+def cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="reference-plant throughput (sim s per wall s)")
+    ap = argparse.ArgumentParser(description="reference-plant throughput (sim s per wall s), C vs Python engine")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--seconds", type=float, default=10.0, help="plant seconds per fish per run (default 10)")
-    ap.add_argument("--batch", default="16,64", help="batch sizes (default 16,64)")
-    ap.add_argument("--repeats", type=int, default=3, help="runs per case, best kept (default 3)")
+    ap.add_argument("--seconds", type=float, default=5.0, help="plant seconds per fish per run (default 5)")
+    ap.add_argument("--batch", default="16,64", help="batch sizes for the C engine (default 16,64)")
+    ap.add_argument("--repeats", type=int, default=3, help="runs per case, median kept (default 3)")
     args = ap.parse_args(argv)
     batches = [int(x) for x in args.batch.split(",") if x.strip()]
+    if 64 not in batches:
+        batches.append(64)
+    s = args.seconds
+    bsec = {n: max(1.0, s * 16 / n) for n in batches}
+    cases = {
+        "raw_mj_step": lambda: time_raw(s),
+        "raw_mj_step_euler": lambda: time_raw(s, EULER),
+        "python_one_fish_x_realtime": lambda: time_one(s, 5, "python"),
+        "one_fish_x_realtime": lambda: time_one(s, 5, "c"),
+        "one_fish_chunk2": lambda: time_one(s, 2, "c"),
+        "one_fish_step1": lambda: time_one(s / 2, 1, "c"),
+        "one_fish_euler_x_realtime": lambda: time_one(s, 5, "c", EULER),
+        "python_batch64_x_realtime": lambda: time_batch(bsec[64], 64, "python"),
+        **{f"batch{n}_x_realtime": (lambda n=n: time_batch(bsec[n], n, "c")) for n in batches},
+        "batch64_euler_x_realtime": lambda: time_batch(bsec[64], 64, "c", EULER),
+    }
     load0 = os.getloadavg()
+    runs: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(args.repeats):
+        for k, fn in cases.items():
+            runs[k].append(fn())
+    med = {k: statistics.median(v) for k, v in runs.items()}
 
-    def best(fn, *a):
-        return max(fn(*a) for _ in range(args.repeats))
+    def ratio(a: str, b: str) -> float:
+        return statistics.median(x / y for x, y in zip(runs[a], runs[b]))
 
     res: dict = {"command": "bench/plant_speed.py " + " ".join(argv if argv is not None else sys.argv[1:]),
-                 "cpus": os.cpu_count(), "seconds_per_run": args.seconds}
-    res["raw_mj_step"] = best(time_raw, args.seconds)
-    res["one_fish_chunk5"] = best(time_one, args.seconds, 5)
-    res["one_fish_chunk2"] = best(time_one, args.seconds, 2)
-    res["one_fish_step1"] = best(time_one, args.seconds / 2, 1)
-    for n in batches:
-        sec = max(1.0, args.seconds * 16 / n)
-        v = best(time_batch, sec, n)
-        res[f"batch_{n}"] = v
-        res[f"batch_{n}_vs_one_fish"] = v / res["one_fish_chunk5"]
+                 "cpu": cpu_name(), "cpus": os.cpu_count(), "seconds_per_run": s, "repeats": args.repeats,
+                 "statistic": "median", **{k: round(v, 1) for k, v in med.items()}}
+    res["one_fish_vs_python"] = round(ratio("one_fish_x_realtime", "python_one_fish_x_realtime"), 2)
+    res["one_fish_euler_vs_python"] = round(ratio("one_fish_euler_x_realtime", "python_one_fish_x_realtime"), 2)
+    res["batch64_vs_python_batch64"] = round(ratio("batch64_x_realtime", "python_batch64_x_realtime"), 2)
+    res["batch64_vs_one_fish"] = round(ratio("batch64_x_realtime", "one_fish_x_realtime"), 2)
     res["load_before"] = [round(x, 2) for x in load0]
     res["load_after"] = [round(x, 2) for x in os.getloadavg()]
     if args.json:
         print(json.dumps(res, indent=1))
     else:
-        print(f"# {res['command']}  ({res['cpus']} CPUs, load {res['load_before'][0]} -> {res['load_after'][0]})")
+        print(f"# {res['command']}  ({res['cpu']}, {res['cpus']} CPUs, load {res['load_before'][0]} -> "
+              f"{res['load_after'][0]}; median of {args.repeats})")
         print("sim seconds per wall second:")
-        for k, v in res.items():
-            if k.startswith(("raw", "one_fish", "batch")) and not k.endswith("vs_one_fish"):
-                extra = f"   ({res[k + '_vs_one_fish']:.1f}x one fish)" if k + "_vs_one_fish" in res else ""
-                print(f"  {k:18s} {v:8.1f}{extra}")
+        for k in cases:
+            print(f"  {k:28s} {res[k]:8.1f}")
+        for k in ("one_fish_vs_python", "one_fish_euler_vs_python", "batch64_vs_python_batch64", "batch64_vs_one_fish"):
+            print(f"  {k:28s} {res[k]:8.2f}x")
     return 0
 
 
