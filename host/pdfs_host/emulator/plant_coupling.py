@@ -86,21 +86,20 @@ class PlantCoupling:
             msf, mw = self.imu_model.measure(sf, w)
             self._imu_err = (msf - sf, mw - w)
         else:
-            m = self.imu_model
-            msf = np.clip(sf + self._imu_err[0], -m.accel_range, m.accel_range)
-            mw = np.clip(w + self._imu_err[1], -m.gyro_range, m.gyro_range)
+            m = self.imu_model  # np.clip as two ufuncs: the same values (NaN too), half the call cost
+            msf = np.minimum(np.maximum(sf + self._imu_err[0], -m.accel_range), m.accel_range)
+            mw = np.minimum(np.maximum(w + self._imu_err[1], -m.gyro_range), m.gyro_range)
         self._imu_calls += 1
         msf, mw = self.mount.to_sensor(msf, mw)
         return msf, mw, self.mount.temperature_c
 
     def power(self) -> tuple[float, float]:
         """(bus voltage V, current A) at the power sensor, mean over the last step."""
-        v, i = self._power_model.bus(self._mean_power)
-        return float(v), float(i)
+        return self._power_model.bus_one(self._mean_power)
 
     def pose(self) -> tuple[float, float, float]:
-        x, y, yaw = self.plant.pose()
-        return float(x), float(y), float(yaw)
+        x, y, yaw = self.plant.pose().tolist()
+        return x, y, yaw
 
     def truth(self) -> dict:
         x, y, yaw = self.pose()

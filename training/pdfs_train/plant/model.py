@@ -672,7 +672,7 @@ class FishPlant:
 
     @property
     def t(self) -> float:
-        return float(self._e.steps[0] * self._e.dt)
+        return int(self._e.steps[0]) * self._e.dt
 
     @property
     def steps(self) -> int:
@@ -683,7 +683,9 @@ class FishPlant:
         return float(self._e.energy[0])
 
     def pose(self) -> np.ndarray:
-        return self._e.pose()[0]
+        x, y, yaw = self._e.state[0, 1:4].tolist()
+        # _wrap in scalar form: Python's float % and NumPy's np.mod round the same way
+        return np.array((x, y, math.pi - (math.pi - yaw) % (2.0 * math.pi)))
 
     def velocity_body(self) -> np.ndarray:
         return self._e.velocity_body()[0]
@@ -708,8 +710,10 @@ class FishPlant:
         return float(self._e.power.bus(self._e.p_last[:1])[1][0])
 
     def imu_truth(self) -> tuple[np.ndarray, np.ndarray]:
-        sf, w = self._e.imu_truth()
-        return sf[0], w[0]
+        sens = self._e.sens[0]
+        sf = sens[6:9].copy()
+        sf[2] += _G
+        return sf, sens[9:12].copy()
 
     def medium_velocity(self) -> np.ndarray:
         """The water's velocity (world x, y, m/s) in force now."""

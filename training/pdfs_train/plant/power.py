@@ -24,6 +24,8 @@ never negative and never decreases.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .params import PlantParams
@@ -78,6 +80,15 @@ class PowerModel:
                 tot += ((pis + kf * abs(w)) + (mech if mech > 0.0 else 0.0) * ie) + tau * tau * ic
             out.append(min(self.p_idle + tot * self.inv_eta_bec, self.p_max))
         return out
+
+    def bus_one(self, power: float) -> tuple[float, float]:
+        """`bus` for one load in Python floats (the emulator's per-chunk path): the same
+        formulas in the same order."""
+        if self.r_bat <= 0:
+            return self.v_oc, power / self.v_oc
+        disc = math.sqrt(max(self.v_oc**2 - 4.0 * self.r_bat * power, 0.0))
+        current = (self.v_oc - disc) / (2.0 * self.r_bat)
+        return self.v_oc - current * self.r_bat, current
 
     def bus(self, power: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(bus voltage V, current A) for a load of `power` W on the battery."""

@@ -78,8 +78,9 @@ class ImuModel:
             self.gyro_bias = self.gyro_bias + r.normal(0.0, self.gyro_walk, self.gyro_bias.shape)
         a = sf + self.accel_bias + r.normal(0.0, self.accel_sigma, sf.shape)
         g = w + self.gyro_bias + r.normal(0.0, self.gyro_sigma, w.shape)
-        return (np.clip(a, -self.accel_range, self.accel_range),
-                np.clip(g, -self.gyro_range, self.gyro_range))
+        # np.clip's arithmetic as two ufuncs (a third of its call cost; the same values)
+        return (np.minimum(np.maximum(a, -self.accel_range), self.accel_range),
+                np.minimum(np.maximum(g, -self.gyro_range), self.gyro_range))
 
 
 class Tracker:
