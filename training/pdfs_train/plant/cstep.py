@@ -37,7 +37,7 @@ import numpy as np
 __all__ = ["PlantBackendUnavailable", "CLink", "load", "build", "library_path"]
 
 SOURCE = Path(__file__).resolve().parent / "csrc" / "plant_step.c"
-ABI = 1
+ABI = 2
 FLAGS = ["-O2", "-fno-fast-math", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared", "-pthread"]
 ERRORS = {-1: "a gust table is shorter than the times stepped (FlowField._extend_gusts was not called)"}
 H_FLOW = 1e-3  # the medium's central difference in the force update (model.py, plant_step.c)
@@ -157,8 +157,14 @@ def open_library(path: Path) -> ctypes.CDLL:
         raise PlantBackendUnavailable(f"{path}: struct layout differs from cstep.py's "
                                       f"({lib.plant_ctx_size()}/{ctypes.sizeof(_Ctx)}, "
                                       f"{lib.plant_flow_size()}/{ctypes.sizeof(_Flow)})")
-    lib.plant_step.argtypes = [_fp, ctypes.c_int, _fp, _fp, ctypes.c_int]
+    lib.plant_step.argtypes = [_fp, ctypes.c_int, _fp, _fp, _fp]
     lib.plant_step.restype = ctypes.c_int
+    lib.plant_pool_new.argtypes = [ctypes.c_int]
+    lib.plant_pool_new.restype = _fp
+    lib.plant_pool_free.argtypes = [_fp]
+    lib.plant_pool_free.restype = None
+    lib.plant_pool_threads.argtypes = [_fp]
+    lib.plant_pool_threads.restype = ctypes.c_int
     lib.plant_step1.argtypes = [_fp, ctypes.c_int, ctypes.c_int64, _d, _d, _d]
     lib.plant_step1.restype = ctypes.c_int
     lib.plant_update_force.argtypes = [_fp, ctypes.c_int, _fp]
@@ -226,6 +232,27 @@ class CLink:
         self._keep: list = []
         self._gust_fields: list = []  # (field, period, its fish as (engine index, local row))
         self._step1 = self.lib.plant_step1
+        # worker threads kept between calls (none for one thread); freed by close()
+        self._pool = self.lib.plant_pool_new(self.nthread) if self.nthread > 1 else None
+        if self.nthread > 1 and not self._pool:
+            raise MemoryError("the C plant kernel could not allocate its thread pool")
+
+    @property
+    def threads(self) -> int:
+        """Threads a batch step runs on (fewer than asked if some could not be started)."""
+        return self.lib.plant_pool_threads(self._pool)
+
+    def close(self) -> None:
+        """Stop the pool's threads (idempotent; also when the link is collected)."""
+        pool, self._pool = getattr(self, "_pool", None), None
+        if pool:
+            self.lib.plant_pool_free(pool)
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
 
     # ---- flows ---------------------------------------------------------------------------
     def set_flow(self) -> None:
@@ -291,7 +318,9 @@ class CLink:
         ns = np.ascontiguousarray(nsteps, dtype=np.int64)
         if self._gust_fields:
             self._ensure_gusts(self._t_max(float((self.eng.steps[idx] + ns).max())))
-        self._check(self.lib.plant_step(self._cp, len(idx), idx.ctypes.data, ns.ctypes.data, self.nthread))
+        if self._pool is None and self.nthread > 1:
+            raise RuntimeError("this plant was closed")
+        self._check(self.lib.plant_step(self._cp, len(idx), idx.ctypes.data, ns.ctypes.data, self._pool))
 
     def step1(self, i: int, nsteps: int, s0: float, s1: float, s2: float) -> None:
         """One fish at setpoints (s0, s1, s2) (the FishPlant path: plain arguments, no arrays)."""

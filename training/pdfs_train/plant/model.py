@@ -239,6 +239,9 @@ class _Engine:
         if roll is not None:
             self._roll = None
             roll.close()
+        link = getattr(self, "_c", None)
+        if link is not None:
+            link.close()
 
     def __del__(self):
         try:

@@ -17,9 +17,10 @@
  * plant_ctx), so both backends read out the same way and the Python one stays the oracle
  * (tests/plant/test_plant_cbackend.py).
  *
- * Threads: plant_step deals the fish round-robin to nthread POSIX threads; each fish has its
- * own mjData (and, in a flow, its own mjModel for its opt.wind), so fish never share mutable
- * state and the result does not depend on nthread.
+ * Threads: plant_step deals the fish round-robin to the threads of a plant_pool (POSIX
+ * threads kept between calls; plant_pool_new / plant_pool_free); each fish has its own mjData
+ * (and, in a flow, its own mjModel for its opt.wind), so fish never share mutable state and the
+ * result does not depend on the number of threads.
  *
  * Errors (negative returns): PLANT_EGUST, a gust table too short for the times asked (the
  * caller extends it before each call).
@@ -32,7 +33,7 @@
 
 #include <mujoco/mujoco.h>
 
-#define PLANT_ABI 1
+#define PLANT_ABI 2
 #define PLANT_EGUST (-1)
 #define PLANT_MAX_THREADS 64
 
@@ -376,29 +377,108 @@ static void *run_job(void *arg) {
     return NULL;
 }
 
-/* Step fish idx[0..m) by nsteps[r] physics steps each, their setpoints held (c->ctrl rows).
- * Returns 0, or the first negative error met (the other fish still ran). A thread that
- * cannot be started has its share run by the calling thread (the same result). */
-int plant_step(const plant_ctx *c, int m, const int64_t *idx, const int64_t *nsteps, int nthread) {
-    if (nthread > PLANT_MAX_THREADS) nthread = PLANT_MAX_THREADS;
-    if (nthread > m) nthread = m;
-    if (nthread < 1) nthread = 1;
+/* A pool of worker threads kept between calls (starting threads per call would cost ~2 % of a
+ * 64-fish batch). Share 0 of every call runs on the calling thread; worker t runs share t. */
+struct plant_pool {
+    int nthread; /* shares per call: the workers that started + the caller */
     pthread_t th[PLANT_MAX_THREADS];
-    int started[PLANT_MAX_THREADS] = {0};
+    pthread_mutex_t mu, call;
+    pthread_cond_t go, done;
+    long gen;
+    int pending, stop;
     job_t jobs[PLANT_MAX_THREADS];
-    for (int t = 0; t < nthread; t++) {
-        jobs[t] = (job_t){c, idx, nsteps, m, t, nthread, 0};
-        if (t > 0) started[t] = pthread_create(&th[t], NULL, run_job, &jobs[t]) == 0;
+};
+
+static void *worker(void *arg) {
+    struct plant_pool *p = ((void **)arg)[0];
+    int t = (int)(intptr_t)((void **)arg)[1];
+    free(arg);
+    long seen = 0;
+    for (;;) {
+        pthread_mutex_lock(&p->mu);
+        while (p->gen == seen && !p->stop) pthread_cond_wait(&p->go, &p->mu);
+        if (p->stop) {
+            pthread_mutex_unlock(&p->mu);
+            return NULL;
+        }
+        seen = p->gen;
+        pthread_mutex_unlock(&p->mu);
+        run_job(&p->jobs[t]);
+        pthread_mutex_lock(&p->mu);
+        if (--p->pending == 0) pthread_cond_signal(&p->done);
+        pthread_mutex_unlock(&p->mu);
     }
-    run_job(&jobs[0]);
+}
+
+/* A pool for calls of up to nthread shares (nthread - 1 workers); NULL when out of memory.
+ * Workers that cannot be started leave fewer shares (the same results). */
+struct plant_pool *plant_pool_new(int nthread) {
+    if (nthread > PLANT_MAX_THREADS) nthread = PLANT_MAX_THREADS;
+    if (nthread < 1) nthread = 1;
+    struct plant_pool *p = calloc(1, sizeof *p);
+    if (!p) return NULL;
+    pthread_mutex_init(&p->mu, NULL);
+    pthread_mutex_init(&p->call, NULL);
+    pthread_cond_init(&p->go, NULL);
+    pthread_cond_init(&p->done, NULL);
+    p->nthread = 1;
+    for (int t = 1; t < nthread; t++) {
+        void **arg = malloc(2 * sizeof(void *));
+        if (!arg) break;
+        arg[0] = p;
+        arg[1] = (void *)(intptr_t)t;
+        if (pthread_create(&p->th[t], NULL, worker, arg) != 0) {
+            free(arg);
+            break;
+        }
+        p->nthread = t + 1;
+    }
+    return p;
+}
+
+void plant_pool_free(struct plant_pool *p) {
+    if (!p) return;
+    pthread_mutex_lock(&p->mu);
+    p->stop = 1;
+    pthread_cond_broadcast(&p->go);
+    pthread_mutex_unlock(&p->mu);
+    for (int t = 1; t < p->nthread; t++) pthread_join(p->th[t], NULL);
+    pthread_cond_destroy(&p->go);
+    pthread_cond_destroy(&p->done);
+    pthread_mutex_destroy(&p->mu);
+    pthread_mutex_destroy(&p->call);
+    free(p);
+}
+
+int plant_pool_threads(const struct plant_pool *p) { return p ? p->nthread : 1; }
+
+/* Step fish idx[0..m) by nsteps[r] physics steps each, their setpoints held (c->ctrl rows),
+ * dealt round-robin to the pool's threads (pool NULL: all on the calling thread). Returns 0,
+ * or the first negative error met (the other fish still ran). Calls on one pool from several
+ * threads take turns. */
+int plant_step(const plant_ctx *c, int m, const int64_t *idx, const int64_t *nsteps, struct plant_pool *pool) {
+    int shares = pool ? pool->nthread : 1;
+    if (shares > m) shares = m;
+    if (shares <= 1) {
+        job_t j = {c, idx, nsteps, m, 0, 1, 0};
+        run_job(&j);
+        return j.rc;
+    }
+    pthread_mutex_lock(&pool->call);
+    for (int t = 0; t < pool->nthread; t++)
+        pool->jobs[t] = (job_t){c, idx, nsteps, t < shares ? m : 0, t, shares, 0};
+    pthread_mutex_lock(&pool->mu);
+    pool->pending = pool->nthread - 1;
+    pool->gen++;
+    pthread_cond_broadcast(&pool->go);
+    pthread_mutex_unlock(&pool->mu);
+    run_job(&pool->jobs[0]);
+    pthread_mutex_lock(&pool->mu);
+    while (pool->pending > 0) pthread_cond_wait(&pool->done, &pool->mu);
+    pthread_mutex_unlock(&pool->mu);
     int rc = 0;
-    for (int t = 0; t < nthread; t++) {
-        if (started[t])
-            pthread_join(th[t], NULL);
-        else if (t > 0)
-            run_job(&jobs[t]);
-        if (!rc) rc = jobs[t].rc;
-    }
+    for (int t = 0; t < shares && !rc; t++) rc = pool->jobs[t].rc;
+    pthread_mutex_unlock(&pool->call);
     return rc;
 }
 
