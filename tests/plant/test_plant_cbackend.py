@@ -160,3 +160,25 @@ def test_a_gust_table_too_short_is_an_error_not_a_read_past_its_end(monkeypatch)
     monkeypatch.setattr(p._e._c, "_ensure_gusts", lambda t_max: None)
     with pytest.raises(RuntimeError, match="gust table"):
         p.step((0.1, 0.0, 0.0), 1000)
+
+
+def test_a_closed_batch_refuses_to_step_and_a_forked_child_gets_its_own_threads():
+    import os
+
+    b = PlantBatch(4, seed=0, nthread=2, backend="c")
+    b.step((0.1, 0.0, 0.0), 5)
+    ref = PlantBatch(4, seed=0, nthread=2, backend="c")
+    ref.step((0.1, 0.0, 0.0), 5)
+    ref.step((0.2, 0.0, 0.0), 50)
+    pid = os.fork()
+    if pid == 0:  # the child: the parent's worker thread does not exist here
+        try:
+            b.step((0.2, 0.0, 0.0), 50)
+            os._exit(0 if np.array_equal(b.pose(), ref.pose()) else 1)
+        except BaseException:  # noqa: BLE001 - report through the exit code
+            os._exit(2)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+    b.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        b.step((0.1, 0.0, 0.0), 5)

@@ -233,7 +233,14 @@ class CLink:
         self._gust_fields: list = []  # (field, period, its fish as (engine index, local row))
         self._step1 = self.lib.plant_step1
         # worker threads kept between calls (none for one thread); freed by close()
+        self._pool = None
+        self._pool_pid = None
+        self._closed = False
+        self._new_pool()
+
+    def _new_pool(self) -> None:
         self._pool = self.lib.plant_pool_new(self.nthread) if self.nthread > 1 else None
+        self._pool_pid = os.getpid()
         if self.nthread > 1 and not self._pool:
             raise MemoryError("the C plant kernel could not allocate its thread pool")
 
@@ -245,7 +252,8 @@ class CLink:
     def close(self) -> None:
         """Stop the pool's threads (idempotent; also when the link is collected)."""
         pool, self._pool = getattr(self, "_pool", None), None
-        if pool:
+        self._closed = True
+        if pool and self._pool_pid == os.getpid():  # a forked child's copy has no threads to stop
             self.lib.plant_pool_free(pool)
 
     def __del__(self):
@@ -318,8 +326,10 @@ class CLink:
         ns = np.ascontiguousarray(nsteps, dtype=np.int64)
         if self._gust_fields:
             self._ensure_gusts(self._t_max(float((self.eng.steps[idx] + ns).max())))
-        if self._pool is None and self.nthread > 1:
+        if self._closed:
             raise RuntimeError("this plant was closed")
+        if self._pool_pid != os.getpid():  # forked: the parent's workers are not in this process
+            self._new_pool()
         self._check(self.lib.plant_step(self._cp, len(idx), idx.ctypes.data, ns.ctypes.data, self._pool))
 
     def step1(self, i: int, nsteps: int, s0: float, s1: float, s2: float) -> None:
