@@ -182,3 +182,13 @@ def test_a_closed_batch_refuses_to_step_and_a_forked_child_gets_its_own_threads(
     b.close()
     with pytest.raises(RuntimeError, match="closed"):
         b.step((0.1, 0.0, 0.0), 5)
+
+
+def test_the_constants_the_c_file_keeps_are_checked_against_their_python_sources(monkeypatch):
+    from pdfs_train.plant import wake
+
+    lib = cstep.load()
+    cstep._check_constants(lib, cstep.library_path())  # as loaded: equal
+    monkeypatch.setattr(wake, "JONES_A", (0.165, 0.336))
+    with pytest.raises(RuntimeError, match="differ from the Python model"):
+        cstep._check_constants(lib, cstep.library_path())

@@ -40,7 +40,6 @@ SOURCE = Path(__file__).resolve().parent / "csrc" / "plant_step.c"
 ABI = 2
 FLAGS = ["-O2", "-fno-fast-math", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared", "-pthread"]
 ERRORS = {-1: "a gust table is shorter than the times stepped (FlowField._extend_gusts was not called)"}
-H_FLOW = 1e-3  # the medium's central difference in the force update (model.py, plant_step.c)
 
 _lock = threading.Lock()
 _lib: ctypes.CDLL | None = None
@@ -157,6 +156,7 @@ def open_library(path: Path) -> ctypes.CDLL:
         raise PlantBackendUnavailable(f"{path}: struct layout differs from cstep.py's "
                                       f"({lib.plant_ctx_size()}/{ctypes.sizeof(_Ctx)}, "
                                       f"{lib.plant_flow_size()}/{ctypes.sizeof(_Flow)})")
+    _check_constants(lib, path)
     lib.plant_step.argtypes = [_fp, ctypes.c_int, _fp, _fp, _fp]
     lib.plant_step.restype = ctypes.c_int
     lib.plant_pool_new.argtypes = [ctypes.c_int]
@@ -170,6 +170,25 @@ def open_library(path: Path) -> ctypes.CDLL:
     lib.plant_update_force.argtypes = [_fp, ctypes.c_int, _fp]
     lib.plant_update_force.restype = ctypes.c_int
     return lib
+
+
+def _check_constants(lib: ctypes.CDLL, path: Path) -> None:
+    """The constants plant_step.c keeps must equal their Python sources: a change made in one
+    place only is an error here, not a silent difference between the engines."""
+    from . import flow, model, wake
+
+    want = [*wake.JONES_A, *wake.JONES_B, math.pi, model.H_FLOW, flow.JET_RAMP_FRACTION,
+            *model._ACC_X, model._CUM[0], model._CUM[1], model.SENSOR_LAYOUT["te_vel"],
+            model.SENSOR_LAYOUT["te_vel"] + 1, *model._VEL_X, *model._VEL_Y]
+    out = (ctypes.c_double * 64)()
+    lib.plant_constants.argtypes = [_fp, ctypes.c_int]
+    lib.plant_constants.restype = ctypes.c_int
+    k = lib.plant_constants(out, 64)
+    got = list(out[:k])
+    if got != [float(x) for x in want]:
+        raise RuntimeError(f"{path}: plant_step.c's constants {got} differ from the Python model's {want}; "
+                           "change both (wake.py JONES_*, flow.py JET_RAMP_FRACTION, model.py H_FLOW and "
+                           "the sensor layout)")
 
 
 def load() -> ctypes.CDLL:
@@ -232,6 +251,9 @@ class CLink:
         self._keep: list = []
         self._gust_fields: list = []  # (field, period, its fish as (engine index, local row))
         self._step1 = self.lib.plant_step1
+        from .model import H_FLOW  # model imports this module
+
+        self._h = H_FLOW
         # worker threads kept between calls (none for one thread); freed by close()
         self._pool = None
         self._pool_pid = None
@@ -317,7 +339,7 @@ class CLink:
 
     def _t_max(self, steps_end: float) -> float:
         e = self.eng
-        return steps_end * e.dt + 0.5 * e.K * e.dt + 2 * H_FLOW
+        return steps_end * e.dt + 0.5 * e.K * e.dt + 2 * self._h  # the latest time the update asks
 
     # ---- stepping ------------------------------------------------------------------------
     def step(self, idx: np.ndarray, nsteps: np.ndarray) -> None:

@@ -82,6 +82,7 @@ _VEL_X = [12, 27, 30, 33]  # sensordata: x velocity of head, link1..3 COM (y fol
 _VEL_Y = [13, 28, 31, 34]
 _CUM = [11, 12, 13]  # gyro z, head u, head v: integrated for the cycle statistics
 INTEGRATORS = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "euler": mujoco.mjtIntegrator.mjINT_EULER}
+H_FLOW = 1e-3  # s: the central difference of the medium's velocity in the force update
 _G = 9.80665  # standard gravity for the IMU's specific force (the sensor sees true g)
 
 
@@ -387,7 +388,7 @@ class _Engine:
         fy = [0.0] * 4
         tz = [0.0] * 4
         if not still:
-            h = 1e-3
+            h = H_FLOW
             tm = t + 0.5 * self.K * self.dt
             if self._plume:  # the water's velocity along the head's path (material derivative)
                 xd = st[7]
@@ -538,7 +539,7 @@ class _Engine:
         tz = -ma * u * v
         if not still:
             # 2) an accelerating medium pushes the fish (Froude-Krylov + lateral added mass)
-            h = 1e-3
+            h = H_FLOW
             tm = t + 0.5 * self.K * self.dt
             if self._plume:  # the water's velocity along the head's path (material derivative)
                 xd = st[:, 7]

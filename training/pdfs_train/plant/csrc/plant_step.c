@@ -83,6 +83,17 @@ typedef struct {
 } plant_ctx;
 
 int plant_abi(void) { return PLANT_ABI; }
+
+/* The constants this file keeps of the Python model's, for cstep.py to check against their
+ * sources (wake.py, flow.py, model.py) at load: 7 numbers, then the 16 sensordata indices. */
+int plant_constants(double *out, int n) {
+    const double v[] = {JONES_A0, JONES_A1, JONES_B0, JONES_B1, PI, H_FLOW, JET_RAMP_FRACTION,
+                        S_ACC, S_ACC1, S_ACC2, S_ACC3, S_GYRO_Z, S_HEAD_U, S_TE_VX, S_TE_VY,
+                        VEL_X[0], VEL_X[1], VEL_X[2], VEL_X[3], VEL_Y[0], VEL_Y[1], VEL_Y[2], VEL_Y[3]};
+    int k = (int)(sizeof v / sizeof v[0]);
+    for (int i = 0; i < k && i < n; i++) out[i] = v[i];
+    return k;
+}
 long plant_ctx_size(void) { return (long)sizeof(plant_ctx); }
 long plant_flow_size(void) { return (long)sizeof(plant_flow); }
 
