@@ -20,6 +20,11 @@ Measures (medians over --runs repeats of --seconds of virtual time each):
   of virtual time during the trial / (baud / 10) (8N1: 10 bit times per byte), and
   link_utilisation_idle = the same with no trial (telemetry only, no CYCLE frames).
 
+- with --parts, chunk_parts: the in-process loop's wall us per chunk and what each part of it
+  costs (the loop's time less its time with that part replaced by a no-op: the plant step, the
+  IMU read, the tracker, the firmware's advance, the link monitor, the scripted host's fix
+  relay, the fault layer).
+
 The machine is shared: the JSON records the CPU count and the load average before and after.
 """
 
@@ -27,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -110,6 +116,51 @@ def emulator_inprocess(lib: Path, seconds: float) -> float:
     return seconds / dt
 
 
+def _inprocess_loop(lib: Path):
+    """An emulator in an open-loop trial with its scripted host, warmed up (for --parts)."""
+    emu = Emulator(EmulatorOptions(volatile_flash=True, library=lib, chunk_us=CHUNK_US))
+    emu.attach_tracker(TrackerOut(emu.plant.tracker, f"udp://127.0.0.1:{free_udp_port()}"))
+    host = InProcessHost(emu, decode=False)
+    host.run(0.2)
+    host.start_open_loop(horizon_s=600.0)
+    host.run(0.5, relay_fixes=True)
+    return emu, host
+
+
+# the parts of a chunk --parts replaces with a no-op, one at a time: (name, owner, attribute, stand-in)
+PARTS = [
+    ("plant_step", lambda emu, host: emu.plant.plant, "step", lambda orig: (lambda sp, n: None)),
+    ("read_imu", lambda emu, host: emu.plant, "read_imu", lambda orig: (lambda r: (lambda: r))(orig())),
+    ("tracker", lambda emu, host: emu.tracker, "update", lambda orig: (lambda t, pose: [])),
+    ("firmware_advance", lambda emu, host: emu.fw, "advance_us", lambda orig: (lambda us: None)),
+    ("link_monitor", lambda emu, host: emu.monitor, "on_tx", lambda orig: (lambda data, v: [])),
+    ("host_fix_relay", lambda emu, host: host, "send", lambda orig: (lambda msg: None)),
+    ("fault_layer", lambda emu, host: emu.link, "process", lambda orig: (lambda d, data, t: data)),
+]
+
+
+def chunk_parts(lib: Path, seconds: float, runs: int) -> dict:
+    """Wall us per 5 ms chunk of the in-process loop, and what each part costs: the loop's time
+    less its time with that part replaced by a no-op (best of `runs`; the parts overlap through
+    the caches, so the savings do not add up to the whole)."""
+    def per_chunk(stub=None) -> float:
+        best = math.inf
+        for _ in range(runs):
+            emu, host = _inprocess_loop(lib)
+            if stub is not None:
+                _, owner, attr, make = stub
+                obj = owner(emu, host)
+                setattr(obj, attr, make(getattr(obj, attr)))
+            t0 = time.perf_counter()
+            host.run(seconds, relay_fixes=True)
+            best = min(best, (time.perf_counter() - t0) / (seconds * 1e6 / CHUNK_US) * 1e6)
+            emu.close()
+        return best
+
+    full = per_chunk()
+    return {"chunk_us": round(full, 1), "part_us": {p[0]: round(full - per_chunk(p), 1) for p in PARTS}}
+
+
 def _status(path: Path) -> dict:
     for _ in range(100):
         try:
@@ -187,6 +238,8 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=5, help="repeats of each measurement (median), default 5")
     ap.add_argument("--seconds", type=float, default=4.0, help="virtual seconds per run, default 4")
     ap.add_argument("--horizon", type=float, default=10.0, help="end-to-end trial horizon, s (default 10)")
+    ap.add_argument("--parts", action="store_true",
+                    help="also measure what each part of a chunk costs (each replaced by a no-op in turn)")
     args = ap.parse_args(argv)
     load_before = os.getloadavg()
     lib = fwl.locate_library(quiet=False)
@@ -217,6 +270,8 @@ def main(argv=None) -> int:
         "loadavg_after": [round(v, 2) for v in os.getloadavg()],
         "command": "bench/emulator_speed.py " + " ".join(argv if argv is not None else sys.argv[1:]),
     }
+    if args.parts:
+        doc["chunk_parts"] = chunk_parts(lib, min(args.seconds, 3.0), 3)
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
@@ -229,6 +284,10 @@ def main(argv=None) -> int:
               f"({doc['pty_bytes_per_virtual_s']} B per virtual s at {doc['baud']} baud)")
         print(f"link_utilisation idle (telemetry)  {doc['link_utilisation_idle']:8.4f}   "
               f"(protocol.md: {doc['protocol_md_telemetry_utilisation']:.4f})")
+        if "chunk_parts" in doc:
+            cp = doc["chunk_parts"]
+            print(f"in-process chunk                   {cp['chunk_us']:8.1f} us; each part: " +
+                  ", ".join(f"{k} {v:.1f}" for k, v in cp["part_us"].items()))
         print(f"load average before/after          {doc['loadavg_before']} / {doc['loadavg_after']} on {doc['cpus']} CPUs")
         print(f"command: .venv/bin/python {doc['command']}")
     return 0
