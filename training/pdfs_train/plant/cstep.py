@@ -219,7 +219,7 @@ class CLink:
         self.lib = lib or load()
         self.eng = eng
         self.nthread = max(1, int(nthread))
-        p, pw, tf = eng.p, eng.power, eng.tail
+        pw, tf = eng.power, eng.tail
         c = _Ctx()
         c.n, c.nstate, c.nsens, c.nbody, c.K = eng.n, eng.nstate, eng.nsens, eng.nbody, eng.K
         c.still = int(eng._still)
@@ -235,7 +235,6 @@ class CLink:
         c.alpha_up, c.alpha_dn, c.loss_up, c.loss_dn = tf.alpha_up, tf.alpha_dn, tf.loss_up, tf.loss_dn
         c.min_half, c.max_half = tf.min_half, tf.max_half
         c.wagner, c.memory = int(tf.wagner), int(tf.memory)
-        del p
         self._models = (ctypes.c_void_p * eng.n)(*[m._address for m in eng.models])
         self._datas = (ctypes.c_void_p * eng.n)(*[d._address for d in eng.datas])
         c.models = ctypes.addressof(self._models)

@@ -1,11 +1,15 @@
 """The reference plant: MuJoCo does the rigid bodies, servos, drag and lift; this module adds
 the explicit tail force (wake.py), the medium velocity (flow.py) and the power model (power.py).
 
-`FishPlant` is one fish stepped inline (the emulator's lockstep plant; Python floats on the hot
-path); `PlantBatch` is n independent fish stepped together through `mujoco.rollout` on a thread
-pool (training; numpy over the fish). Both run the same engine, `_Engine`: the same seed, flow
-and setpoints give the same trajectory (to 1e-15: scalar vs vector rounding), and each is
-bitwise reproducible. Everything is numpy + mujoco: no torch.
+`FishPlant` is one fish stepped in the caller's thread (the emulator's lockstep plant);
+`PlantBatch` is n independent fish stepped together (training). Both run `_Engine`, in one of two
+backends (`BACKENDS`): "c", the default, runs every step of a call for every fish in C
+(cstep.py, csrc/plant_step.c: MuJoCo's C API, the force, power and flow model, a thread pool for a
+batch); "python" is this module's NumPy / Python engine (Python floats for one fish,
+`mujoco.rollout` on a thread pool and numpy over the fish for a batch), the oracle the C one is
+tested against. The same seed, flow and setpoints give the same trajectory (bitwise in C; to
+1e-15 in Python: scalar vs vector rounding), and each is bitwise reproducible. Everything is
+numpy + mujoco (and a C compiler at first use): no torch.
 
 Timing within a physics step: MuJoCo evaluates the sensors (actuator torque, joint speed,
 accelerometer, gyro, velocimeters) at the state the step starts from; the plant integrates
