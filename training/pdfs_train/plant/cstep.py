@@ -248,7 +248,7 @@ class CLink:
         self.ctx = c
         self._cp = ctypes.addressof(c)
         self._keep: list = []
-        self._gust_fields: list = []  # (field, period, its fish as (engine index, local row))
+        self._gust_fields: list = []  # [field, gust period, its fish as (engine index, local row), table pointed to]
         self._step1 = self.lib.plant_step1
         from .model import H_FLOW  # model imports this module
 
