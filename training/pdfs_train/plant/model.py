@@ -461,10 +461,8 @@ class _Engine:
         remaining = np.broadcast_to(np.asarray(nsteps, dtype=np.int64), idx.shape).copy()
         if np.any(remaining < 0):
             raise ValueError("nsteps must be >= 0")
-        if self._c is not None:
-            live = remaining > 0
-            if live.any():
-                self._c.step(idx[live], remaining[live])
+        if self._c is not None:  # a fish with 0 steps only takes its setpoints
+            self._c.step(idx, remaining)
             return
         while True:
             live = remaining > 0
