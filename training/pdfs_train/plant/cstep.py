@@ -218,7 +218,7 @@ class CLink:
     def __init__(self, eng, nthread: int = 1, lib: ctypes.CDLL | None = None):
         self.lib = lib or load()
         self.eng = eng
-        self.nthread = max(1, int(nthread))
+        self.nthread = max(1, min(int(nthread), eng.n))  # no idle workers beyond one per fish
         pw, tf = eng.power, eng.tail
         c = _Ctx()
         c.n, c.nstate, c.nsens, c.nbody, c.K = eng.n, eng.nstate, eng.nsens, eng.nbody, eng.K
