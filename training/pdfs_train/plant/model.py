@@ -1,11 +1,15 @@
 """The reference plant: MuJoCo does the rigid bodies, servos, drag and lift; this module adds
 the explicit tail force (wake.py), the medium velocity (flow.py) and the power model (power.py).
 
-`FishPlant` is one fish stepped inline (the emulator's lockstep plant; Python floats on the hot
-path); `PlantBatch` is n independent fish stepped together through `mujoco.rollout` on a thread
-pool (training; numpy over the fish). Both run the same engine, `_Engine`: the same seed, flow
-and setpoints give the same trajectory (to 1e-15: scalar vs vector rounding), and each is
-bitwise reproducible. Everything is numpy + mujoco: no torch.
+`FishPlant` is one fish stepped in the caller's thread (the emulator's lockstep plant);
+`PlantBatch` is n independent fish stepped together (training). Both run `_Engine`, in one of two
+backends (`BACKENDS`): "c", the default, runs every step of a call for every fish in C
+(cstep.py, csrc/plant_step.c: MuJoCo's C API, the force, power and flow model, a thread pool for a
+batch); "python" is this module's NumPy / Python engine (Python floats for one fish,
+`mujoco.rollout` on a thread pool and numpy over the fish for a batch), the oracle the C one is
+tested against. The same seed, flow and setpoints give the same trajectory (bitwise in C; to
+1e-15 in Python: scalar vs vector rounding), and each is bitwise reproducible. Everything is
+numpy + mujoco (and a C compiler at first use): no torch.
 
 Timing within a physics step: MuJoCo evaluates the sensors (actuator torque, joint speed,
 accelerometer, gyro, velocimeters) at the state the step starts from; the plant integrates
@@ -18,6 +22,7 @@ the plant's own step count, from the latest sensor values, and held in between.
 from __future__ import annotations
 
 import copy
+import logging
 import math
 import os
 from collections.abc import Sequence
@@ -26,12 +31,42 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
+from . import cstep
 from .flow import FlowField, FlowMix, FlowSpec, per_fish_specs
 from .params import PlantParams
 from .power import PowerModel
 from .wake import TailForce
 
-__all__ = ["FishPlant", "PlantBatch", "load_model", "SENSOR_LAYOUT"]
+__all__ = ["FishPlant", "PlantBatch", "load_model", "SENSOR_LAYOUT", "BACKENDS"]
+
+_log = logging.getLogger(__name__)
+
+#: the engines that step the plant: "c" (csrc/plant_step.c: the stepping loop and the explicit
+#: force, power and flow model in C, every fish's steps in one call, threads for a batch) and
+#: "python" (this module: the oracle the C engine is tested against)
+BACKENDS = ("c", "python")
+_fallback_logged = False
+
+
+def resolve_backend(backend: str | None) -> str:
+    """The engine to use: `backend` if given; else $PDFS_PLANT_BACKEND if set; else "c" when
+    its kernel builds here, "python" (with one logged warning) when it does not."""
+    global _fallback_logged
+    explicit = backend is not None or bool(os.environ.get("PDFS_PLANT_BACKEND"))
+    name = backend if backend is not None else (os.environ.get("PDFS_PLANT_BACKEND") or "c")
+    if name not in BACKENDS:
+        raise ValueError(f"plant backend must be one of {', '.join(BACKENDS)}, got {name!r}")
+    if name == "c":
+        try:
+            cstep.load()
+        except cstep.PlantBackendUnavailable as e:
+            if explicit:
+                raise
+            if not _fallback_logged:
+                _log.warning("C plant kernel unavailable, using the Python engine: %s", e)
+                _fallback_logged = True
+            return "python"
+    return name
 
 #: sensordata layout of fish.xml (checked at load)
 SENSOR_LAYOUT = {
@@ -50,6 +85,8 @@ _ACC_X = [6, 18, 21, 24]  # sensordata: axial (x) acceleration of head, link1..3
 _VEL_X = [12, 27, 30, 33]  # sensordata: x velocity of head, link1..3 COM (y follows)
 _VEL_Y = [13, 28, 31, 34]
 _CUM = [11, 12, 13]  # gyro z, head u, head v: integrated for the cycle statistics
+INTEGRATORS = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "euler": mujoco.mjtIntegrator.mjINT_EULER}
+H_FLOW = 1e-3  # s: the central difference of the medium's velocity in the force update
 _G = 9.80665  # standard gravity for the IMU's specific force (the sensor sees true g)
 
 
@@ -94,6 +131,9 @@ def load_model(p: PlantParams) -> mujoco.MjModel:
             b.inertia = b.inertia + np.array([iz, iz, iz])
     m = spec.compile()
     m.opt.timestep = p.dt
+    if p.integrator not in INTEGRATORS:
+        raise ValueError(f"PlantParams.integrator must be one of {', '.join(INTEGRATORS)}, got {p.integrator!r}")
+    m.opt.integrator = INTEGRATORS[p.integrator]
     m.opt.density = p.water_density
     m.opt.viscosity = p.water_viscosity
     kp = p.servo_kp_nm_rad
@@ -131,7 +171,7 @@ class _Engine:
     """n fish. `inline` steps one MjData per fish in this thread; otherwise mujoco.rollout."""
 
     def __init__(self, n: int, params: PlantParams, flow: FlowSpec | str | None | Sequence, seed, inline: bool,
-                 nthread: int | None = None):
+                 nthread: int | None = None, backend: str | None = None):
         if n < 1:
             raise ValueError(f"need at least one fish, got n={n}")
         if params.force_update_steps < 1:
@@ -171,8 +211,12 @@ class _Engine:
         self.power = PowerModel(params)
         self.tail = TailForce(n, params)
         self.inline = inline
+        self.backend = resolve_backend(backend)
+        self._c = None  # the C engine's link (cstep.CLink) when backend == "c"
         self._scratch = mujoco.MjData(base)
-        if inline:
+        if self.backend == "c":  # one MjData per fish, stepped in C
+            self.datas = [mujoco.MjData(mm) for mm in self.models]
+        elif inline:
             self.datas = [mujoco.MjData(mm) for mm in self.models]
             self._buf = np.zeros((1, self.K, self.nsens))
         else:
@@ -190,6 +234,9 @@ class _Engine:
         self.wind = np.zeros((n, 2))
         self.ctrl = np.zeros((n, 3))
         self._rngs = self._spawn(seed)
+        if self.backend == "c":
+            nt = 1 if inline else (min(os.cpu_count() or 1, n) if nthread is None else nthread)
+            self._c = cstep.CLink(self, nthread=nt)
         self.reset(None, None)
 
     def close(self) -> None:
@@ -197,6 +244,9 @@ class _Engine:
         if roll is not None:
             self._roll = None
             roll.close()
+        link = getattr(self, "_c", None)
+        if link is not None:
+            link.close()
 
     def __del__(self):
         try:
@@ -233,12 +283,14 @@ class _Engine:
             if ix[0] < 0 or ix[-1] >= self.n:
                 raise ValueError(f"idx must be fish numbers in [0, {self.n}), got {idx!r}")
             self.flow.redraw(ix, [np.random.default_rng(self._rngs[i].integers(0, 2**63)) for i in ix.tolist()])
+        if self._c is not None:
+            self._c.set_flow()
         m = len(ix)
         poses = np.zeros((m, 3)) if pose is None else _as_rows(pose, m, 3, "pose")
         vels = np.zeros((m, 3)) if velocity is None else _as_rows(velocity, m, 3, "velocity")
         d = self._scratch
         for row, i in enumerate(ix.tolist()):
-            for dd in (d, self.datas[i]) if self.inline else (d,):
+            for dd in (d, self.datas[i]) if self.inline or self._c is not None else (d,):
                 mujoco.mj_resetData(self.models[i], dd)
                 dd.qpos[:3] = poses[row]
                 cy, sy = math.cos(poses[row, 2]), math.sin(poses[row, 2])
@@ -257,7 +309,10 @@ class _Engine:
         self.xfrc[ix] = 0.0
         self.tail.reset(ix)
         self.p_last[ix] = self.power.total_power(self.sens[ix, 0:3], self.sens[ix, 3:6])
-        self._update_force(ix)
+        if self._c is not None:
+            self._c.update_force(ix)
+        else:
+            self._update_force(ix)
 
     # ---- stepping ----------------------------------------------------------------------
     def step_one(self, sp, nsteps: int) -> None:
@@ -272,6 +327,9 @@ class _Engine:
             s0 = c0 + min(max(s0 - c0, -dq), dq)
             s1 = c1 + min(max(s1 - c1, -dq), dq)
             s2 = c2 + min(max(s2 - c2, -dq), dq)
+        if self._c is not None:
+            self._c.step1(0, nsteps, s0, s1, s2)
+            return
         self.ctrl[0] = (s0, s1, s2)
         m, d = self.models[0], self.datas[0]
         d.ctrl[:] = self.ctrl[0]
@@ -334,7 +392,7 @@ class _Engine:
         fy = [0.0] * 4
         tz = [0.0] * 4
         if not still:
-            h = 1e-3
+            h = H_FLOW
             tm = t + 0.5 * self.K * self.dt
             if self._plume:  # the water's velocity along the head's path (material derivative)
                 xd = st[7]
@@ -403,6 +461,9 @@ class _Engine:
         remaining = np.broadcast_to(np.asarray(nsteps, dtype=np.int64), idx.shape).copy()
         if np.any(remaining < 0):
             raise ValueError("nsteps must be >= 0")
+        if self._c is not None:  # a fish with 0 steps only takes its setpoints
+            self._c.step(idx, remaining)
+            return
         while True:
             live = remaining > 0
             if not live.any():
@@ -480,7 +541,7 @@ class _Engine:
         tz = -ma * u * v
         if not still:
             # 2) an accelerating medium pushes the fish (Froude-Krylov + lateral added mass)
-            h = 1e-3
+            h = H_FLOW
             tm = t + 0.5 * self.K * self.dt
             if self._plume:  # the water's velocity along the head's path (material derivative)
                 xd = st[:, 7]
@@ -582,10 +643,15 @@ class FishPlant:
     """
 
     def __init__(self, params: PlantParams | None = None, flow: FlowSpec | str | None = None,
-                 seed: int | None = 0):
+                 seed: int | None = 0, backend: str | None = None):
         self.params = params or PlantParams()
-        self._e = _Engine(1, self.params, flow, _norm_seed(seed), inline=True)
+        self._e = _Engine(1, self.params, flow, _norm_seed(seed), inline=True, backend=backend)
         self._ix = np.zeros(1, dtype=np.int64)
+
+    @property
+    def backend(self) -> str:
+        """The engine stepping this fish: "c" or "python" (`BACKENDS`, `resolve_backend`)."""
+        return self._e.backend
 
     @property
     def flow(self) -> FlowSpec:
@@ -612,7 +678,7 @@ class FishPlant:
 
     @property
     def t(self) -> float:
-        return float(self._e.steps[0] * self._e.dt)
+        return int(self._e.steps[0]) * self._e.dt
 
     @property
     def steps(self) -> int:
@@ -623,7 +689,9 @@ class FishPlant:
         return float(self._e.energy[0])
 
     def pose(self) -> np.ndarray:
-        return self._e.pose()[0]
+        x, y, yaw = self._e.state[0, 1:4].tolist()
+        # _wrap in scalar form: Python's float % and NumPy's np.mod round the same way
+        return np.array((x, y, math.pi - (math.pi - yaw) % (2.0 * math.pi)))
 
     def velocity_body(self) -> np.ndarray:
         return self._e.velocity_body()[0]
@@ -648,8 +716,10 @@ class FishPlant:
         return float(self._e.power.bus(self._e.p_last[:1])[1][0])
 
     def imu_truth(self) -> tuple[np.ndarray, np.ndarray]:
-        sf, w = self._e.imu_truth()
-        return sf[0], w[0]
+        sens = self._e.sens[0]
+        sf = sens[6:9].copy()
+        sf[2] += _G
+        return sf, sens[9:12].copy()
 
     def medium_velocity(self) -> np.ndarray:
         """The water's velocity (world x, y, m/s) in force now."""
@@ -682,11 +752,17 @@ class PlantBatch:
 
     def __init__(self, n: int, params: PlantParams | None = None,
                  flow: FlowSpec | str | None | Sequence[FlowSpec | str] = None,
-                 seed: int | None = 0, nthread: int | None = None):
+                 seed: int | None = 0, nthread: int | None = None, backend: str | None = None):
         self.params = params or PlantParams()
         self.n = int(n)
-        self._e = _Engine(self.n, self.params, flow, _norm_seed(seed), inline=False, nthread=nthread)
+        self._e = _Engine(self.n, self.params, flow, _norm_seed(seed), inline=False, nthread=nthread,
+                          backend=backend)
         self._all = np.arange(self.n)
+
+    @property
+    def backend(self) -> str:
+        """The engine stepping these fish: "c" or "python" (`BACKENDS`, `resolve_backend`)."""
+        return self._e.backend
 
     @property
     def flow(self) -> FlowSpec | None:
