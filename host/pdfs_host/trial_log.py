@@ -357,8 +357,12 @@ def _read_mcap(p: Path) -> TrialLog:
             truncated = True
     if not rows and not meta:
         with open(p, "rb") as f:
-            if f.read(8) != b"\x89MCAP0\r\n":
-                raise PdfsError(f"{p} is not an MCAP file", hint="pass a file written by `pdfs trial --log`")
+            head = f.read(8)
+        if len(head) < 8 and b"\x89MCAP0\r\n".startswith(head):
+            raise PdfsError(f"{p} holds no record yet ({len(head)} bytes: the trial stopped, or is still "
+                            "starting, before its first record)", hint="run the trial again, or read it once it runs")
+        if head != b"\x89MCAP0\r\n":
+            raise PdfsError(f"{p} is not an MCAP file", hint="pass a file written by `pdfs trial --log`")
     return TrialLog(p, meta, rows, truncated)
 
 

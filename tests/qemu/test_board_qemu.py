@@ -81,11 +81,13 @@ def qemu(elf: Path):
         except BaseException as exc:  # reported by the test
             errors.append(exc)
 
-    th = threading.Thread(target=pump, daemon=True)
-    th.start()
+    # the host is attached before the bridge moves the first byte: the boot's own frames
+    # (BOOT, SENSOR_FAULT) wait in QEMU's socket until then, so none is lost to timing
     dev = Device.open(tcp.url)
     events: list[m.Event] = []
     dev.add_listener(lambda msg, seq, t: events.append(msg) if isinstance(msg, m.Event) else None)
+    th = threading.Thread(target=pump, daemon=True)
+    th.start()
     try:
         yield dev, events, board
     finally:

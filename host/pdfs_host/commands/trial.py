@@ -447,6 +447,9 @@ def _start(dev, rec, ta: TrialArgs, target_tank, st) -> None:
         if code is not None and code in _START_HINTS:
             exc.hint = _START_HINTS[ErrorCode(code)]
         if code == ErrorCode.E_SENSOR:
+            deadline = time.monotonic() + 1.0  # the flags come with the next telemetry frame
+            while dev.last_telemetry is None and time.monotonic() < deadline:
+                time.sleep(0.01)
             exc.message = f"{exc.message}: {faulted_sensors(dev.last_telemetry)}"
         raise
     st.started = True
