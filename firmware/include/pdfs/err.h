@@ -1,7 +1,8 @@
 /*
  * The firmware's one error vocabulary (littlefs style: negative, one comment each).
- * Values -2..-18 equal the protocol's NACK codes negated (docs/protocol.md), so a command
- * handler turns an error into a NACK with `(uint8_t)(-err)`. HAL and driver errors live
+ * Values -2..-20 equal the protocol's NACK codes negated (docs/protocol.md), so a command
+ * handler turns an error into a NACK with `(uint8_t)(-err)`. host/pdfs_host/protocol/codes.py
+ * holds the same codes; tests/firmware/test_error_codes.py checks that the two agree. HAL and driver errors live
  * below -100 and never reach the wire as such (they become E_SENSOR / E_FLASH).
  */
 #ifndef PDFS_ERR_H
@@ -19,18 +20,20 @@ typedef enum {
     PDFS_E_RANGE = -4,          /* a value outside its documented range */
     PDFS_E_STATE = -5,          /* not allowed in the current state */
     PDFS_E_UNKNOWN_PARAM = -6,  /* no parameter with that id */
-    PDFS_E_POLICY_MAGIC = -7,
-    PDFS_E_POLICY_VERSION = -8,
-    PDFS_E_POLICY_SPEC = -9,
-    PDFS_E_POLICY_SHAPE = -10,
-    PDFS_E_POLICY_CRC = -11,
-    PDFS_E_POLICY_TRUNCATED = -12,
-    PDFS_E_POLICY_VALUE = -13,
-    PDFS_E_POLICY_TOO_LARGE = -14,
+    PDFS_E_POLICY_MAGIC = -7,   /* blob magic wrong */
+    PDFS_E_POLICY_VERSION = -8, /* blob format version or header size unsupported */
+    PDFS_E_POLICY_SPEC = -9,    /* blob's observation spec id differs from the firmware's */
+    PDFS_E_POLICY_SHAPE = -10,  /* blob's layer count or dims differ from the firmware's */
+    PDFS_E_POLICY_CRC = -11,    /* blob CRC-32 wrong, or differs from POLICY_BEGIN's */
+    PDFS_E_POLICY_TRUNCATED = -12, /* commit before all bytes arrived, or sizes inconsistent */
+    PDFS_E_POLICY_VALUE = -13,  /* a non-finite or out-of-range number in the blob */
+    PDFS_E_POLICY_TOO_LARGE = -14, /* blob above PDFS_POLICY_MAX_BYTES */
     PDFS_E_OFFSET = -15,        /* policy chunk not at the next expected offset */
     PDFS_E_FLASH = -16,         /* flash erase/program failed or verify mismatch */
     PDFS_E_SENSOR = -17,        /* a sensor is faulted */
     PDFS_E_PROTO_VERSION = -18, /* frame version not supported */
+    PDFS_E_POLICY_HASH = -19,   /* blob's policy hash is not the SHA-256 of its payload */
+    PDFS_E_FIX_STALE = -20,     /* SET_ACTION refused: the fix is stale, the last action holds */
     /* HAL / driver level */
     PDFS_E_TIMEOUT = -101,      /* a hardware wait ran into its deadline */
     PDFS_E_NACK = -102,         /* I2C: address or data byte not acknowledged */

@@ -41,6 +41,7 @@ typedef enum {
     PDFS_POLICY_E_TRUNCATED = -12,
     PDFS_POLICY_E_VALUE = -13,
     PDFS_POLICY_E_TOO_LARGE = -14,
+    PDFS_POLICY_E_HASH = -19, /* policy hash field is not the SHA-256 of the payload */
 } pdfs_policy_err_t;
 
 typedef struct {

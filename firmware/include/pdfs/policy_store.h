@@ -42,6 +42,9 @@ typedef struct {
 /* Boot: the flash record if present and valid, else the compiled-in blob. */
 void pdfs_policy_store_init(pdfs_policy_store_t *s);
 
+/* POLICY_BEGIN's size: PDFS_E_POLICY_TOO_LARGE above PDFS_POLICY_MAX_BYTES,
+ * PDFS_E_POLICY_TRUNCATED below a header and a CRC (68 bytes), else 0. */
+PDFS_MUST_CHECK int pdfs_policy_store_check_size(uint32_t size);
 PDFS_MUST_CHECK int pdfs_policy_store_begin(pdfs_policy_store_t *s, uint32_t size, uint32_t crc32);
 PDFS_MUST_CHECK int pdfs_policy_store_chunk(pdfs_policy_store_t *s, uint32_t offset,
                                             const uint8_t *data, size_t n);

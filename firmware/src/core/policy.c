@@ -26,6 +26,7 @@
 #include <string.h>
 
 #include "pdfs/crc.h"
+#include "pdfs/sha256.h"
 
 #if defined(__ARM_FEATURE_DSP) && defined(__ARM_FP) && (__ARM_FP & 4)
 #include <arm_acle.h>
@@ -177,6 +178,16 @@ int pdfs_policy_load(pdfs_policy_t *p, const uint8_t *blob, size_t len)
         }
         t.dims[i] = d;
     }
+    /* the firmware's own shape before the sizes: a blob of another shape is E_SHAPE even when
+     * its byte count happens to match (protocol.md, POLICY_COMMIT) */
+    if (t.n_layers != PDFS_POLICY_N_LAYERS) {
+        return PDFS_POLICY_E_SHAPE;
+    }
+    for (uint32_t i = 0; i <= PDFS_POLICY_N_LAYERS; i++) {
+        if (t.dims[i] != fw_dims[i]) {
+            return PDFS_POLICY_E_SHAPE;
+        }
+    }
     const uint32_t psize = rd32(blob + 48);
     if (psize != payload_size(t.dims, t.n_layers)) {
         return PDFS_POLICY_E_TRUNCATED;
@@ -198,14 +209,6 @@ int pdfs_policy_load(pdfs_policy_t *p, const uint8_t *blob, size_t len)
             if (blob[8u + i] != 0u) {
                 return PDFS_POLICY_E_SPEC;
             }
-        }
-    }
-    if (t.n_layers != PDFS_POLICY_N_LAYERS) {
-        return PDFS_POLICY_E_SHAPE;
-    }
-    for (uint32_t i = 0; i <= PDFS_POLICY_N_LAYERS; i++) {
-        if (t.dims[i] != fw_dims[i]) {
-            return PDFS_POLICY_E_SHAPE;
         }
     }
     const uint32_t flags = rd32(blob + 52);
@@ -278,6 +281,16 @@ int pdfs_policy_load(pdfs_policy_t *p, const uint8_t *blob, size_t len)
     t.act_offset = (const float *)(const void *)b;
     t.act_gain = (const float *)(const void *)(b + 4u * dl);
 
+    {
+        /* the header's policy hash names the policy in INFO and every trial log: it must be
+         * the hash of what was received (contracts.md 6: first 8 bytes of SHA-256 of the
+         * payload), not whatever the header claims */
+        uint8_t digest[PDFS_SHA256_BYTES];
+        pdfs_sha256(blob + PDFS_POLICY_HEADER_SIZE, psize, digest); /* last: the costliest */
+        if (memcmp(digest, blob + 24, 8u) != 0) {
+            return PDFS_POLICY_E_HASH;
+        }
+    }
     memcpy(t.hash, blob + 24, sizeof t.hash);
     t.crc32 = crc_stored;
     t.size = (uint32_t)len;

@@ -81,10 +81,22 @@ void pdfs_policy_store_abort(pdfs_policy_store_t *s)
     s->size = s->next = s->crc32 = 0;
 }
 
-int pdfs_policy_store_begin(pdfs_policy_store_t *s, uint32_t size, uint32_t crc32)
+int pdfs_policy_store_check_size(uint32_t size)
 {
     if (size > PDFS_POLICY_MAX_BYTES) {
         return PDFS_E_POLICY_TOO_LARGE;
+    }
+    if (size < PDFS_POLICY_HEADER_SIZE + 4u) {
+        return PDFS_E_POLICY_TRUNCATED; /* not even a header and its CRC */
+    }
+    return 0;
+}
+
+int pdfs_policy_store_begin(pdfs_policy_store_t *s, uint32_t size, uint32_t crc32)
+{
+    const int rc = pdfs_policy_store_check_size(size);
+    if (rc != 0) {
+        return rc;
     }
     s->open = true;
     s->size = size;

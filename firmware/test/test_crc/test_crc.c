@@ -1,6 +1,7 @@
 /*
- * CRC known answers. Expected values come from Python:
- *   zlib.crc32(data) and binascii.crc_hqx(data, 0xFFFF) (= CRC-16/CCITT-FALSE).
+ * CRC and SHA-256 known answers. Expected values come from Python:
+ *   zlib.crc32(data), binascii.crc_hqx(data, 0xFFFF) (= CRC-16/CCITT-FALSE) and
+ *   hashlib.sha256(data) (the first three are the FIPS 180-4 examples).
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -11,6 +12,7 @@
 #include <cmocka.h>
 
 #include "pdfs/crc.h"
+#include "pdfs/sha256.h"
 
 static const char check_input[] = "123456789";
 
@@ -75,6 +77,48 @@ static void test_incremental_equals_whole(void **state)
     }
 }
 
+static void hex_digest(const uint8_t d[PDFS_SHA256_BYTES], char out[65])
+{
+    static const char hex[] = "0123456789abcdef";
+    for (unsigned i = 0; i < PDFS_SHA256_BYTES; i++) {
+        out[2u * i] = hex[d[i] >> 4];
+        out[2u * i + 1u] = hex[d[i] & 0x0Fu];
+    }
+    out[64] = '\0';
+}
+
+static void test_sha256_known_answers(void **state)
+{
+    (void)state;
+    static const char two_block[] = "abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq";
+    uint8_t ramp[1280];
+    for (unsigned i = 0; i < sizeof ramp; i++) {
+        ramp[i] = (uint8_t)i;
+    }
+    uint8_t d[PDFS_SHA256_BYTES];
+    char hex[65];
+    pdfs_sha256("abc", 3, d);
+    hex_digest(d, hex);
+    assert_string_equal(hex, "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+    pdfs_sha256(NULL, 0, d);
+    hex_digest(d, hex);
+    assert_string_equal(hex, "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+    pdfs_sha256(two_block, strlen(two_block), d);
+    hex_digest(d, hex);
+    assert_string_equal(hex, "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+    /* hashlib.sha256(bytes(range(256)) * 5), fed in uneven pieces */
+    for (size_t step = 1; step <= 97u; step += 32u) {
+        pdfs_sha256_t s;
+        pdfs_sha256_init(&s);
+        for (size_t i = 0; i < sizeof ramp; i += step) {
+            pdfs_sha256_update(&s, ramp + i, i + step <= sizeof ramp ? step : sizeof ramp - i);
+        }
+        pdfs_sha256_final(&s, d);
+        hex_digest(d, hex);
+        assert_string_equal(hex, "d414b085826eb06778483ba35564dc849e643359f69ed9747878ba6e54985bed");
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -83,6 +127,7 @@ int main(void)
         cmocka_unit_test(test_empty_input),
         cmocka_unit_test(test_zlib_vectors),
         cmocka_unit_test(test_incremental_equals_whole),
+        cmocka_unit_test(test_sha256_known_answers),
     };
     return cmocka_run_group_tests_name("crc", tests, NULL, NULL);
 }

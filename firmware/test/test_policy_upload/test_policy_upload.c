@@ -14,6 +14,7 @@
 #include <unistd.h>
 
 #include "pdfs/policy.h"
+#include "pdfs/sha256.h"
 
 static char flash_path[64];
 static uint32_t blob_words[(PDFS_POLICY_MAX_BYTES + 64u) / 4u];
@@ -49,15 +50,26 @@ static void reseal(size_t len)
     pdfs_wr_u32(blob + len - 4u, pdfs_crc32(blob, len - 4u));
 }
 
-/* a valid policy different from the compiled-in one: one weight and the hash changed */
+/* after a payload edit: the policy hash (first 8 bytes of the payload's SHA-256) and the
+ * blob's own CRC field, as `pdfs export` would write them */
+static void rehash_reseal(size_t len)
+{
+    uint8_t digest[PDFS_SHA256_BYTES];
+    pdfs_sha256(blob + 64, len - 68u, digest);
+    memcpy(blob + 24, digest, 8);
+    reseal(len);
+}
+
+/* first weight byte of layer 0: after mean, inv_std, clip, s_in, zp_in, s_y, zp_y, M, b */
+#define W0_OFFSET (64u + 4u * 12u * 2u + 12u + 8u + 4u * 64u * 2u)
+
+/* a valid policy different from the compiled-in one: one weight changed, hash and CRC
+ * recomputed */
 static size_t make_other_policy(void)
 {
     const size_t len = copy_default();
-    blob[24] ^= 0xA5u; /* policy hash */
-    /* first weight byte of layer 0: after mean, inv_std, clip, s_in, zp_in, s_y, zp_y, M, b */
-    const size_t w0 = 64u + 4u * 12u * 2u + 12u + 8u + 4u * 64u * 2u;
-    blob[w0] = (uint8_t)(blob[w0] + 1u);
-    reseal(len);
+    blob[W0_OFFSET] = (uint8_t)(blob[W0_OFFSET] + 1u);
+    rehash_reseal(len);
     return len;
 }
 
@@ -226,11 +238,23 @@ static void test_validation_failures_keep_old_policy(void **state)
     len = make_shape_12_32_32_3();
     check_refused(PDFS_E_POLICY_SHAPE, blob, len);
 
-    /* dims edited without the payload: its size no longer matches */
+    /* dims edited without the payload (the byte count unchanged): another shape is
+     * E_POLICY_SHAPE, whatever its size */
     len = copy_default();
     pdfs_wr_u16(blob + 36, 32);
     reseal(len);
-    check_refused(PDFS_E_POLICY_TRUNCATED, blob, len);
+    check_refused(PDFS_E_POLICY_SHAPE, blob, len);
+
+    /* a false policy hash with the CRC resealed: INFO would name the wrong policy */
+    len = copy_default();
+    blob[24] ^= 0xA5u;
+    reseal(len);
+    check_refused(PDFS_E_POLICY_HASH, blob, len);
+    /* a payload edit without a new hash */
+    len = copy_default();
+    blob[W0_OFFSET] ^= 0x01u;
+    reseal(len);
+    check_refused(PDFS_E_POLICY_HASH, blob, len);
 
     len = copy_default();
     pdfs_wr_f32(blob + 64, NAN); /* mean[0] */
@@ -250,8 +274,7 @@ static void test_validation_failures_keep_old_policy(void **state)
     len = copy_default();
     pdfs_wr_u32(blob + 48, pdfs_rd_u32(blob + 48) - 4u);
     reseal(len);
-    const int rc = upload(blob, len);
-    assert_true(rc == PDFS_E_POLICY_TRUNCATED || rc == PDFS_E_POLICY_SHAPE);
+    check_refused(PDFS_E_POLICY_TRUNCATED, blob, len);
 
     /* a truncated upload: commit before the last chunk */
     len = copy_default();
@@ -296,8 +319,8 @@ static void test_flash_failure(void **state)
     assert_int_equal(upload(blob, len), 0);
     /* a program failure while storing a new one: E_FLASH, and the old record is gone, so
      * the compiled-in policy is active (never a view into a half-written sector) */
-    blob[25] ^= 0x11u;
-    reseal(len);
+    blob[W0_OFFSET] = (uint8_t)(blob[W0_OFFSET] + 1u);
+    rehash_reseal(len);
     pdfs_sim_flash_fail_next(1, 0);
     assert_int_equal(upload(blob, len), PDFS_E_FLASH);
     expect_active(0, pdfs_default_policy_blob + 24);

@@ -11,13 +11,15 @@ order as `pdfs_policy_load` in firmware/src/core/policy.c:
  3. shorter than the header                    -> E_POLICY_TRUNCATED
  4. format version, header size                -> E_POLICY_VERSION
  5. layer count / dims not a well-formed shape -> E_POLICY_SHAPE
- 6. payload size differs from the dims', or the
+ 6. dims differ from the firmware's            -> E_POLICY_SHAPE
+ 7. payload size differs from the dims', or the
     byte count differs from 64 + P + 4         -> E_POLICY_TRUNCATED
- 7. CRC-32                                     -> E_POLICY_CRC
- 8. spec id                                    -> E_POLICY_SPEC
- 9. dims differ from the firmware's            -> E_POLICY_SHAPE
+ 8. CRC-32                                     -> E_POLICY_CRC
+ 9. spec id                                    -> E_POLICY_SPEC
 10. flags, reserved, non-finite or out-of-range
     numbers, non-zero padding                  -> E_POLICY_VALUE
+11. policy hash not the first 8 bytes of the
+    payload's SHA-256                          -> E_POLICY_HASH
 
 NumPy only; no torch.
 """
@@ -71,6 +73,7 @@ class BlobErrorCode(enum.IntEnum):
     TRUNCATED = 12
     VALUE = 13
     TOO_LARGE = 14
+    HASH = 19
 
     @property
     def nack_name(self) -> str:
@@ -85,6 +88,7 @@ _HINTS = {
     BlobErrorCode.CRC: "the file is corrupted; copy it again or re-export it with `pdfs export`",
     BlobErrorCode.TRUNCATED: "the file is incomplete or padded; copy it again or re-export it with `pdfs export`",
     BlobErrorCode.VALUE: "the exported numbers are unusable (e.g. NaN from a diverged training run); re-export from a healthy checkpoint",
+    BlobErrorCode.HASH: "the header's policy hash does not match the payload (edited or resealed by hand); re-export it with `pdfs export`",
     BlobErrorCode.TOO_LARGE: f"the board accepts at most {MAX_BYTES} bytes; export a policy of the firmware's shape",
 }
 
@@ -319,6 +323,8 @@ def _parse(data: bytes, expected_dims: tuple[int, ...], spec_id: str, max_bytes:
             BlobErrorCode.SHAPE,
             f"dims {list(dims_field)} (layer count {n_layers}) are not a shape of widths 1..{MAX_WIDTH} followed by zeros",
         )
+    if dims != expected_dims:
+        raise BlobError(BlobErrorCode.SHAPE, f"dims {list(dims)}, the firmware is built for {list(expected_dims)}")
     expected_p = payload_size(dims)
     if p_size != expected_p:
         raise BlobError(
@@ -334,8 +340,6 @@ def _parse(data: bytes, expected_dims: tuple[int, ...], spec_id: str, max_bytes:
     spec_bytes = spec_raw.rstrip(b"\0")
     if b"\0" in spec_bytes or spec_bytes != spec_id.encode("ascii"):
         raise BlobError(BlobErrorCode.SPEC, f"spec id {spec_raw.rstrip(bytes([0]))!r}, the firmware runs {spec_id!r}")
-    if dims != expected_dims:
-        raise BlobError(BlobErrorCode.SHAPE, f"dims {list(dims)}, the firmware is built for {list(expected_dims)}")
     if flags & ~KNOWN_FLAGS:
         raise BlobError(BlobErrorCode.VALUE, f"unknown flag bits 0x{flags & ~KNOWN_FLAGS:08X}")
     if reserved0 or reserved1:
@@ -377,6 +381,10 @@ def _parse(data: bytes, expected_dims: tuple[int, ...], spec_id: str, max_bytes:
     _check_finite(act_gain, "act_gain")
     assert rd.offset == HEADER_SIZE + p_size
     payload = data[HEADER_SIZE : HEADER_SIZE + p_size]
+    digest = hashlib.sha256(payload).digest()
+    if digest[:8] != bytes(policy_hash):
+        raise BlobError(BlobErrorCode.HASH,
+                        f"policy hash field {bytes(policy_hash).hex()}, the payload's SHA-256 starts {digest[:8].hex()}")
     params = PolicyParams(
         dims=dims,
         mean=mean,
@@ -395,7 +403,7 @@ def _parse(data: bytes, expected_dims: tuple[int, ...], spec_id: str, max_bytes:
         policy_hash=bytes(policy_hash),
         crc32=stored_crc,
         size=n,
-        payload_sha256=hashlib.sha256(payload).hexdigest(),
+        payload_sha256=digest.hex(),
     )
 
 

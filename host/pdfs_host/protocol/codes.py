@@ -58,6 +58,8 @@ class ErrorCode(enum.IntEnum):
     E_FLASH = 16
     E_SENSOR = 17
     E_PROTO_VERSION = 18
+    E_POLICY_HASH = 19
+    E_FIX_STALE = 20
 
     @property
     def text(self) -> str:
@@ -82,6 +84,8 @@ _ERROR_TEXT = {
     ErrorCode.E_FLASH: "flash erase or write failed on the board",
     ErrorCode.E_SENSOR: "a sensor on the board is faulted",
     ErrorCode.E_PROTO_VERSION: "frame protocol version not supported by the board",
+    ErrorCode.E_POLICY_HASH: "policy blob's hash field is not the SHA-256 of its payload",
+    ErrorCode.E_FIX_STALE: "the position fix is stale: the board holds the last action until fixes arrive again",
 }
 
 
