@@ -6,7 +6,7 @@
 #
 # Targets (firmware/fuzz/): fuzz_frame (frame decoder + COBS), fuzz_commands (the whole
 # firmware on the simulation HAL, fed framed commands and raw line bytes). Built with
-# -fsanitize=fuzzer,address,undefined. Seeds: every frame of spec/vectors/protocol_v1.json.
+# -fsanitize=fuzzer,address,undefined. Seeds: every frame of spec/vectors/protocol_v2.json.
 # Work files in ${FUZZ_DIR:-/tmp/pdfs-fuzz}: corpus/<target>/ (grows between runs),
 # crash-*/leak-*/timeout-* files for findings. Exit status: 0 no findings, 1 findings,
 # 2 build or set-up error.
@@ -33,7 +33,7 @@ SIM=(firmware/src/hal/sim/*.c firmware/src/app/*.c)
 "$PY" - "$FUZZ_DIR" <<'PYEOF' || exit 2
 import json, sys, pathlib
 out = pathlib.Path(sys.argv[1]) / "corpus"
-vec = json.loads(pathlib.Path("spec/vectors/protocol_v1.json").read_text())
+vec = json.loads(pathlib.Path("spec/vectors/protocol_v2.json").read_text())
 for i, f in enumerate(vec["frames"]):
     (out / "fuzz_frame" / f"seed_frame_{i:02d}").write_bytes(bytes.fromhex(f["wire_hex"]))
     if f["type"] < 0x80:

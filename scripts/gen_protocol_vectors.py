@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Generate spec/vectors/protocol_v1.json, the protocol v1 test vectors shared by the
+"""Generate spec/vectors/protocol_v2.json, the protocol v2 test vectors shared by the
 Python host (tests/host/) and the firmware's C tests, from the Python encoder in
 host/pdfs_host/protocol/. Format: the end of docs/protocol.md.
 
@@ -27,7 +27,8 @@ from pdfs_host.protocol import messages as m  # noqa: E402
 from pdfs_host.protocol.crc import crc16  # noqa: E402
 from pdfs_host.protocol.framing import FrameDecoder, encode_frame  # noqa: E402
 
-OUT = ROOT / "spec" / "vectors" / "protocol_v1.json"
+OUT = ROOT / "spec" / "vectors" / "protocol_v2.json"
+VERSION = 2
 
 
 def crc_vectors() -> list[dict]:
@@ -92,18 +93,21 @@ def sample_messages() -> list[tuple[str, int, m.Message]]:
         ("policy_revert", 14, m.PolicyRevert()),
         ("reboot", 255, m.Reboot()),
         ("ack", 0, m.Ack(req_type=0x03, req_seq=2)),
-        ("info_sim", 1, m.Info(req_type=0x01, req_seq=0, proto_version=1, fw_major=1, fw_minor=2,
+        ("info_sim", 1, m.Info(req_type=0x01, req_seq=0, proto_version=2, fw_major=1, fw_minor=2,
                                fw_patch=3, reset_reason=2, state=0, build_id="a1b2c3d-sim",
                                spec_id="obs_v1", policy_hash=bytes.fromhex("0011223344556677"),
                                policy_crc32=0x89ABCDEF, policy_source=1, n_layers=3,
                                dims=(12, 64, 64, 3), baud=115200, telemetry_hz=100,
                                accel_lsb_per_g=16384, gyro_lsb_per_dps_x10=1310,
-                               uptime_ms=123456789, max_policy_bytes=16384)),
+                               uptime_ms=123456789, max_policy_bytes=16384,
+                               tx_dropped=(1, 2, 3, 65536), rx_crc_errors=4, rx_framing_errors=5,
+                               rx_seq_gaps=6, rx_seq_behind=7, rx_retries=8,
+                               rx_overflow_bytes=0xFFFFFFFF)),
         ("telemetry", 2, m.Telemetry(t_us=4_000_000_000, tel_seq=70000, accel=(-16384, 120, 0),
                                      gyro=(-32768, 32767, 131), bus_mv=7400, current_0p1ma=-12000,
                                      power_mw=65535, setpoint_cdeg=(-4500, 0, 4500), freq_mhz=3000,
                                      amp_cdeg=2000, bias_cdeg=-1000, action=(127, -127, 0),
-                                     state=1, flags=0x0641, tx_dropped=65535, cycle=42)),
+                                     state=1, flags=0x0641, tel_dropped=65535, cycle=42)),
         ("param_value", 3, m.ParamValue(req_type=0x09, req_seq=9, id=5, value=-10.25, min=-20.0,
                                         max=20.0)),
         ("event_trial_ended", 4, m.Event(t_us=30_010_000, code=2, value=2)),
@@ -115,6 +119,7 @@ def sample_messages() -> list[tuple[str, int, m.Message]]:
                              bias_cdeg=1000)),
         ("nack_range", 7, m.Nack(req_type=0x03, req_seq=2, error=4, detail=1)),
         ("nack_policy_spec", 8, m.Nack(req_type=0x0C, req_seq=13, error=9, detail=0)),
+        ("nack_offset_expected", 9, m.Nack(req_type=0x0B, req_seq=12, error=15, detail=9800)),
     ]
 
 
@@ -163,10 +168,15 @@ def bad_vectors() -> list[dict]:
         ("truncated_then_valid", tel[:30] + b"\x00" + good_a, "framing_error", 0, 1, [(0x02, 20)]),
         ("idle_delimiters_are_not_errors", b"\x00\x00" + good_a + b"\x00", "none", 0, 0,
          [(0x02, 20)]),
-        ("wrong_version", encode_frame(0x02, 30, b"", ver=2), "E_PROTO_VERSION", 0, 0, [(0x02, 30)]),
+        ("wrong_version", encode_frame(0x02, 30, b"", ver=1), "E_PROTO_VERSION", 0, 0, [(0x02, 30)]),
+        ("future_version", encode_frame(0x02, 35, b"", ver=3), "E_PROTO_VERSION", 0, 0, [(0x02, 35)]),
         ("unknown_type", encode_frame(0x3F, 31, b""), "E_UNKNOWN_TYPE", 0, 0, [(0x3F, 31)]),
         ("bad_length", encode_frame(0x03, 32, b"\x01\x02\x03"), "E_BAD_LENGTH", 0, 0, [(0x03, 32)]),
-        ("info_bad_length", encode_frame(0x81, 33, bytes(70)), "E_BAD_LENGTH", 0, 0, [(0x81, 33)]),
+        # a device-to-host type sent to the device: not a type it takes, whatever its length
+        ("device_type_to_device", encode_frame(0x81, 33, bytes(70)), "E_UNKNOWN_TYPE", 0, 0, [(0x81, 33)]),
+        ("unknown_type_bad_length", encode_frame(0x20, 36, bytes(3)), "E_UNKNOWN_TYPE", 0, 0, [(0x20, 36)]),
+        ("wrong_version_before_type", encode_frame(0x3F, 37, b"", ver=1), "E_PROTO_VERSION", 0, 0,
+         [(0x3F, 37)]),
         ("chunk_without_data", encode_frame(0x0B, 34, bytes(4)), "E_BAD_LENGTH", 0, 0, [(0x0B, 34)]),
     ]
     out = []
@@ -176,12 +186,7 @@ def bad_vectors() -> list[dict]:
         for b in wire:  # byte by byte, as a UART interrupt would
             frames += dec.feed(bytes([b]))
         got_valid = [(f.type, f.seq) for f in frames]
-        msg_errors = []
-        for f in frames:
-            try:
-                m.decode_message(f)
-            except m.MessageError as e:
-                msg_errors.append(e.code.name)
+        msg_errors = [e.code.name for e in map(m.request_error, frames) if e is not None]
         kind = ("crc_error" if dec.crc_errors and (not dec.framing_errors or err == "crc_error")
                 else "framing_error" if dec.framing_errors
                 else msg_errors[0] if msg_errors else "none")
@@ -197,7 +202,7 @@ def bad_vectors() -> list[dict]:
 
 def build() -> dict:
     return {
-        "version": 1,
+        "version": VERSION,
         "generator": "scripts/gen_protocol_vectors.py (host/pdfs_host/protocol)",
         "crc16": crc_vectors(),
         "cobs": cobs_vectors(),

@@ -6,7 +6,9 @@ sends, and link counters. Works the same on any :class:`~pdfs_host.transport.Tra
   open and the board may be mid-frame: the first bytes are never assumed to be seen), then
   checks the protocol version and the observation spec.
 - :meth:`Device.request` matches the reply by the echoed request type and seq, retries on
-  timeout with a new seq (every frame gets one), and raises :class:`DeviceNack` on a NACK.
+  timeout with the same frame, same seq (protocol.md "Retries": the board answers a retry
+  of a command it already took with the same reply and does not act twice), and raises
+  :class:`DeviceNack` on a NACK.
 - A reader thread decodes frames and calls every listener with ``(msg, seq, host_t)``
   for each frame (replies included), so a trial logs frames as they arrive. ``host_t`` is
   the arrival stamp of the read that completed the frame, taken through
@@ -14,7 +16,9 @@ sends, and link counters. Works the same on any :class:`~pdfs_host.transport.Tra
   consumer merging frames with another source (the trial's tracker fixes) when every frame
   that arrived before a given time has reached the listeners.
 - :class:`LinkStats`: lost frames from seq gaps, telemetry lost on the link from
-  ``tel_seq`` gaps minus ``tx_dropped`` growth, CRC and framing errors, board resets.
+  ``tel_seq`` gaps minus ``tel_dropped`` growth (exact), CRC and framing errors, board resets.
+  The board's own counters (its drops by kind, the errors and seq gaps it saw) come with
+  ``INFO`` (:meth:`Device.board_counters`).
 """
 
 from __future__ import annotations
@@ -61,9 +65,10 @@ class LinkStats:
     bad_messages: int = 0      # CRC-good frames with a wrong version, type or length
     lost_frames: int = 0       # device frames missing by seq gaps (any type)
     telemetry: int = 0         # TELEMETRY frames received
-    telemetry_lost: int = 0    # tel_seq gaps minus tx_dropped growth (lost on the link)
-    board_dropped: int = 0     # growth of tx_dropped (dropped on the board, no TX room)
+    telemetry_lost: int = 0    # tel_seq gaps minus tel_dropped growth (lost on the link)
+    board_dropped: int = 0     # growth of tel_dropped (telemetry dropped on the board, no TX room)
     resets: int = 0            # board resets seen (BOOT events, tel_seq going back)
+    retries: int = 0           # requests sent again (same frame) for want of a reply
     bytes_in: int = 0
 
     @property
@@ -104,7 +109,7 @@ class Device:
         self._pending: dict[tuple[int, int], _Pending] = {}
         self._listeners: list[Listener] = []
         self._last_rx_seq: int | None = None
-        self._last_tel: tuple[int, int] | None = None  # (tel_seq, tx_dropped)
+        self._last_tel: tuple[int, int] | None = None  # (tel_seq, tel_dropped)
         self._since_tel = 0  # seq gaps counted since the last telemetry frame
         self._foreign_version: int | None = None
         self.last_rx_host_t: float | None = None
@@ -162,26 +167,30 @@ class Device:
                 on_retry_nack: Callable[[m.Nack], bool] | None = None) -> m.Message:
         """Send ``msg`` and return its reply (ACK, INFO or PARAM_VALUE).
 
-        Resends with a new seq after each ``timeout`` up to ``retries`` more times; a reply
-        to any attempt counts. A NACK raises :class:`DeviceNack`, unless it answers a retry
-        and ``on_retry_nack(nack)`` says the first attempt has already taken effect.
+        Resends the same frame (same seq) after each ``timeout`` up to ``retries`` more
+        times: a board that took the first one answers with the reply it gave then, without
+        acting twice (protocol.md "Retries"). A NACK raises :class:`DeviceNack`, unless it
+        answers a retry and ``on_retry_nack(nack)`` says the first attempt has already taken
+        effect (a board older than protocol v2 acts on a retry again).
         """
         timeout = self.reply_timeout if timeout is None else timeout
         retries = self.retries if retries is None else retries
-        keys: list[tuple[int, int]] = []
         waiter = _Pending()
+        with self._tx_lock:
+            seq = self._seq
+            self._seq = (self._seq + 1) & 0xFF
+        key = (msg.TYPE, seq)
+        wire = msg.encode(seq)
+        with self._lock:
+            self._pending[key] = waiter
         try:
             for attempt in range(retries + 1):
+                if self._error is not None:
+                    raise self._error
                 with self._tx_lock:
-                    seq = self._seq
-                    self._seq = (self._seq + 1) & 0xFF
-                    key = (msg.TYPE, seq)
-                    with self._lock:
-                        self._pending[key] = waiter
-                    keys.append(key)
-                    if self._error is not None:
-                        raise self._error
-                    self.transport.write(msg.encode(seq))
+                    self.transport.write(wire)
+                if attempt > 0:
+                    self.stats.retries += 1
                 if waiter.event.wait(timeout):
                     reply = waiter.reply
                     if isinstance(reply, m.Nack):
@@ -194,11 +203,18 @@ class Device:
                     raise self._error
         finally:
             with self._lock:
-                for k in keys:
-                    self._pending.pop(k, None)
+                self._pending.pop(key, None)
         raise NoAnswer(f"the board did not answer {codes.type_name(msg.TYPE)} on {self.port} "
                        f"({retries + 1} tries, {timeout:g} s each)",
                        hint="check the link; the board may be busy, reset or hung")
+
+    def board_counters(self, timeout: float | None = None) -> dict[str, int]:
+        """The board's own link counters now (a fresh ``INFO``; protocol.md "Counters"):
+        its transmit drops by kind, the CRC and framing errors, seq gaps, repeats and
+        retries it saw in what this host sent, and the bytes its receiver lost."""
+        info = self.request(m.Hello(), timeout=timeout)
+        assert isinstance(info, m.Info)
+        return info.link_counters()
 
     # ------------------------------------------------------------------ handshake
 
@@ -332,8 +348,8 @@ class Device:
                 self.stats.resets += 1
                 self.stats.lost_frames -= self._since_tel
             else:
-                dropped = max(0, tel.tx_dropped - last_drop)
+                dropped = max(0, tel.tel_dropped - last_drop)
                 gap = tel.tel_seq - last_seq - 1
                 self.stats.board_dropped += dropped
                 self.stats.telemetry_lost += max(0, gap - dropped)
-        self._last_tel = (tel.tel_seq, tel.tx_dropped)
+        self._last_tel = (tel.tel_seq, tel.tel_dropped)

@@ -21,7 +21,9 @@ Definitions (all from logged rows, in arrival order):
 - ``lost_frames``: device frames missing by seq gaps over the whole log (the gap before a
   ``BOOT`` event is a reset, not a loss); ``crc_errors``/``framing_errors``: the host's
   counters (last ``link`` row); ``corrupted_frames`` their sum; ``telemetry_lost``:
-  ``tel_seq`` gaps minus ``tx_dropped`` growth; ``board_dropped``: ``tx_dropped`` growth;
+  ``tel_seq`` gaps minus ``tel_dropped`` growth (exact: ``tel_dropped`` counts telemetry
+  only, protocol v2); ``board_dropped``: ``tel_dropped`` growth, telemetry samples the board
+  dropped for lack of TX room;
 - ``failsafe_events``: ``HOST_TIMEOUT``, ``STALE_FIX``, ``SENSOR_FAULT`` and ``BOOT``
   events inside the window, plus a reset seen only from ``tel_seq`` going back and an end
   whose event was lost but whose telemetry flags name a failsafe.
@@ -217,10 +219,10 @@ def _link_counters(rows: list[dict]) -> dict[str, int]:
                 resets += 1
                 lost -= since_tel
             elif last_tel is not None:
-                d = max(0, r["tx_dropped"] - last_tel[1])
+                d = max(0, _tel_dropped(r) - last_tel[1])
                 dropped += d
                 tel_lost += max(0, r["tel_seq"] - last_tel[0] - 1 - d)
-            last_tel = (r["tel_seq"], r["tx_dropped"])
+            last_tel = (r["tel_seq"], _tel_dropped(r))
             since_tel = 0
     return {
         "lost_frames": lost,
@@ -232,6 +234,12 @@ def _link_counters(rows: list[dict]) -> dict[str, int]:
         "board_dropped": dropped,
         "resets": resets,
     }
+
+
+def _tel_dropped(r: dict) -> int:
+    # logs of protocol v1 boards carry tx_dropped (drops of every kind: telemetry_lost of such
+    # a log is a lower bound)
+    return r.get("tel_dropped", r.get("tx_dropped", 0)) or 0
 
 
 def _num(v: Any, fmt: str, unit: str = "") -> str:

@@ -54,7 +54,7 @@ def message_row(msg: m.Message, seq: int) -> dict | None:
             "amp_cdeg": msg.amp_cdeg, "bias_cdeg": msg.bias_cdeg,
             "action0_x127": msg.action[0], "action1_x127": msg.action[1],
             "action2_x127": msg.action[2], "state": msg.state, "flags": msg.flags,
-            "tx_dropped": msg.tx_dropped, "cycle": msg.cycle,
+            "tel_dropped": msg.tel_dropped, "cycle": msg.cycle,
         }
     if isinstance(msg, m.Cycle):
         row = {"kind": "cycle", "seq": seq, "t_us": msg.t_us, "cycle": msg.cycle,

@@ -56,7 +56,7 @@ COLUMNS: tuple[tuple[str, type], ...] = (
     ("setpoint0_cdeg", int), ("setpoint1_cdeg", int), ("setpoint2_cdeg", int),
     ("freq_mhz", int), ("amp_cdeg", int), ("bias_cdeg", int),
     ("action0_x127", int), ("action1_x127", int), ("action2_x127", int),
-    ("state", int), ("flags", int), ("tx_dropped", int), ("cycle", int),
+    ("state", int), ("flags", int), ("tel_dropped", int), ("cycle", int),
     # cycle
     ("decided_by", int),
     *((f"obs_{n}", float) for n in OBS_NAMES),

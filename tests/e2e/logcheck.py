@@ -23,7 +23,7 @@ TEL_FIELDS = {  # log column -> (Telemetry field, index or None)
     "setpoint0_cdeg": ("setpoint_cdeg", 0), "setpoint1_cdeg": ("setpoint_cdeg", 1),
     "setpoint2_cdeg": ("setpoint_cdeg", 2), "freq_mhz": ("freq_mhz", None), "amp_cdeg": ("amp_cdeg", None),
     "bias_cdeg": ("bias_cdeg", None), "state": ("state", None), "flags": ("flags", None),
-    "tx_dropped": ("tx_dropped", None), "cycle": ("cycle", None),
+    "tel_dropped": ("tel_dropped", None), "cycle": ("cycle", None),
 }
 
 

@@ -24,7 +24,7 @@ def test_headers_are_up_to_date():
 
 
 def test_every_vector_file_has_a_header():
-    for src, dst in (("protocol_v1.json", "protocol_vectors.h"), ("cpg_v1.json", "cpg_vectors.h")):
+    for src, dst in (("protocol_v2.json", "protocol_vectors.h"), ("cpg_v1.json", "cpg_vectors.h")):
         if (ROOT / "spec" / "vectors" / src).exists():
             header = ROOT / "firmware" / "test" / "vectors" / dst
             assert header.exists(), f"{dst} missing: run scripts/gen_c_vectors.py"
@@ -62,9 +62,9 @@ def test_stale_header_is_reported(tmp_path):
 
 def test_malformed_vectors_are_refused(tmp_path):
     root = _copy_tree(tmp_path)
-    path = root / "spec" / "vectors" / "protocol_v1.json"
+    path = root / "spec" / "vectors" / "protocol_v2.json"
     data = json.loads(path.read_text())
-    data["version"] = 2
+    data["version"] = 3
     path.write_text(json.dumps(data))
     result = _run("--root", str(root))
     assert result.returncode == 2

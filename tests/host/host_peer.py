@@ -1,4 +1,4 @@
-"""A protocol-v1 test peer for the host tests: the far end of a pty (or a TCP socket) that
+"""A protocol test peer (the version pdfs_host speaks) for the host tests: the far end of a pty (or a TCP socket) that
 answers like a board, so the device object and the commands are tested over a real
 serial/socket path before (and besides) the emulator.
 
@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pdfs_host import emulator_registry
 from pdfs_host.protocol import codes
 from pdfs_host.protocol import messages as m
-from pdfs_host.protocol.framing import FrameDecoder, encode_frame
+from pdfs_host.protocol.framing import PROTOCOL_VERSION, FrameDecoder, encode_frame
 
 C = codes.ErrorCode
 
@@ -37,7 +37,8 @@ class PeerConfig:
     speed: float = 4.0                 # board seconds per real second
     build_id: str = "testpeer-sim"
     spec_id: str = "obs_v1"
-    proto_version: int = 1
+    proto_version: int = PROTOCOL_VERSION  # what INFO says
+    wire_version: int = PROTOCOL_VERSION   # the ver byte of its frames, and the one it accepts
     dims: tuple = (12, 64, 64, 3)
     answer: bool = True                # False: never answer anything (a dead board)
     corrupt_rate: float = 0.0          # per TX byte
@@ -106,7 +107,9 @@ class Peer:
         self.t_board = 0.0
         self.reset_reason = reason
         self.tel_seq = 0
-        self.tx_dropped = 0
+        self.tel_dropped = 0
+        self.replies: dict = {}  # (type, seq, payload) -> reply, for host retries
+        self._remember = None    # the request being handled, when its reply is remembered
         self.state = codes.State.IDLE
         self.trial: dict | None = None
         self.gait = [0.0, 0.0, 0.0]
@@ -123,9 +126,15 @@ class Peer:
 
     # ------------------------------------------------------------ io
     def _send(self, msg: m.Message) -> None:
+        key = self._remember
+        if key is not None and isinstance(msg, (m.Ack, m.Nack, m.ParamValue)) and \
+                (msg.req_type, msg.req_seq) == key[:2]:
+            self.replies[key] = msg  # the reply a retry of this request gets
+            while len(self.replies) > 4:
+                self.replies.pop(next(iter(self.replies)))
         if self.silent or self._fd is None:
             return
-        wire = bytearray(msg.encode(self._seq))
+        wire = bytearray(msg.encode(self._seq, ver=self.cfg.wire_version))
         self._seq = (self._seq + 1) & 0xFF
         if self.cfg.corrupt_rate:
             hit = False
@@ -139,7 +148,8 @@ class Peer:
         try:
             os.write(self._fd, bytes(wire))
         except BlockingIOError:
-            self.tx_dropped = min(65535, self.tx_dropped + 1)
+            if isinstance(msg, m.Telemetry):
+                self.tel_dropped = min(65535, self.tel_dropped + 1)
         except OSError:
             pass
 
@@ -254,7 +264,7 @@ class Peer:
             bus_mv=7400, current_0p1ma=int(self.power_mw() / 7.4 * 10), power_mw=self.power_mw(),
             setpoint_cdeg=(int(a * 100 * math.sin(t * 6)), 0, 0), freq_mhz=int(f * 1000), amp_cdeg=int(a * 100),
             bias_cdeg=int(b * 100), action=(0, 0, 0), state=int(st), flags=int(flags),
-            tx_dropped=self.tx_dropped, cycle=self.trial["cycle"] if self.trial else 0))
+            tel_dropped=self.tel_dropped, cycle=self.trial["cycle"] if self.trial else 0))
 
     def _event(self, code: int, value: int) -> None:
         if code in self.cfg.drop_events:
@@ -291,14 +301,28 @@ class Peer:
             return
         if not self.cfg.answer:
             return
-        if frame.ver != 1:
-            self._send(m.Nack(req_type=frame.type, req_seq=frame.seq, error=C.E_PROTO_VERSION))
+        if frame.ver != self.cfg.wire_version:  # a board of another protocol version
+            self._send(m.Nack(req_type=frame.type, req_seq=frame.seq, error=C.E_PROTO_VERSION,
+                              detail=self.cfg.wire_version))
             return
+        err = m.request_error(frame)
+        if err is not None:
+            self._send(m.Nack(req_type=frame.type, req_seq=frame.seq, error=err.code, detail=err.detail))
+            return
+        msg = m.decode_message(frame)
+        key = (frame.type, frame.seq, frame.payload)
+        if key in self.replies:  # a retry: the same reply, no second effect (protocol.md "Retries")
+            self._send(self.replies[key])
+            return
+        remember = frame.type not in (codes.MsgType.HELLO, codes.MsgType.PING, codes.MsgType.PARAM_GET,
+                                      codes.MsgType.POS_FIX)
+        self._remember = key if remember else None
         try:
-            msg = m.decode_message(frame)
-        except m.MessageError as e:
-            self._send(m.Nack(req_type=frame.type, req_seq=frame.seq, error=e.code))
-            return
+            self._dispatch(frame, msg)
+        finally:
+            self._remember = None
+
+    def _dispatch(self, frame, msg: m.Message) -> None:
         self.log.received.append(msg)
         self.last_host_rx = self.t_board
         ack = m.Ack(req_type=frame.type, req_seq=frame.seq)
@@ -364,7 +388,7 @@ class Peer:
             if up is None:
                 return nack(C.E_STATE)
             if msg.offset != len(up["data"]) or msg.offset + len(msg.data) > up["size"]:
-                return nack(C.E_OFFSET)
+                return nack(C.E_OFFSET, detail=len(up["data"]))
             up["data"] += msg.data
             self._send(ack)
         elif isinstance(msg, m.PolicyCommit):
@@ -388,5 +412,5 @@ class Peer:
             nack(C.E_UNKNOWN_TYPE)
 
 
-def raw_frame(type_: int, seq: int, payload: bytes = b"", ver: int = 1) -> bytes:
+def raw_frame(type_: int, seq: int, payload: bytes = b"", ver: int = PROTOCOL_VERSION) -> bytes:
     return encode_frame(type_, seq, payload, ver=ver)

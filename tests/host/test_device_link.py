@@ -8,6 +8,7 @@ from pdfs_host.device import Device, DeviceNack
 from pdfs_host.errors import PdfsError
 from pdfs_host.protocol import messages as m
 from pdfs_host.protocol.codes import ErrorCode
+from pdfs_host.protocol.framing import PROTOCOL_VERSION
 
 
 def test_handshake_over_pty(make_peer):
@@ -22,7 +23,7 @@ def test_handshake_over_pty(make_peer):
 def test_handshake_over_socket_url(make_peer):
     peer = make_peer(transport="tcp")
     with Device.open(peer.port) as dev:
-        assert dev.connect().proto_version == 1
+        assert dev.connect().proto_version == PROTOCOL_VERSION == 2
 
 
 def test_handshake_retries_when_the_first_frames_are_missed(make_peer):
@@ -42,10 +43,19 @@ def test_no_board_answering_is_one_clear_error(make_peer):
 
 
 def test_wrong_protocol_version_in_info(make_peer):
-    peer = make_peer(proto_version=2)
+    peer = make_peer(proto_version=3)
     with Device.open(peer.port) as dev:
-        with pytest.raises(PdfsError, match="protocol version 2"):
+        with pytest.raises(PdfsError, match="protocol version 3"):
             dev.connect()
+
+
+def test_a_protocol_v1_board_is_refused_clearly(make_peer):
+    # a board of the old protocol: its frames carry ver 1 and it NACKs ours (in v1 frames)
+    peer = make_peer(proto_version=1, wire_version=1)
+    with Device.open(peer.port) as dev:
+        with pytest.raises(PdfsError, match="sends protocol version 1 frames, this pdfs speaks 2") as e:
+            dev.connect(attempts=2, timeout=0.2)
+    assert "pdfs flash --firmware" in e.value.hint
 
 
 def test_wrong_spec(make_peer):

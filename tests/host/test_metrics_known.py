@@ -15,9 +15,9 @@ def ev(code, t, value=0, seq=0):
             "value": value}
 
 
-def tel(i, t, p_mw, seq, tx_dropped=0):
+def tel(i, t, p_mw, seq, tel_dropped=0):
     return {"kind": "tel", "host_t": t, "seq": seq, "t_us": int(round(t * 1e6)), "board_t": t, "tel_seq": i,
-            "power_mw": p_mw, "tx_dropped": tx_dropped, "flags": 1, "state": 1}
+            "power_mw": p_mw, "tel_dropped": tel_dropped, "flags": 1, "state": 1}
 
 
 def fix(t, x, y):
@@ -70,7 +70,7 @@ def test_lost_samples_are_bridged_and_counted():
     rows = [r for r in rows if not r.pop("drop", False)]
     for r in rows:
         if r["kind"] == "tel" and r["tel_seq"] >= 605:
-            r["tx_dropped"] = 5
+            r["tel_dropped"] = 5
     s = summarize(TrialLog(None, log.meta, rows, False))
     assert s["energy_j"] == pytest.approx(20.0)        # constant power: the trapezoid bridges gaps exactly
     assert s["samples"] == 1001 - 15

@@ -1,4 +1,4 @@
-"""The Python protocol against the shared vectors (spec/vectors/protocol_v1.json), the same
+"""The Python protocol against the shared vectors (spec/vectors/protocol_v2.json), the same
 file the firmware's C tests check."""
 
 import json
@@ -15,7 +15,7 @@ from pdfs_host.protocol.crc import crc16, crc16_reference, crc16_reference_updat
 from pdfs_host.protocol.framing import FrameDecoder
 
 ROOT = Path(__file__).resolve().parents[2]
-VECTORS = json.loads((ROOT / "spec" / "vectors" / "protocol_v1.json").read_text())
+VECTORS = json.loads((ROOT / "spec" / "vectors" / "protocol_v2.json").read_text())
 
 
 def test_vectors_file_is_current():
@@ -85,20 +85,17 @@ def test_bad_frame_vectors(v):
         assert dec.crc_errors == v["crc_errors"]
         assert dec.framing_errors == v["framing_errors"]
         assert [{"type": f.type, "seq": f.seq} for f in frames] == v["frames"]
-        errors = []
-        for f in frames:
-            try:
-                m.decode_message(f)
-            except m.MessageError as e:
-                errors.append(e.code.name)
         if v["error"].startswith("E_"):
+            # what a board answers the good frame with, in its order of checks
+            errors = [e.code.name for e in map(m.request_error, frames) if e is not None]
             assert errors == [v["error"]]
         else:
-            assert errors == []
+            for f in frames:  # the frames that survive are valid messages
+                m.decode_message(f)
 
 
 def test_payload_sizes_match_protocol_md():
-    sizes = {m.Info: 72, m.Telemetry: 48, m.Cycle: 68, m.StartTrial: 20, m.PosFix: 12,
+    sizes = {m.Info: 112, m.Telemetry: 48, m.Cycle: 68, m.StartTrial: 20, m.PosFix: 12,
              m.ParamValue: 16, m.Event: 10, m.Nack: 6, m.Ack: 2, m.SetGait: 6, m.SetAction: 6,
              m.Stop: 1, m.ParamGet: 2, m.ParamSet: 6, m.PolicyBegin: 8, m.Hello: 0}
     for cls, n in sizes.items():
@@ -106,3 +103,6 @@ def test_payload_sizes_match_protocol_md():
     # link budget of protocol.md: TELEMETRY is 55 bytes on the wire
     tel = next(v for v in VECTORS["frames"] if v["name"] == "telemetry")
     assert len(bytes.fromhex(tel["wire_hex"])) == 55
+    # CYCLE: body 3 + 68 + 2 = 73, 74 after COBS, 75 on the wire with the delimiter
+    cyc = next(v for v in VECTORS["frames"] if v["name"] == "cycle")
+    assert len(bytes.fromhex(cyc["wire_hex"])) == 75

@@ -10,7 +10,7 @@ from pdfs_host.protocol.framing import MAX_ENCODED, FrameDecoder, encode_frame
 
 TEL = m.Telemetry(t_us=123456, tel_seq=99, accel=(0, -16384, 7), gyro=(1, 0, -1), bus_mv=7400,
                   current_0p1ma=5000, power_mw=3700, setpoint_cdeg=(100, 0, -100), freq_mhz=3000,
-                  amp_cdeg=2000, bias_cdeg=0, action=(0, 0, 0), state=1, flags=1, tx_dropped=0,
+                  amp_cdeg=2000, bias_cdeg=0, action=(0, 0, 0), state=1, flags=1, tel_dropped=0,
                   cycle=3)
 PING = m.Ping()
 

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def tel_row(i):
     return {"kind": "tel", "host_t": i * 0.01, "seq": i & 0xFF, "t_us": i * 10000, "board_t": i * 0.01,
-            "tel_seq": i, "power_mw": 1000 + i, "accel_x": -3, "flags": 1, "tx_dropped": 0, "state": 1}
+            "tel_seq": i, "power_mw": 1000 + i, "accel_x": -3, "flags": 1, "tel_dropped": 0, "state": 1}
 
 
 @pytest.mark.parametrize("ext", ["csv", "mcap"])

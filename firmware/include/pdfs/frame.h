@@ -21,7 +21,7 @@
 extern "C" {
 #endif
 
-#define PDFS_PROTO_VERSION 1u
+#define PDFS_PROTO_VERSION 2u
 #define PDFS_FRAME_MAX_PAYLOAD 240u
 #define PDFS_FRAME_MIN_BODY 5u
 #define PDFS_FRAME_MAX_BODY (PDFS_FRAME_MAX_PAYLOAD + 5u)            /* 245 */

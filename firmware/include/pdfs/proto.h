@@ -1,5 +1,5 @@
 /*
- * Protocol v1 messages (docs/protocol.md): type ids, payload sizes, and the encoders /
+ * Protocol v2 messages (docs/protocol.md): type ids, payload sizes, and the encoders /
  * decoders of every payload. Payloads are packed little-endian byte by byte (no struct
  * overlays, no alignment assumptions).
  */
@@ -57,7 +57,7 @@ enum {
 #define PDFS_LEN_POLICY_CHUNK_MAX 204u
 #define PDFS_POLICY_CHUNK_MAX_DATA 200u
 #define PDFS_LEN_ACK 2u
-#define PDFS_LEN_INFO 72u
+#define PDFS_LEN_INFO 112u
 #define PDFS_LEN_TELEMETRY 48u
 #define PDFS_LEN_PARAM_VALUE 16u
 #define PDFS_LEN_EVENT 10u
@@ -174,6 +174,11 @@ typedef struct {
     uint16_t telemetry_hz, accel_lsb_per_g, gyro_lsb_per_dps_x10;
     uint32_t uptime_ms;
     uint16_t max_policy_bytes;
+    /* the board's link counters since boot (protocol.md "Counters"), saturating */
+    uint32_t tx_dropped[4];  /* replies, events, CYCLE, TELEMETRY (pdfs_tx_kind_t order) */
+    uint32_t rx_crc_errors, rx_framing_errors;
+    uint32_t rx_seq_gaps, rx_seq_behind, rx_retries;
+    uint32_t rx_overflow_bytes; /* bytes the UART receiver lost (RX ring full, overrun) */
 } pdfs_msg_info_t;
 
 typedef struct {
@@ -187,7 +192,9 @@ typedef struct {
     int16_t bias_cdeg;
     int8_t action[3];
     uint8_t state;
-    uint16_t flags, tx_dropped, cycle;
+    uint16_t flags;
+    uint16_t tel_dropped; /* TELEMETRY frames the board dropped since boot, saturating */
+    uint16_t cycle;
 } pdfs_msg_telemetry_t;
 
 typedef struct {

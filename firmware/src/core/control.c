@@ -193,6 +193,7 @@ static void end_trial(pdfs_ctl_t *c, int reason, uint32_t now_us)
     pdfs_cpg_stop(&c->cpg);
     c->state = PDFS_STATE_RAMP_DOWN;
     c->host_pending = false;
+    c->stale = false; /* STALE_FIX describes decisions: none outside a trial */
     c->last_end = (uint8_t)(reason + 1);
     pdfs_ctl_event(c, PDFS_EVT_TRIAL_ENDED, reason, now_us);
 }
@@ -252,6 +253,19 @@ static void decide(pdfs_ctl_t *c, uint32_t now_us, bool at_start)
         decided_by = PDFS_DECIDED_ONBOARD;
         break;
     case PDFS_MODE_HOST:
+        if (stale) {
+            /* hold the last action for this cycle, as onboard: a late action the CPG took
+             * at this wrap is undone, SET_ACTION is refused (E_FIX_STALE) until a decision
+             * with a fresh fix */
+            if (c->host_pending) {
+                pdfs_action_to_gait(c->action, &g);
+                c->clamped |= pdfs_cpg_apply(&c->cpg, g);
+                c->host_pending = false;
+            }
+            decided_by = PDFS_DECIDED_HELD_STALE;
+            c->host_acted = false;
+            break;
+        }
         decided_by = (at_start || c->host_acted) ? PDFS_DECIDED_HOST : PDFS_DECIDED_HELD_LATE;
         if (c->host_pending) { /* a late action: the CPG applied it at this wrap */
             memcpy(c->action, c->host_pending_action, sizeof c->action);
@@ -272,6 +286,12 @@ static void decide(pdfs_ctl_t *c, uint32_t now_us, bool at_start)
     pdfs_obs_decided(&c->obs, now_us, c->action);
 }
 
+/* a gait is commanded (SET_GAIT outside a trial, or what a trial set): not stopping */
+static bool gait_commanded(const pdfs_ctl_t *c)
+{
+    return c->cpg.tgt_r > 0.0f || c->cpg.has_pending;
+}
+
 void pdfs_ctl_tick_1ms(pdfs_ctl_t *c, uint32_t now_us)
 {
     const bool wrapped = pdfs_cpg_step(&c->cpg);
@@ -288,8 +308,19 @@ void pdfs_ctl_tick_1ms(pdfs_ctl_t *c, uint32_t now_us)
             c->cycle++;
             decide(c, now_us, false);
         }
-    } else if (c->state == PDFS_STATE_RAMP_DOWN && pdfs_cpg_at_rest(&c->cpg)) {
-        c->state = (c->imu.fault || c->pwr.fault) ? PDFS_STATE_FAULT : PDFS_STATE_IDLE;
+    } else {
+        if (c->state == PDFS_STATE_RAMP_DOWN && pdfs_cpg_at_rest(&c->cpg)) {
+            c->state = (c->imu.fault || c->pwr.fault) ? PDFS_STATE_FAULT : PDFS_STATE_IDLE;
+        }
+        /* outside a trial too: a gait from SET_GAIT never swims unwatched (protocol.md,
+         * Failsafes) */
+        if (gait_commanded(c) &&
+            (uint32_t)(now_us - c->t_host_rx_us) >=
+                (uint32_t)pdfs_param(&c->params, PDFS_PARAM_HOST_TIMEOUT_MS) * 1000u) {
+            c->host_timeout_flag = true;
+            pdfs_ctl_event(c, PDFS_EVT_HOST_TIMEOUT, 0, now_us);
+            pdfs_cpg_stop(&c->cpg);
+        }
     }
 
     /* loop-stall guard (ArduPilot style, from the 1 kHz timer): a main loop that stopped
@@ -416,7 +447,7 @@ void pdfs_ctl_sample_100hz(pdfs_ctl_t *c, uint32_t now_us)
                     (float)pwr.power_mw * 1e-3f);
     hal_irq_restore(irq);
 
-    /* the telemetry sample: everything at this instant; tx_dropped is filled when sent */
+    /* the telemetry sample: everything at this instant; tel_dropped is filled when sent */
     const uint32_t seq = c->tel_seq++;
     uint8_t slot;
     if (!ring_push_slot(&c->smp_idx, PDFS_SAMPLE_QUEUE, &slot)) {
@@ -442,7 +473,7 @@ void pdfs_ctl_sample_100hz(pdfs_ctl_t *c, uint32_t now_us)
     t->state = c->state;
     t->flags = pdfs_ctl_flags(c);
     c->clamped = false;
-    t->tx_dropped = 0;
+    t->tel_dropped = 0;
     t->cycle = c->cycle;
     ring_commit(&c->smp_idx, PDFS_SAMPLE_QUEUE);
 }
@@ -501,11 +532,16 @@ void pdfs_ctl_flush(pdfs_ctl_t *c, pdfs_link_t *link)
 {
     uint8_t buf[PDFS_LEN_CYCLE];
     uint8_t slot;
-    while (c->samples_lost > 0u) {
-        const uint32_t irq = hal_irq_save();
-        c->samples_lost--;
-        hal_irq_restore(irq);
-        pdfs_link_count_drop(link);
+    /* what the interrupts could not queue counts as dropped, by kind */
+    const uint32_t irq = hal_irq_save();
+    const uint32_t lost[3] = {c->events_lost, c->cycles_lost, c->samples_lost};
+    c->events_lost = c->cycles_lost = c->samples_lost = 0;
+    hal_irq_restore(irq);
+    static const pdfs_tx_kind_t kinds[3] = {PDFS_TX_EVENT, PDFS_TX_CYCLE, PDFS_TX_TELEMETRY};
+    for (unsigned k = 0; k < 3u; k++) {
+        for (uint32_t i = 0; i < lost[k]; i++) {
+            pdfs_link_count_drop(link, kinds[k]);
+        }
     }
     while (ring_pop_slot(&c->ev_idx, &slot)) {
         const size_t n = pdfs_msg_encode_event(buf, &c->events[slot]);
@@ -520,7 +556,7 @@ void pdfs_ctl_flush(pdfs_ctl_t *c, pdfs_link_t *link)
     while (ring_pop_slot(&c->smp_idx, &slot)) {
         pdfs_msg_telemetry_t t = c->samples[slot];
         ring_release(&c->smp_idx, PDFS_SAMPLE_QUEUE);
-        t.tx_dropped = pdfs_link_dropped_u16(link);
+        t.tel_dropped = pdfs_link_dropped_u16(link, PDFS_TX_TELEMETRY);
         const size_t n = pdfs_msg_encode_telemetry(buf, &t);
         (void)pdfs_link_send(link, PDFS_MSG_TELEMETRY, buf, n);
     }
@@ -531,6 +567,7 @@ void pdfs_ctl_flush(pdfs_ctl_t *c, pdfs_link_t *link)
 void pdfs_ctl_host_seen(pdfs_ctl_t *c, uint32_t now_us)
 {
     c->t_host_rx_us = now_us;
+    c->host_timeout_flag = false; /* the flag says the host is silent now (protocol.md) */
 }
 
 int pdfs_ctl_set_gait(pdfs_ctl_t *c, const pdfs_msg_gait_t *m, uint16_t *detail)
@@ -564,6 +601,9 @@ int pdfs_ctl_set_action(pdfs_ctl_t *c, const pdfs_msg_set_action_t *m, uint32_t 
     }
     if (c->state != PDFS_STATE_TRIAL || c->mode != PDFS_MODE_HOST) {
         return PDFS_E_STATE;
+    }
+    if (c->stale) {
+        return PDFS_E_FIX_STALE; /* the last decision held the action: it stays in force */
     }
     float a[3];
     for (int i = 0; i < 3; i++) {
@@ -669,18 +709,14 @@ void pdfs_ctl_pos_fix(pdfs_ctl_t *c, const pdfs_msg_pos_fix_t *m, uint32_t now_u
 
 int pdfs_ctl_param_set(pdfs_ctl_t *c, uint16_t id, float value)
 {
-    if (c->state == PDFS_STATE_TRIAL) {
-        /* unknown ids are reported as such even during a trial */
-        float lo, hi;
-        if (pdfs_params_range(id, &lo, &hi) != 0) {
-            return PDFS_E_UNKNOWN_PARAM;
-        }
-        return PDFS_E_STATE;
-    }
+    /* the id and the value are checked first (E_UNKNOWN_PARAM, E_RANGE), the state after */
     pdfs_params_t next = c->params;
     const int rc = pdfs_params_set(&next, id, value);
     if (rc != 0) {
         return rc;
+    }
+    if (c->state == PDFS_STATE_TRIAL) {
+        return PDFS_E_STATE;
     }
     if (id == PDFS_PARAM_SERVO_RATE_HZ) {
         if (hal_pwm_set_rate((uint32_t)pdfs_param(&next, id)) != 0) {
@@ -699,7 +735,7 @@ void pdfs_ctl_fill_info(const pdfs_ctl_t *c, pdfs_msg_info_t *m, uint32_t now_us
     static const char build_id[] = PDFS_BUILD_ID PDFS_BUILD_SUFFIX;
     (void)now_us;
     memset(m, 0, sizeof *m);
-    m->proto_version = 1;
+    m->proto_version = PDFS_PROTO_VERSION;
     m->fw_major = PDFS_FW_MAJOR;
     m->fw_minor = PDFS_FW_MINOR;
     m->fw_patch = PDFS_FW_PATCH;

@@ -1,9 +1,11 @@
-/* Device-side link: whole-frame TX with drop counting, RX seq accounting; see pdfs/link.h. */
+/* Device-side link: whole-frame TX with per-kind drop counting, RX seq accounting; see
+ * pdfs/link.h. */
 #include "pdfs/link.h"
 
 #include <string.h>
 
 #include "hal/hal.h"
+#include "pdfs/proto.h"
 
 void pdfs_link_init(pdfs_link_t *l)
 {
@@ -18,6 +20,20 @@ int pdfs_link_send_delimiter(pdfs_link_t *l)
     return hal_uart_write(&delimiter, 1u) != 0 ? PDFS_E_NOSPACE : 0;
 }
 
+pdfs_tx_kind_t pdfs_link_kind(uint8_t type)
+{
+    switch (type) {
+    case PDFS_MSG_EVENT:
+        return PDFS_TX_EVENT;
+    case PDFS_MSG_CYCLE:
+        return PDFS_TX_CYCLE;
+    case PDFS_MSG_TELEMETRY:
+        return PDFS_TX_TELEMETRY;
+    default:
+        return PDFS_TX_REPLY;
+    }
+}
+
 int pdfs_link_send(pdfs_link_t *l, uint8_t type, const uint8_t *payload, size_t len)
 {
     uint8_t wire[PDFS_FRAME_MAX_WIRE];
@@ -26,9 +42,9 @@ int pdfs_link_send(pdfs_link_t *l, uint8_t type, const uint8_t *payload, size_t 
         return PDFS_E_ARG;
     }
     /* a dropped frame does not consume a seq: seq gaps at the host are link losses only,
-     * drops are reported by tx_dropped */
+     * drops are reported by the per-kind counters */
     if (hal_uart_write(wire, n) != 0) {
-        pdfs_link_count_drop(l);
+        pdfs_link_count_drop(l, pdfs_link_kind(type));
         return PDFS_E_NOSPACE;
     }
     l->tx_seq++;
@@ -36,27 +52,35 @@ int pdfs_link_send(pdfs_link_t *l, uint8_t type, const uint8_t *payload, size_t 
     return 0;
 }
 
-void pdfs_link_count_drop(pdfs_link_t *l)
+void pdfs_link_count_drop(pdfs_link_t *l, pdfs_tx_kind_t kind)
 {
-    if (l->tx_dropped != 0xFFFFFFFFu) {
-        l->tx_dropped++;
+    if ((unsigned)kind < PDFS_TX_KINDS && l->tx_dropped[kind] != 0xFFFFFFFFu) {
+        l->tx_dropped[kind]++;
     }
 }
 
-uint16_t pdfs_link_dropped_u16(const pdfs_link_t *l)
+uint16_t pdfs_link_dropped_u16(const pdfs_link_t *l, pdfs_tx_kind_t kind)
 {
-    return (uint16_t)(l->tx_dropped > 0xFFFFu ? 0xFFFFu : l->tx_dropped);
+    if ((unsigned)kind >= PDFS_TX_KINDS) {
+        return 0;
+    }
+    return (uint16_t)(l->tx_dropped[kind] > 0xFFFFu ? 0xFFFFu : l->tx_dropped[kind]);
 }
 
 int pdfs_link_feed(pdfs_link_t *l, uint8_t byte, pdfs_frame_t *out)
 {
     const int rc = pdfs_frame_feed(&l->rx, byte, out);
     if (rc == 1) {
-        if (l->rx_seq_valid && out->seq != l->rx_next_seq) {
-            l->rx_lost += (uint8_t)(out->seq - l->rx_next_seq);
+        const uint8_t ahead = (uint8_t)(out->seq - l->rx_next_seq);
+        if (!l->rx_seq_valid || ahead == 0u) {
+            l->rx_next_seq = (uint8_t)(out->seq + 1u);
+        } else if (ahead >= 256u - PDFS_LINK_SEQ_BEHIND) {
+            l->rx_seq_behind++; /* a retry (or a reused seq): the expectation stays */
+        } else {
+            l->rx_seq_gaps += ahead;
+            l->rx_next_seq = (uint8_t)(out->seq + 1u);
         }
         l->rx_seq_valid = true;
-        l->rx_next_seq = (uint8_t)(out->seq + 1u);
     }
     return rc;
 }

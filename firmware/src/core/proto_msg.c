@@ -132,6 +132,15 @@ size_t pdfs_msg_encode_info(uint8_t *p, const pdfs_msg_info_t *m)
     pdfs_wr_u16(p + 68, m->max_policy_bytes);
     p[70] = 0;
     p[71] = 0;
+    for (int i = 0; i < 4; i++) {
+        pdfs_wr_u32(p + 72 + 4 * i, m->tx_dropped[i]);
+    }
+    pdfs_wr_u32(p + 88, m->rx_crc_errors);
+    pdfs_wr_u32(p + 92, m->rx_framing_errors);
+    pdfs_wr_u32(p + 96, m->rx_seq_gaps);
+    pdfs_wr_u32(p + 100, m->rx_seq_behind);
+    pdfs_wr_u32(p + 104, m->rx_retries);
+    pdfs_wr_u32(p + 108, m->rx_overflow_bytes);
     return PDFS_LEN_INFO;
 }
 
@@ -163,6 +172,15 @@ int pdfs_msg_decode_info(const uint8_t *p, size_t n, pdfs_msg_info_t *m)
     m->gyro_lsb_per_dps_x10 = pdfs_rd_u16(p + 62);
     m->uptime_ms = pdfs_rd_u32(p + 64);
     m->max_policy_bytes = pdfs_rd_u16(p + 68);
+    for (int i = 0; i < 4; i++) {
+        m->tx_dropped[i] = pdfs_rd_u32(p + 72 + 4 * i);
+    }
+    m->rx_crc_errors = pdfs_rd_u32(p + 88);
+    m->rx_framing_errors = pdfs_rd_u32(p + 92);
+    m->rx_seq_gaps = pdfs_rd_u32(p + 96);
+    m->rx_seq_behind = pdfs_rd_u32(p + 100);
+    m->rx_retries = pdfs_rd_u32(p + 104);
+    m->rx_overflow_bytes = pdfs_rd_u32(p + 108);
     return 0;
 }
 
@@ -184,7 +202,7 @@ size_t pdfs_msg_encode_telemetry(uint8_t *p, const pdfs_msg_telemetry_t *m)
     pdfs_wr_i16(p + 36, m->bias_cdeg);
     p[41] = m->state;
     pdfs_wr_u16(p + 42, m->flags);
-    pdfs_wr_u16(p + 44, m->tx_dropped);
+    pdfs_wr_u16(p + 44, m->tel_dropped);
     pdfs_wr_u16(p + 46, m->cycle);
     return PDFS_LEN_TELEMETRY;
 }
@@ -210,7 +228,7 @@ int pdfs_msg_decode_telemetry(const uint8_t *p, size_t n, pdfs_msg_telemetry_t *
     m->bias_cdeg = pdfs_rd_i16(p + 36);
     m->state = p[41];
     m->flags = pdfs_rd_u16(p + 42);
-    m->tx_dropped = pdfs_rd_u16(p + 44);
+    m->tel_dropped = pdfs_rd_u16(p + 44);
     m->cycle = pdfs_rd_u16(p + 46);
     return 0;
 }

@@ -124,7 +124,7 @@ H_FN uint8_t h_send_v(uint8_t ver, uint8_t type, const void *payload, size_t len
 
 H_FN uint8_t h_send(uint8_t type, const void *payload, size_t len)
 {
-    return h_send_v(1u, type, payload, len);
+    return h_send_v(PDFS_PROTO_VERSION, type, payload, len);
 }
 
 H_FN int h_is_reply_to(const pdfs_frame_t *f, uint8_t type, uint8_t seq)
@@ -183,6 +183,18 @@ H_FN uint16_t h_expect_nack(uint8_t type, const void *payload, size_t len, int e
     assert_int_equal(r->type, PDFS_MSG_NACK);
     assert_int_equal(r->payload[2], error);
     return pdfs_rd_u16(r->payload + 4);
+}
+
+/* Run ms with the host alive: a PING every 100 ms (an idle gait from SET_GAIT stops when the
+ * host is silent for host_timeout_ms, protocol.md "Failsafes"). */
+H_FN void h_run_ms_host_alive(uint32_t ms)
+{
+    while (ms > 0u) {
+        const uint32_t step = ms > 100u ? 100u : ms;
+        (void)h_send(PDFS_MSG_PING, NULL, 0);
+        h_run_ms(step);
+        ms -= step;
+    }
 }
 
 H_FN size_t h_count(uint8_t type, size_t from)

@@ -2,7 +2,8 @@
  * The whole firmware on the simulation HAL, driven over its UART like the host does:
  * HELLO/INFO, PING, SET_GAIT, START_TRIAL, PARAM_GET/SET, REBOOT; every NACK path with
  * its error code and field index, and that a refused command changes nothing; the shared
- * vectors' bad frames answered with the NACK they name.
+ * vectors' bad frames answered with the NACK they name; retries (the same frame again)
+ * answered without a second effect; the board's link counters in INFO; the order of checks.
  */
 #include "../helpers/sim_harness.h"
 
@@ -37,7 +38,7 @@ static void test_hello_info(void **state)
     h_run_ms(500);
     const pdfs_msg_info_t info = h_hello();
     assert_int_equal(info.req_type, PDFS_MSG_HELLO);
-    assert_int_equal(info.proto_version, 1);
+    assert_int_equal(info.proto_version, PDFS_PROTO_VERSION);
     assert_int_equal(info.fw_major, 1);
     assert_int_equal(info.reset_reason, 0);
     assert_int_equal(info.state, PDFS_STATE_IDLE);
@@ -97,8 +98,11 @@ static void test_set_gait_ranges(void **state)
     assert_true(fabsf(g_pdfs_app.ctl.cpg.tgt_nu - 2.5f) < 1e-6f);
     /* the servos move: at 1 s the gait has converged and pulses swing around the centre */
     uint16_t lo = 9999, hi = 0;
-    h_run_ms(1000);
+    h_run_ms_host_alive(1000);
     for (int k = 0; k < 500; k++) {
+        if (k % 100 == 0) {
+            (void)h_send(PDFS_MSG_PING, NULL, 0); /* the host stays alive */
+        }
         uint16_t us[3];
         h_run_ms(1);
         pdfs_sim_servo_us(us);
@@ -120,11 +124,19 @@ static void test_generic_nacks(void **state)
     (void)h_expect_nack(PDFS_MSG_HELLO, "x", 1, 3);      /* bad length */
     (void)h_expect_nack(PDFS_MSG_PING, "xy", 2, 3);
     (void)h_expect_nack(PDFS_MSG_POLICY_COMMIT, "x", 1, 3);
-    const uint8_t seq = h_send_v(2, PDFS_MSG_PING, NULL, 0); /* protocol version 2 */
-    const pdfs_frame_t *r = h_wait_reply(PDFS_MSG_PING, seq, 100);
-    assert_non_null(r);
-    assert_int_equal(r->type, PDFS_MSG_NACK);
-    assert_int_equal(r->payload[2], 18);
+    /* another protocol version (the old one, a future one): E_PROTO_VERSION, its detail the
+     * version the board speaks; checked before the type */
+    static const uint8_t other_versions[] = {1u, 3u};
+    for (unsigned i = 0; i < sizeof other_versions; i++) {
+        const uint8_t seq = h_send_v(other_versions[i], 0x3F, NULL, 0);
+        const pdfs_frame_t *r = h_wait_reply(0x3F, seq, 100);
+        assert_non_null(r);
+        assert_int_equal(r->type, PDFS_MSG_NACK);
+        assert_int_equal(r->payload[2], 18);
+        assert_int_equal(pdfs_rd_u16(r->payload + 4), PDFS_PROTO_VERSION);
+    }
+    /* a device-to-host type sent to the device is not a type it takes, whatever its length */
+    (void)h_expect_nack(PDFS_MSG_INFO, NULL, 0, 2);
     uint8_t a[6] = {0};
     (void)h_expect_nack(PDFS_MSG_SET_ACTION, a, 6, 5);   /* no host-mode trial */
     pdfs_wr_i16(a, 10001);
@@ -286,6 +298,128 @@ static void test_vector_bad_frames_nack(void **state)
     }
 }
 
+/* send a host frame with a chosen seq (a retry reuses one); returns nothing, see h_wait_reply */
+static void send_with_seq(uint8_t seq, uint8_t type, const void *payload, size_t len)
+{
+    const uint8_t keep = H.seq;
+    H.seq = seq;
+    (void)h_send(type, payload, len);
+    H.seq = keep;
+}
+
+static size_t count_replies(uint8_t type, uint8_t seq, size_t from)
+{
+    size_t n = 0;
+    for (size_t i = from; i < H.n; i++) {
+        n += (size_t)h_is_reply_to(&H.frames[i], type, seq);
+    }
+    return n;
+}
+
+static void test_retry_answered_without_acting_twice(void **state)
+{
+    (void)state;
+    /* START_TRIAL sent twice with the same seq (the host missed the ACK): one trial, one
+     * TRIAL_STARTED, two identical ACKs */
+    uint8_t p[20];
+    h_start(p, PDFS_MODE_OPEN_LOOP, 1000, 0, 60000, 3000, 2000, 0);
+    const size_t mark = H.n;
+    const uint8_t seq = h_send(PDFS_MSG_START_TRIAL, p, 20);
+    h_run_ms(30);
+    h_send_posfix(0.0, 0.0, 0.0); /* host traffic in between: the retry is still one */
+    h_run_ms(100);
+    send_with_seq(seq, PDFS_MSG_START_TRIAL, p, 20);
+    h_run_ms(30);
+    assert_int_equal(count_replies(PDFS_MSG_START_TRIAL, seq, mark), 2);
+    for (size_t i = mark; i < H.n; i++) {
+        if (h_is_reply_to(&H.frames[i], PDFS_MSG_START_TRIAL, seq)) {
+            assert_int_equal(H.frames[i].type, PDFS_MSG_ACK); /* not E_STATE */
+        }
+    }
+    const long first = h_find(PDFS_MSG_EVENT, PDFS_EVT_TRIAL_STARTED, mark);
+    assert_true(first >= 0);
+    assert_true(h_find(PDFS_MSG_EVENT, PDFS_EVT_TRIAL_STARTED, (size_t)first + 1u) < 0);
+    /* the same seq with another payload is a new command (refused here: a trial runs) */
+    p[0] = PDFS_MODE_HOST;
+    send_with_seq(seq, PDFS_MSG_START_TRIAL, p, 20);
+    h_run_ms(30);
+    size_t nacks = 0;
+    for (size_t i = mark; i < H.n; i++) {
+        if (h_is_reply_to(&H.frames[i], PDFS_MSG_START_TRIAL, seq) && H.frames[i].type == PDFS_MSG_NACK) {
+            assert_int_equal(H.frames[i].payload[2], 5);
+            nacks++;
+        }
+    }
+    assert_int_equal(nacks, 1);
+    /* a retry after the window (2 s) is a new command too */
+    uint8_t stop = 0;
+    const uint8_t sseq = h_send(PDFS_MSG_STOP, &stop, 1);
+    h_run_ms(2100); /* the gait is stopping: no host timeout to keep away */
+    const size_t m3 = H.n;
+    send_with_seq(sseq, PDFS_MSG_STOP, &stop, 1);
+    h_run_ms(30);
+    assert_int_equal(count_replies(PDFS_MSG_STOP, sseq, m3), 1);
+    /* INFO counts the retries it answered, and repeats are no seq gaps */
+    const pdfs_msg_info_t info = h_hello();
+    assert_int_equal(info.rx_retries, 1);
+    assert_int_equal(info.rx_seq_gaps, 0);
+    assert_int_equal(info.rx_seq_behind, 3);
+}
+
+static void test_link_counters_in_info(void **state)
+{
+    (void)state;
+    const pdfs_msg_info_t before = h_hello();
+    assert_int_equal(before.rx_crc_errors + before.rx_framing_errors + before.rx_seq_gaps, 0);
+    /* a frame with a bad CRC, a COBS error, and 5 host frames skipped by seq */
+    uint8_t bad[16];
+    uint8_t body[5] = {PDFS_PROTO_VERSION, PDFS_MSG_PING, H.seq, 0, 0};
+    const uint16_t crc = (uint16_t)(pdfs_crc16_ccitt(body, 3) ^ 0x0100u);
+    body[3] = (uint8_t)crc;
+    body[4] = (uint8_t)(crc >> 8);
+    size_t n = pdfs_cobs_encode(body, 5, bad, sizeof bad);
+    bad[n++] = 0;
+    h_send_wire(bad, n);
+    static const uint8_t cobs_err[] = {0x09, 0x01, 0x02, 0x00};
+    h_send_wire(cobs_err, sizeof cobs_err);
+    H.seq = (uint8_t)(H.seq + 5u);
+    const pdfs_msg_info_t after = h_hello();
+    assert_int_equal(after.rx_crc_errors - before.rx_crc_errors, 1);
+    assert_int_equal(after.rx_framing_errors - before.rx_framing_errors, 1);
+    assert_int_equal(after.rx_seq_gaps - before.rx_seq_gaps, 5);
+    for (unsigned k = 0; k < PDFS_TX_KINDS; k++) {
+        assert_int_equal(after.tx_dropped[k], 0);
+    }
+}
+
+static void test_values_checked_before_state(void **state)
+{
+    (void)state;
+    uint8_t p[20];
+    h_start(p, PDFS_MODE_OPEN_LOOP, 1000, 0, 60000, 3000, 2000, 0);
+    h_expect_ack(PDFS_MSG_START_TRIAL, p, 20);
+    /* in a trial: a bad value is E_RANGE (with its field), a good one E_STATE */
+    uint8_t ps[6];
+    pdfs_wr_u16(ps, PDFS_PARAM_HOST_TIMEOUT_MS);
+    pdfs_wr_f32(ps + 2, 10.0f);
+    assert_int_equal(h_expect_nack(PDFS_MSG_PARAM_SET, ps, 6, 4), 1);
+    pdfs_wr_f32(ps + 2, 800.0f);
+    (void)h_expect_nack(PDFS_MSG_PARAM_SET, ps, 6, 5);
+    pdfs_wr_u16(ps, 99);
+    (void)h_expect_nack(PDFS_MSG_PARAM_SET, ps, 6, 6);
+    h_start(p, PDFS_MODE_OPEN_LOOP, 1000, 0, 500, 3000, 2000, 0); /* horizon too short */
+    assert_int_equal(h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 4), 4);
+    h_start(p, PDFS_MODE_OPEN_LOOP, 1000, 0, 60000, 3000, 2000, 0);
+    (void)h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 5);
+    uint8_t b[8];
+    pdfs_wr_u32(b, PDFS_POLICY_MAX_BYTES + 1u);
+    pdfs_wr_u32(b + 4, 0);
+    (void)h_expect_nack(PDFS_MSG_POLICY_BEGIN, b, 8, 14);
+    pdfs_wr_u32(b, 1000u);
+    (void)h_expect_nack(PDFS_MSG_POLICY_BEGIN, b, 8, 5);
+    (void)h_expect_nack(PDFS_MSG_POLICY_REVERT, NULL, 0, 5);
+}
+
 static void test_reboot(void **state)
 {
     (void)state;
@@ -312,6 +446,9 @@ int main(void)
         cmocka_unit_test_setup(test_params_get_set, setup),
         cmocka_unit_test_setup(test_servo_rate_param, setup),
         cmocka_unit_test_setup(test_vector_bad_frames_nack, setup),
+        cmocka_unit_test_setup(test_retry_answered_without_acting_twice, setup),
+        cmocka_unit_test_setup(test_link_counters_in_info, setup),
+        cmocka_unit_test_setup(test_values_checked_before_state, setup),
         cmocka_unit_test_setup(test_reboot, setup),
     };
     return cmocka_run_group_tests_name("app_protocol", tests, NULL, NULL);

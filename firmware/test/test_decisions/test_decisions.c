@@ -155,6 +155,13 @@ static void test_host_mode_window(void **state)
 {
     (void)state;
     uint8_t p[20];
+    /* one fix, and a stale limit longer than this test: every decision is the host's
+     * (a stale fix holds the action: test_failsafe) */
+    uint8_t ps[6];
+    pdfs_wr_u16(ps, PDFS_PARAM_FIX_STALE_MS);
+    pdfs_wr_f32(ps + 2, 5000.0f);
+    (void)h_request(PDFS_MSG_PARAM_SET, ps, 6);
+    h_send_posfix(0.0, 0.0, 0.0);
     h_start(p, PDFS_MODE_HOST, 1000, 0, 60000, 0, 0, 0);
     size_t mark = H.n;
     h_expect_ack(PDFS_MSG_START_TRIAL, p, 20);

@@ -1,7 +1,8 @@
 /*
  * Failsafes on the simulated board (docs/protocol.md "Failsafes"): host timeout ramps the
- * gait to rest and ends the trial at the documented time; horizon and STOP end it; stale
- * fixes hold the last action; a sensor that NACKs or holds the bus ends a trial cleanly
+ * gait to rest and ends the trial at the documented time, and stops a gait set outside a
+ * trial too; horizon and STOP end it; stale fixes hold the last action (onboard and host
+ * mode, where SET_ACTION is then refused with E_FIX_STALE); a sensor that NACKs or holds the bus ends a trial cleanly
  * while the loop keeps running; the watchdog resets a stalled loop and the reset reason
  * reaches the next INFO.
  */
@@ -263,6 +264,104 @@ static void sensor_fault_case(int device, int fault, int end_reason, uint16_t fl
     h_expect_ack(PDFS_MSG_START_TRIAL, p, 20);
 }
 
+static void test_idle_gait_host_timeout(void **state)
+{
+    (void)state;
+    /* SET_GAIT outside a trial: the fish swims, and a host that goes silent stops it */
+    uint8_t g[6];
+    h_gait(g, 3000, 2000, 0);
+    h_expect_ack(PDFS_MSG_SET_GAIT, g, 6);
+    const uint32_t t_last_host = g_pdfs_app.ctl.t_host_rx_us;
+    const size_t mark = H.n;
+    h_run_ms(900);
+    assert_true(g_pdfs_app.ctl.cpg.r > 0.3f);
+    h_run_ms(1600);
+    const long ev = h_find(PDFS_MSG_EVENT, PDFS_EVT_HOST_TIMEOUT, mark);
+    assert_true(ev >= 0);
+    const int32_t late_us = (int32_t)(event_t_us(ev) - t_last_host) - 1000000;
+    assert_true(late_us >= 0 && late_us <= 1000);
+    assert_true(h_find(PDFS_MSG_EVENT, PDFS_EVT_TRIAL_ENDED, mark) < 0); /* no trial to end */
+    assert_true(g_pdfs_app.ctl.cpg.r < 1e-3f);                          /* at rest */
+    assert_true(h_find(PDFS_MSG_EVENT, PDFS_EVT_HOST_TIMEOUT, ev + 1) < 0); /* once */
+    pdfs_msg_telemetry_t t = h_last_telemetry();
+    assert_int_equal(t.state, PDFS_STATE_IDLE);
+    assert_true(t.flags & PDFS_FLAG_HOST_TIMEOUT);
+    assert_int_equal(t.amp_cdeg, 0);
+    /* the flag says the host is silent now: the next host frame clears it */
+    h_expect_ack(PDFS_MSG_PING, NULL, 0);
+    h_run_ms(30);
+    t = h_last_telemetry();
+    assert_false(t.flags & PDFS_FLAG_HOST_TIMEOUT);
+    /* a host that keeps talking keeps the idle gait */
+    h_expect_ack(PDFS_MSG_SET_GAIT, g, 6);
+    h_run_ms_host_alive(3000);
+    assert_true(g_pdfs_app.ctl.cpg.r > 0.3f);
+}
+
+static void test_stale_fix_holds_host_action(void **state)
+{
+    (void)state;
+    for (int i = 0; i < 3; i++) {
+        h_send_posfix(0.0, 0.0, 0.0);
+        h_run_ms(50);
+    }
+    uint8_t p[20];
+    h_start(p, PDFS_MODE_HOST, 2000, 0, 60000, 0, 0, 0);
+    h_expect_ack(PDFS_MSG_START_TRIAL, p, 20);
+    uint8_t a[6] = {0};
+    pdfs_wr_i16(a, 5000); /* 4 Hz, 20 deg */
+    h_expect_ack(PDFS_MSG_SET_ACTION, a, 6);
+    for (int i = 0; i < 20; i++) { /* 1 s of fixes: swimming at 4 Hz */
+        h_send_posfix(0.0, 0.0, 0.0);
+        h_run_ms(50);
+    }
+    assert_true(fabsf(g_pdfs_app.ctl.cpg.tgt_nu - 4.0f) < 1e-5f);
+    /* fixes stop, the host keeps pinging: once the fix is stale at a decision, the action
+     * is held (decided_by 3) and SET_ACTION is refused with E_FIX_STALE */
+    size_t mark = H.n;
+    for (int i = 0; i < 20; i++) {
+        (void)h_send(PDFS_MSG_PING, NULL, 0);
+        h_run_ms(100);
+    }
+    const long stale_ev = h_find(PDFS_MSG_EVENT, PDFS_EVT_STALE_FIX, mark);
+    assert_true(stale_ev >= 0);
+    size_t n_held = 0;
+    for (size_t i = (size_t)stale_ev; i < H.n; i++) {
+        if (H.frames[i].type == PDFS_MSG_CYCLE) {
+            assert_int_equal(H.frames[i].payload[6], PDFS_DECIDED_HELD_STALE);
+            assert_int_equal(pdfs_rd_i16(H.frames[i].payload + 56), 5000);
+            n_held++;
+        }
+    }
+    assert_true(n_held >= 2);
+    pdfs_wr_i16(a, -5000); /* 2 Hz */
+    assert_int_equal(h_expect_nack(PDFS_MSG_SET_ACTION, a, 6, 20), 0);
+    assert_true(fabsf(g_pdfs_app.ctl.cpg.tgt_nu - 4.0f) < 1e-5f); /* held */
+    assert_true(h_last_telemetry().flags & PDFS_FLAG_STALE_FIX);
+    /* fixes again: FIX_OK at the next decision, the host decides again */
+    mark = H.n;
+    long ok = -1;
+    for (int i = 0; i < 30 && ok < 0; i++) {
+        h_send_posfix(0.1, 0.0, 0.0);
+        h_run_ms(50);
+        ok = h_find(PDFS_MSG_EVENT, PDFS_EVT_FIX_OK, mark);
+    }
+    assert_true(ok >= 0);
+    h_expect_ack(PDFS_MSG_SET_ACTION, a, 6);
+    /* the trial ends: STALE_FIX describes decisions and is clear outside a trial */
+    for (int i = 0; i < 40; i++) { /* 2 s without fixes: stale again */
+        (void)h_send(PDFS_MSG_PING, NULL, 0);
+        h_run_ms(50);
+    }
+    assert_true(h_last_telemetry().flags & PDFS_FLAG_STALE_FIX);
+    uint8_t stop = 0;
+    h_expect_ack(PDFS_MSG_STOP, &stop, 1);
+    h_run_ms_host_alive(600);
+    const pdfs_msg_telemetry_t t = h_last_telemetry();
+    assert_int_equal(t.state, PDFS_STATE_IDLE);
+    assert_false(t.flags & PDFS_FLAG_STALE_FIX);
+}
+
 static void test_imu_nack_ends_trial(void **state)
 {
     (void)state;
@@ -334,6 +433,8 @@ int main(void)
         cmocka_unit_test_setup(test_traffic_keeps_trial_alive, setup),
         cmocka_unit_test_setup(test_horizon_and_stop_end_trial, setup),
         cmocka_unit_test_setup(test_stale_fix_holds_action, setup),
+        cmocka_unit_test_setup(test_idle_gait_host_timeout, setup),
+        cmocka_unit_test_setup(test_stale_fix_holds_host_action, setup),
         cmocka_unit_test(test_imu_nack_ends_trial),
         cmocka_unit_test(test_imu_hang_ends_trial),
         cmocka_unit_test(test_power_hang_ends_trial),

@@ -1,5 +1,5 @@
 /*
- * COBS and frame decoder/encoder: the shared vectors (spec/vectors/protocol_v1.json through
+ * COBS and frame decoder/encoder: the shared vectors (spec/vectors/protocol_v2.json through
  * firmware/test/vectors/protocol_vectors.h) and wire tests in the style of pymavlink's:
  * split a frame at every byte, truncate it at every length, flip every single bit, garbage
  * followed by a valid frame, oversize input.
@@ -48,7 +48,7 @@ static void feed(pdfs_frame_decoder_t *d, const uint8_t *b, size_t n, feed_resul
 
 static int frame_equals_vector(const pdfs_frame_t *f, const pv_frame_t *v)
 {
-    return f->ver == 1u && f->type == v->type && f->seq == v->seq && f->len == v->payload_len &&
+    return f->ver == PDFS_PROTO_VERSION && f->type == v->type && f->seq == v->seq && f->len == v->payload_len &&
            memcmp(f->payload, v->payload, v->payload_len) == 0;
 }
 

@@ -290,13 +290,22 @@ static void test_upload_protocol_errors(void **state)
     (void)state;
     const size_t len = copy_default();
     assert_int_equal(begin(PDFS_POLICY_MAX_BYTES + 1u, 0), PDFS_E_POLICY_TOO_LARGE);
+    assert_int_equal(begin(0, 0), PDFS_E_POLICY_TRUNCATED);   /* not even a header */
+    assert_int_equal(begin(67, 0), PDFS_E_POLICY_TRUNCATED);
     /* no upload open */
     assert_int_equal(chunk(0, blob, 10), PDFS_E_STATE);
     assert_int_equal(commit(), PDFS_E_STATE);
     assert_int_equal(begin((uint32_t)len, pdfs_crc32(blob, len)), 0);
     assert_int_equal(chunk(4, blob + 4, 10), PDFS_E_OFFSET);   /* not the next offset */
     assert_int_equal(chunk(0, blob, 200), 0);
-    assert_int_equal(chunk(0, blob, 200), PDFS_E_OFFSET);      /* a repeat */
+    assert_int_equal(chunk(0, blob, 200), PDFS_E_OFFSET);      /* a repeat (a new seq) */
+    {
+        /* E_OFFSET's detail is the offset the board expects next: the upload resumes there */
+        uint8_t q[14];
+        pdfs_wr_u32(q, 600);
+        memcpy(q + 4, blob + 600, 10);
+        assert_int_equal(h_expect_nack(PDFS_MSG_POLICY_CHUNK, q, 14, 15), 200);
+    }
     assert_int_equal(chunk(200, blob + 200, 200), 0);
     assert_int_equal(chunk((uint32_t)len - 4u, blob, 8), PDFS_E_OFFSET); /* past size */
     uint8_t p[4] = {0};

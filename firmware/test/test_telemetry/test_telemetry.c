@@ -1,7 +1,7 @@
 /*
  * Telemetry and the link: 100 Hz sampling from the 10 ms timer whatever the main loop's
  * speed, timestamps and sequence numbers, content (sensors, setpoints, gait), link budget
- * at the default baud, whole-frame drops counted in tx_dropped when the TX ring lacks room.
+ * at the default baud, whole-frame drops counted in tel_dropped when the TX ring lacks room.
  */
 #include "../helpers/sim_harness.h"
 
@@ -59,7 +59,7 @@ static void test_100hz_from_timer(void **state)
     const pdfs_msg_telemetry_t t = h_last_telemetry();
     assert_int_equal(t.accel[2], 8192); /* the models' resting values */
     assert_int_equal(t.bus_mv, 7400);
-    assert_int_equal(t.tx_dropped, 0);
+    assert_int_equal(t.tel_dropped, 0);
 }
 
 static void test_rate_independent_of_loop_speed(void **state)
@@ -79,14 +79,14 @@ static void test_rate_independent_of_loop_speed(void **state)
      * those the loop could not take are counted as dropped, never sent late or merged */
     pdfs_sim_set_loop_period_us(60000);
     h_run_ms(200);
-    const uint16_t d0 = h_last_telemetry().tx_dropped;
+    const uint16_t d0 = h_last_telemetry().tel_dropped;
     mark = H.n;
     h_run_ms(3000);
     check_stream(mark, &n, &gaps);
-    const uint16_t d1 = h_last_telemetry().tx_dropped;
+    const uint16_t d1 = h_last_telemetry().tel_dropped;
     assert_true(gaps > 0);
-    /* tel_seq gaps minus the growth of tx_dropped = link losses = 0 here */
-    /* (tx_dropped in a frame counts drops up to its sending, which may include newer
+    /* tel_seq gaps minus the growth of tel_dropped = link losses = 0 here */
+    /* (tel_dropped in a frame counts drops up to its sending, which may include newer
      * samples the full queue refused: the two window edges differ by up to one loop
      * iteration's samples, 6) */
     assert_true(abs((int)gaps - (int)(d1 - d0)) <= 6);
@@ -103,7 +103,7 @@ static void test_content_follows_state(void **state)
     uint8_t g[6];
     h_gait(g, 2000, 2500, 300);
     h_expect_ack(PDFS_MSG_SET_GAIT, g, 6);
-    h_run_ms(1500);
+    h_run_ms_host_alive(1500);
     const pdfs_msg_telemetry_t t = h_last_telemetry();
     assert_int_equal(t.accel[0], (int)lrintf(0.5f / 9.80665f * 8192.0f));
     assert_int_equal(t.gyro[2], (int)lrintf(-0.3f * 57.2957795f * 65.5f));
@@ -145,7 +145,7 @@ static void test_link_budget(void **state)
                   h_count(PDFS_MSG_TELEMETRY, mark), h_count(PDFS_MSG_CYCLE, mark));
     assert_true(bytes_per_s <= 0.60 * capacity);
     assert_true(h_count(PDFS_MSG_CYCLE, mark) >= 24);
-    assert_int_equal(h_last_telemetry().tx_dropped, 0);
+    assert_int_equal(h_last_telemetry().tel_dropped, 0);
 }
 
 static void test_tx_drops_whole_frames(void **state)
@@ -155,32 +155,42 @@ static void test_tx_drops_whole_frames(void **state)
     uint8_t flood[7 * 200];
     size_t n = 0;
     for (int i = 0; i < 200; i++) {
-        uint8_t body[5] = {1, PDFS_MSG_HELLO, (uint8_t)(H.seq++), 0, 0};
+        uint8_t body[5] = {PDFS_PROTO_VERSION, PDFS_MSG_HELLO, (uint8_t)(H.seq++), 0, 0};
         const uint16_t crc = pdfs_crc16_ccitt(body, 3);
         body[3] = (uint8_t)crc;
         body[4] = (uint8_t)(crc >> 8);
         n += pdfs_cobs_encode(body, 5, flood + n, sizeof flood - n);
         flood[n++] = 0;
     }
+    const pdfs_msg_info_t before = h_hello();
     const size_t mark = H.n;
     const uint32_t crc_err0 = H.dec.stats.crc_errors, fr_err0 = H.dec.stats.framing_errors;
-    const uint16_t d0 = h_last_telemetry().tx_dropped;
+    const uint16_t d0 = h_last_telemetry().tel_dropped;
     h_send_wire(flood, n);
     h_run_ms(500);
     /* the host side received only whole, valid frames */
     assert_int_equal(H.dec.stats.crc_errors, crc_err0);
     assert_int_equal(H.dec.stats.framing_errors, fr_err0);
     const pdfs_msg_telemetry_t t = h_last_telemetry();
-    assert_true(t.tx_dropped > d0);
+    assert_true(t.tel_dropped > d0);
     const size_t infos = h_count(PDFS_MSG_INFO, mark);
     assert_true(infos < 200);
-    /* every frame the firmware dropped is counted: replies missing + telemetry missing */
+    /* every frame the firmware dropped is counted, by kind: the telemetry frames missing
+     * (tel_seq gaps) are exactly the growth of tel_dropped, the replies missing are the
+     * growth of INFO's reply drop counter */
     size_t n_tel;
     uint32_t tel_gaps;
     check_stream(mark, &n_tel, &tel_gaps);
-    assert_int_equal((200u - infos) + tel_gaps, (size_t)(t.tx_dropped - d0));
+    assert_true(tel_gaps > 0u);
+    assert_int_equal(tel_gaps, (size_t)(t.tel_dropped - d0));
+    const size_t end = H.n;
+    const pdfs_msg_info_t after = h_hello();
+    assert_int_equal(200u - infos, after.tx_dropped[PDFS_TX_REPLY] - before.tx_dropped[PDFS_TX_REPLY]);
+    assert_true(after.tx_dropped[PDFS_TX_TELEMETRY] >= t.tel_dropped);
+    assert_int_equal(after.tx_dropped[PDFS_TX_EVENT], 0);
+    assert_int_equal(after.tx_dropped[PDFS_TX_CYCLE], 0);
     /* device frame numbering has no gaps: drops never consume a seq */
-    for (size_t i = mark + 1; i < H.n; i++) {
+    for (size_t i = mark + 1; i < end; i++) {
         assert_int_equal(H.frames[i].seq, (uint8_t)(H.frames[i - 1].seq + 1u));
     }
 }

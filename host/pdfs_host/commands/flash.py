@@ -91,9 +91,13 @@ def check_blob_for_board(data: bytes, info: m.Info, source: str | None = None):
                       source=source)
 
 
+MAX_RESUMES = 8  # E_OFFSET resumptions of one upload before giving up
+
+
 def flash_policy(dev, info: m.Info, data: bytes, *, source: str | None = None, force: bool = False,
                  chunk: int = m.MAX_CHUNK, stream=None) -> FlashResult:
     """Upload ``data`` to the board on ``dev`` (after ``dev.connect()`` gave ``info``)."""
+    from pdfs_host.device import DeviceNack
     from pdfs_host.progress import Progress
 
     parsed = check_blob_for_board(data, info, source=source)  # raises before anything is written
@@ -106,12 +110,24 @@ def flash_policy(dev, info: m.Info, data: bytes, *, source: str | None = None, f
     hint = "the board kept its previous policy; retry, and re-export the blob if it keeps failing"
     dev.request(m.PolicyBegin(size=len(data), crc32=crc32(data)), timeout=1.0, nack_hint=hint)
     bar = Progress(f"flashing {len(data)} bytes", len(data), stream=stream)
-    for off in range(0, len(data), chunk):
+    off = 0
+    resumes = 0
+    while off < len(data):
         piece = data[off:off + chunk]
-        # a retry answered with E_OFFSET means the first attempt was applied and its ACK lost
-        dev.request(m.PolicyChunk(offset=off, data=piece), timeout=0.5, nack_hint=hint,
-                    on_retry_nack=lambda n: n.error == ErrorCode.E_OFFSET)
-        bar.update(off + len(piece))
+        try:
+            # a retry (same seq) of a chunk the board took is answered with its ACK again
+            dev.request(m.PolicyChunk(offset=off, data=piece), timeout=0.5, nack_hint=hint)
+        except DeviceNack as exc:
+            # E_OFFSET's detail is the offset the board expects: resume there (protocol.md)
+            expected = exc.nack.detail
+            if exc.code != ErrorCode.E_OFFSET or resumes >= MAX_RESUMES or not 0 <= expected <= len(data):
+                bar.done()
+                raise
+            resumes += 1
+            off = expected
+            continue
+        off += len(piece)
+        bar.update(off)
     try:
         dev.request(m.PolicyCommit(), timeout=5.0, retries=0, nack_hint=hint)
     except PdfsError as exc:

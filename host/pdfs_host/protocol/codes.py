@@ -1,4 +1,4 @@
-"""Numbers of protocol v1 (docs/protocol.md): message types, NACK error codes with
+"""Numbers of protocol v2 (docs/protocol.md): message types, NACK error codes with
 human texts, states, flags, events, reasons, parameters."""
 
 from __future__ import annotations

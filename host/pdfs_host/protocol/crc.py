@@ -8,7 +8,7 @@ implementation of exactly this CRC (CRC-CCITT, polynomial 0x1021, MSB first, no 
 with an initial value of 0xFFFF it is CCITT-FALSE), about 50x faster than a Python loop.
 ``crc16_reference`` is the table-driven definition, kept as the documented reference;
 tests/host/test_protocol_vectors.py checks the two against each other over random data
-and both against the shared vectors (spec/vectors/protocol_v1.json).
+and both against the shared vectors (spec/vectors/protocol_v2.json).
 """
 
 from __future__ import annotations

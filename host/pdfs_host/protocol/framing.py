@@ -1,4 +1,4 @@
-"""Frame layer of protocol v1: ``COBS(ver type seq payload crc16) 0x00``.
+"""Frame layer of the protocol (version 2): ``COBS(ver type seq payload crc16) 0x00``.
 
 :class:`FrameDecoder` is a pure byte-fed state machine (pySerial ``Packetizer`` style):
 feed it whatever bytes arrived, get back the frames that completed. It never blocks,
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from . import cobs
 from .crc import crc16
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 MAX_PAYLOAD = 240
 MIN_BODY = 5                       # ver type seq crc16
 MAX_BODY = MIN_BODY + MAX_PAYLOAD  # 245

@@ -1,4 +1,4 @@
-"""Typed messages of protocol v1, one dataclass per message type of docs/protocol.md.
+"""Typed messages of protocol v2, one dataclass per message type of docs/protocol.md.
 
 Every class has ``TYPE`` (the message type byte), ``encode_payload()`` and
 ``decode_payload(payload)``; :func:`decode_message` turns a :class:`Frame` into the right
@@ -19,7 +19,7 @@ from .framing import MAX_PAYLOAD, PROTOCOL_VERSION, Frame, encode_frame
 
 
 class MessageError(ValueError):
-    """A frame whose type or payload does not fit protocol v1."""
+    """A frame whose type or payload does not fit the protocol."""
 
     def __init__(self, code: ErrorCode, message: str, detail: int = 0) -> None:
         super().__init__(message)
@@ -222,6 +222,9 @@ class PolicyBegin(Message):
 
 MAX_CHUNK = 200
 
+#: the kinds of the board's transmit drop counters, in INFO.tx_dropped order
+TX_KINDS = ("reply", "event", "cycle", "telemetry")
+
 
 @dataclass(frozen=True)
 class PolicyChunk(Message):
@@ -286,7 +289,8 @@ class Info(Message):
         ("policy_crc32", "I"), ("policy_source", "B"), ("n_layers", "B"), ("dims", "4H"),
         ("baud", "I"), ("telemetry_hz", "H"), ("accel_lsb_per_g", "H"),
         ("gyro_lsb_per_dps_x10", "H"), ("uptime_ms", "I"), ("max_policy_bytes", "H"),
-        ("reserved", "H"))
+        ("reserved", "H"), ("tx_dropped", "4I"), ("rx_crc_errors", "I"), ("rx_framing_errors", "I"),
+        ("rx_seq_gaps", "I"), ("rx_seq_behind", "I"), ("rx_retries", "I"), ("rx_overflow_bytes", "I"))
     req_type: int
     req_seq: int
     proto_version: int
@@ -309,6 +313,22 @@ class Info(Message):
     uptime_ms: int
     max_policy_bytes: int
     reserved: int = 0
+    # the board's link counters since boot (protocol.md "Counters")
+    tx_dropped: tuple[int, int, int, int] = (0, 0, 0, 0)  # replies, events, CYCLE, TELEMETRY
+    rx_crc_errors: int = 0
+    rx_framing_errors: int = 0
+    rx_seq_gaps: int = 0
+    rx_seq_behind: int = 0
+    rx_retries: int = 0
+    rx_overflow_bytes: int = 0
+
+    def link_counters(self) -> dict[str, int]:
+        """The board's counters by name (protocol.md "Counters")."""
+        out = {f"tx_dropped_{k}": v for k, v in zip(TX_KINDS, self.tx_dropped)}
+        out.update(rx_crc_errors=self.rx_crc_errors, rx_framing_errors=self.rx_framing_errors,
+                   rx_seq_gaps=self.rx_seq_gaps, rx_seq_behind=self.rx_seq_behind,
+                   rx_retries=self.rx_retries, rx_overflow_bytes=self.rx_overflow_bytes)
+        return out
 
     @property
     def fw_version(self) -> str:
@@ -326,7 +346,7 @@ class Telemetry(Message):
         ("t_us", "I"), ("tel_seq", "I"), ("accel", "3h"), ("gyro", "3h"), ("bus_mv", "H"),
         ("current_0p1ma", "h"), ("power_mw", "H"), ("setpoint_cdeg", "3h"), ("freq_mhz", "H"),
         ("amp_cdeg", "H"), ("bias_cdeg", "h"), ("action", "3b"), ("state", "B"), ("flags", "H"),
-        ("tx_dropped", "H"), ("cycle", "H"))
+        ("tel_dropped", "H"), ("cycle", "H"))
     t_us: int
     tel_seq: int
     accel: tuple[int, int, int]
@@ -341,7 +361,7 @@ class Telemetry(Message):
     action: tuple[int, int, int]
     state: int
     flags: int
-    tx_dropped: int
+    tel_dropped: int  # TELEMETRY frames the board dropped since boot (saturating u16)
     cycle: int
 
 
@@ -408,7 +428,25 @@ HOST_TO_DEVICE = tuple(t for t in MESSAGES if 0x01 <= t <= 0x3F)
 DEVICE_TO_HOST = tuple(t for t in MESSAGES if 0x80 <= t <= 0xBF)
 
 assert all(MESSAGES[t].payload_size() <= MAX_PAYLOAD for t in MESSAGES)
-assert Info.payload_size() == 72 and Telemetry.payload_size() == 48 and Cycle.payload_size() == 68
+assert Info.payload_size() == 112 and Telemetry.payload_size() == 48 and Cycle.payload_size() == 68
+
+
+def request_error(frame: Frame) -> MessageError | None:
+    """What a board answers a CRC-good host frame with when it cannot take it, in the board's
+    order of checks (protocol.md "Replies"): the version, then the type (only host-to-device
+    types 0x01-0x3F are taken: a device-to-host type is E_UNKNOWN_TYPE too), then the length.
+    None when the frame is well-formed (its values may still be refused)."""
+    if frame.ver != PROTOCOL_VERSION:
+        return MessageError(ErrorCode.E_PROTO_VERSION,
+                            f"frame protocol version {frame.ver}, the board speaks {PROTOCOL_VERSION}",
+                            detail=PROTOCOL_VERSION)
+    if frame.type not in HOST_TO_DEVICE:
+        return MessageError(ErrorCode.E_UNKNOWN_TYPE, f"no host-to-device message type 0x{frame.type:02X}")
+    try:
+        MESSAGES[frame.type].decode_payload(frame.payload)
+    except MessageError as exc:
+        return MessageError(exc.code, str(exc))
+    return None
 
 
 def decode_message(frame: Frame) -> Message:
