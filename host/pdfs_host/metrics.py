@@ -24,6 +24,8 @@ Definitions (all from logged rows, in arrival order):
   ``tel_seq`` gaps minus ``tel_dropped`` growth (exact: ``tel_dropped`` counts telemetry
   only, protocol v2); ``board_dropped``: ``tel_dropped`` growth, telemetry samples the board
   dropped for lack of TX room;
+- ``board_link``: the board's own counters when the trial ended (``INFO``: its transmit
+  drops by kind, the CRC/framing errors, seq gaps and retries it saw), from the log's meta;
 - ``failsafe_events``: ``HOST_TIMEOUT``, ``STALE_FIX``, ``SENSOR_FAULT`` and ``BOOT``
   events inside the window, plus a reset seen only from ``tel_seq`` going back and an end
   whose event was lost but whose telemetry flags name a failsafe.
@@ -185,6 +187,9 @@ def summarize(log: TrialLog) -> dict[str, Any]:
         "build_id": log.meta.get("build_id"),
         "policy_hash": log.meta.get("policy_hash"),
         "mass_kg": MASS_KG,
+        # the board's own counters at the end (INFO, protocol.md "Counters"), None when the
+        # board did not answer then or the log predates them
+        "board_link": log.meta.get("board_link"),
     }
 
 
@@ -242,6 +247,13 @@ def _tel_dropped(r: dict) -> int:
     return r.get("tel_dropped", r.get("tx_dropped", 0)) or 0
 
 
+def _board_line(b: dict[str, int]) -> str:
+    drops = ", ".join(f"{k} {b.get('tx_dropped_' + k, 0)}" for k in ("telemetry", "reply", "event", "cycle"))
+    return (f"board counters   dropped {drops}; received crc {b.get('rx_crc_errors', 0)}, framing "
+            f"{b.get('rx_framing_errors', 0)}, seq gaps {b.get('rx_seq_gaps', 0)}, retries {b.get('rx_retries', 0)} "
+            f"(since boot)")
+
+
 def _num(v: Any, fmt: str, unit: str = "") -> str:
     if v is None:
         return "n/a"
@@ -263,6 +275,7 @@ def format_summary(s: dict[str, Any]) -> str:
         f"dropped on the board {s['board_dropped']})",
         f"corrupted frames {s['corrupted_frames']} (crc {s['crc_errors']}, framing {s['framing_errors']})",
         f"failsafe events  {s['failsafe_events']} ({fs})",
+        *([_board_line(s["board_link"])] if s.get("board_link") else []),
         f"end              {s['end_reason']}{'' if s['complete'] else ' (log incomplete)'}",
     ]
     return "\n".join(lines)

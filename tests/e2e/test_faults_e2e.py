@@ -243,6 +243,9 @@ def test_flash_and_trial_succeed_through_a_noisy_link(start_emulator, capsys, tm
     emu.stop()
     st = json.loads(emu.status_file.read_text())
     assert st["faults"]["corrupted_bytes_rx"] > 0 and st["faults"]["damaged_frames_tx"] > 0
+    # the board counted what the noise did to the host's frames, and the summary says so
+    board = summary["board_link"]
+    assert board is not None and board["rx_crc_errors"] + board["rx_framing_errors"] > 0
     sent = board_telemetry(emu.capture)
     for r in (r for r in rows_of(log) if r["kind"] == "tel"):
         assert any(row_matches(r, t) for t in sent[r["tel_seq"]]), r

@@ -289,9 +289,16 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
+        board_link = None
+        if dev.error is None:
+            try:  # the board's own counters (its drops by kind, the errors it saw): INFO
+                board_link = dev.board_counters(timeout=0.3)
+            except PdfsError:
+                pass  # a board that stopped answering: the host's counters still stand
         try:
             rec.link(dev.stats.crc_errors, dev.stats.framing_errors, dev.stats.bad_messages)
         finally:
+            end_meta.update({"board_link": board_link})
             end_meta.update({"ended_unix": time.time(), "interrupted": outcome.interrupted,
                              "failure": outcome.failure, "link": dev.stats.to_dict(),
                              "tracker_bad_lines": tracker.bad_lines})
