@@ -6,6 +6,9 @@ host/pdfs_host/protocol/. Format: the end of docs/protocol.md.
 Every expectation below is also written out by hand (CRC check value, COBS examples from
 the COBS paper, error kinds of the bad frames) and checked against the encoder/decoder
 before the file is written: the generator refuses to emit vectors it cannot confirm.
+The `exchanges` (conversations with a freshly booted board, one rule of docs/protocol.md
+each) state what the spec says the board answers; their frames are checked here, their
+answers by the conformance suite against the emulator (tests/conformance/).
 
     .venv/bin/python scripts/gen_protocol_vectors.py            # write the file
     .venv/bin/python scripts/gen_protocol_vectors.py --check    # exit 1 if it is stale
@@ -200,6 +203,108 @@ def bad_vectors() -> list[dict]:
     return out
 
 
+# ------------------------------------------------------------------ exchanges
+
+def _nack(error: str, detail: int = 0) -> dict:
+    return {"type": "NACK", "error": error, "detail": detail}
+
+
+ACK = {"type": "ACK"}
+NONE = {"type": "none"}
+INFO = {"type": "INFO"}
+
+
+def _open_loop(horizon_ms: int = 60000, flags: int = 0) -> m.StartTrial:
+    return m.StartTrial(mode=0, flags=flags, target_x_mm=1000, target_y_mm=0, horizon_ms=horizon_ms,
+                        freq_mhz=3000, amp_cdeg=2000, bias_cdeg=0)
+
+
+def exchange_list() -> list[tuple[str, str, list[tuple[bytes, dict]]]]:
+    """(name, protocol.md section, [(host frame on the wire, expected reply)])."""
+    gait = m.SetGait(freq_mhz=3000, amp_cdeg=2000, bias_cdeg=0)
+    blob_start = bytes(range(1, 11))
+    return [
+        ("version_nacked_with_the_board_version", "Framing",
+         [(m.Ping().encode(1, ver=1), _nack("E_PROTO_VERSION", 2)),
+          (m.Ping().encode(2, ver=3), _nack("E_PROTO_VERSION", 2)),
+          (m.Ping().encode(3), ACK)]),
+        ("device_types_are_unknown_to_the_device", "Framing",
+         [(m.Ack(req_type=2, req_seq=0).encode(1), _nack("E_UNKNOWN_TYPE")),
+          (encode_frame(0x81, 2, bytes(72)), _nack("E_UNKNOWN_TYPE"))]),
+        ("checks_version_then_type_then_length", "Replies",
+         [(encode_frame(0x3F, 1, b"xyz", ver=1), _nack("E_PROTO_VERSION", 2)),
+          (encode_frame(0x3F, 2, b"xyz"), _nack("E_UNKNOWN_TYPE")),
+          (encode_frame(0x03, 3, b"\x01\x02\x03"), _nack("E_BAD_LENGTH")),
+          (encode_frame(0x02, 4, b"\x00"), _nack("E_BAD_LENGTH"))]),
+        ("range_detail_is_the_field_index", "Replies",
+         [(m.SetGait(freq_mhz=999, amp_cdeg=2000, bias_cdeg=0).encode(1), _nack("E_RANGE", 0)),
+          (m.SetGait(freq_mhz=3000, amp_cdeg=3001, bias_cdeg=0).encode(2), _nack("E_RANGE", 1)),
+          (m.SetGait(freq_mhz=3000, amp_cdeg=2000, bias_cdeg=-1001).encode(3), _nack("E_RANGE", 2)),
+          (m.SetAction(action=(0, 0, 10001)).encode(4), _nack("E_RANGE", 2)),
+          (_open_loop(flags=1).encode(5), _nack("E_RANGE", 1)),
+          (_open_loop(horizon_ms=999).encode(6), _nack("E_RANGE", 4)),
+          (m.ParamSet(id=15, value=float("nan")).encode(7), _nack("E_RANGE", 1)),
+          (m.ParamSet(id=15, value=float("inf")).encode(8), _nack("E_RANGE", 1))]),
+        ("values_before_state", "Replies",
+         [(m.SetAction(action=(10001, 0, 0)).encode(1), _nack("E_RANGE", 0)),
+          (m.SetAction(action=(0, 0, 0)).encode(2), _nack("E_STATE")),
+          (_open_loop().encode(3), ACK),
+          (m.ParamSet(id=15, value=10.0).encode(4), _nack("E_RANGE", 1)),
+          (m.ParamSet(id=99, value=1.0).encode(5), _nack("E_UNKNOWN_PARAM")),
+          (m.ParamSet(id=15, value=800.0).encode(6), _nack("E_STATE")),
+          (m.PolicyBegin(size=16385, crc32=0).encode(7), _nack("E_POLICY_TOO_LARGE")),
+          (m.PolicyBegin(size=1000, crc32=0).encode(8), _nack("E_STATE")),
+          (m.PolicyRevert().encode(9), _nack("E_STATE")),
+          (_open_loop().encode(10), _nack("E_STATE")),
+          (m.Stop(reason=0).encode(11), ACK)]),
+        ("a_retry_is_answered_without_acting_twice", "Retries",
+         [(_open_loop().encode(1), ACK),
+          (_open_loop().encode(1), ACK),               # the same frame: the same ACK, one trial
+          (_open_loop().encode(2), _nack("E_STATE")),  # a new seq: a new command
+          (m.Stop(reason=0).encode(3), ACK)]),
+        ("stop_acks_when_idle", "Host to device",
+         [(m.Stop(reason=7).encode(1), ACK)]),
+        ("pos_fix_has_no_reply", "Host to device",
+         [(m.PosFix(x_0p1mm=1, y_0p1mm=2, yaw_1e4rad=3, age_ms=0).encode(1), NONE),
+          (encode_frame(0x07, 2, bytes(11)), _nack("E_BAD_LENGTH"))]),
+        ("param_set_rounds_integer_parameters", "Host to device",
+         [(m.ParamSet(id=15, value=1500.4).encode(1), {"type": "PARAM_VALUE", "value": 1500.0}),
+          (m.ParamSet(id=15, value=1500.6).encode(2), {"type": "PARAM_VALUE", "value": 1501.0}),
+          (m.ParamSet(id=15, value=199.6).encode(3), _nack("E_RANGE", 1)),
+          (m.ParamGet(id=0).encode(4), _nack("E_UNKNOWN_PARAM"))]),
+        ("set_gait_outside_a_trial_is_acked", "Host to device",
+         [(gait.encode(1), ACK), (m.Stop(reason=0).encode(2), ACK)]),
+        ("policy_upload_rules", "Host to device",
+         [(m.PolicyCommit().encode(1), _nack("E_STATE")),
+          (m.PolicyChunk(offset=0, data=blob_start).encode(2), _nack("E_STATE")),
+          (m.PolicyBegin(size=0, crc32=0).encode(3), _nack("E_POLICY_TRUNCATED")),
+          (m.PolicyBegin(size=67, crc32=0).encode(4), _nack("E_POLICY_TRUNCATED")),
+          (m.PolicyBegin(size=1000, crc32=0).encode(5), ACK),
+          (m.PolicyChunk(offset=4, data=blob_start).encode(6), _nack("E_OFFSET", 0)),
+          (m.PolicyChunk(offset=0, data=blob_start).encode(7), ACK),
+          (m.PolicyChunk(offset=100, data=blob_start).encode(8), _nack("E_OFFSET", 10)),
+          (m.PolicyChunk(offset=995, data=blob_start).encode(9), _nack("E_OFFSET", 10)),
+          (m.PolicyBegin(size=1000, crc32=0).encode(10), ACK),  # a second BEGIN restarts
+          (m.PolicyChunk(offset=10, data=blob_start).encode(11), _nack("E_OFFSET", 0)),
+          (m.PolicyCommit().encode(12), _nack("E_POLICY_TRUNCATED")),
+          (m.PolicyChunk(offset=0, data=blob_start).encode(13), _nack("E_STATE"))]),
+        ("hello_is_answered_afresh", "Retries",
+         [(m.Hello().encode(1), INFO), (m.Hello().encode(1), INFO)]),
+    ]
+
+
+def exchange_vectors() -> list[dict]:
+    out = []
+    for name, section, steps in exchange_list():
+        for wire, expect in steps:
+            frames = FrameDecoder().feed(wire)
+            if len(frames) != 1:
+                raise SystemExit(f"exchange {name}: a step is not one frame")
+        out.append({"name": name, "section": section,
+                    "steps": [{"send_hex": w.hex(), "expect": e} for w, e in steps]})
+    return out
+
+
 def build() -> dict:
     return {
         "version": VERSION,
@@ -208,6 +313,7 @@ def build() -> dict:
         "cobs": cobs_vectors(),
         "frames": frame_vectors(),
         "bad_frames": bad_vectors(),
+        "exchanges": exchange_vectors(),
     }
 
 

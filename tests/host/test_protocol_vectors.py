@@ -11,11 +11,13 @@ import pytest
 
 from pdfs_host.protocol import cobs
 from pdfs_host.protocol import messages as m
+from pdfs_host.protocol.codes import ErrorCode
 from pdfs_host.protocol.crc import crc16, crc16_reference, crc16_reference_update, crc16_update
 from pdfs_host.protocol.framing import FrameDecoder
 
 ROOT = Path(__file__).resolve().parents[2]
 VECTORS = json.loads((ROOT / "spec" / "vectors" / "protocol_v2.json").read_text())
+PROTOCOL_MD = ROOT / "docs" / "protocol.md"
 
 
 def test_vectors_file_is_current():
@@ -106,3 +108,19 @@ def test_payload_sizes_match_protocol_md():
     # CYCLE: body 3 + 68 + 2 = 73, 74 after COBS, 75 on the wire with the delimiter
     cyc = next(v for v in VECTORS["frames"] if v["name"] == "cycle")
     assert len(bytes.fromhex(cyc["wire_hex"])) == 75
+
+
+@pytest.mark.parametrize("ex", VECTORS["exchanges"], ids=lambda ex: ex["name"])
+def test_exchange_vectors_are_well_formed(ex):
+    """Each exchange names a section of protocol.md, and each step is one host frame with an
+    expectation the conformance suite can check (tests/conformance plays them on the board)."""
+    sections = {line[3:].strip() for line in PROTOCOL_MD.read_text().splitlines() if line.startswith("## ")}
+    assert any(s.startswith(ex["section"]) for s in sections), ex["section"]
+    assert ex["steps"]
+    for step in ex["steps"]:
+        frames = FrameDecoder().feed(bytes.fromhex(step["send_hex"]))
+        assert len(frames) == 1
+        e = step["expect"]
+        assert e["type"] in ("ACK", "NACK", "INFO", "PARAM_VALUE", "none")
+        if e["type"] == "NACK":
+            assert e["error"] in ErrorCode.__members__ and isinstance(e["detail"], int)
