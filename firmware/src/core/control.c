@@ -198,6 +198,16 @@ static void end_trial(pdfs_ctl_t *c, int reason, uint32_t now_us)
     pdfs_ctl_event(c, PDFS_EVT_TRIAL_ENDED, reason, now_us);
 }
 
+/* a failsafe fired: a trial ends with `reason`, a gait outside a trial ramps to rest too */
+static void failsafe_stop(pdfs_ctl_t *c, int reason, uint32_t now_us)
+{
+    if (c->state == PDFS_STATE_TRIAL) {
+        end_trial(c, reason, now_us);
+    } else {
+        pdfs_cpg_stop(&c->cpg);
+    }
+}
+
 static void push_cycle(pdfs_ctl_t *c, uint32_t now_us, uint8_t decided_by, const float *obs)
 {
     uint8_t slot;
@@ -319,7 +329,7 @@ void pdfs_ctl_tick_1ms(pdfs_ctl_t *c, uint32_t now_us)
                 (uint32_t)pdfs_param(&c->params, PDFS_PARAM_HOST_TIMEOUT_MS) * 1000u) {
             c->host_timeout_flag = true;
             pdfs_ctl_event(c, PDFS_EVT_HOST_TIMEOUT, 0, now_us);
-            pdfs_cpg_stop(&c->cpg);
+            failsafe_stop(c, PDFS_END_HOST_TIMEOUT, now_us);
         }
     }
 
@@ -331,11 +341,7 @@ void pdfs_ctl_tick_1ms(pdfs_ctl_t *c, uint32_t now_us)
     }
     if (c->ms_since_poll >= PDFS_LOOP_STALL_MS && !c->stall_stopped) {
         c->stall_stopped = true;
-        if (c->state == PDFS_STATE_TRIAL) {
-            end_trial(c, PDFS_END_HOST_TIMEOUT, now_us);
-        } else {
-            pdfs_cpg_stop(&c->cpg);
-        }
+        failsafe_stop(c, PDFS_END_HOST_TIMEOUT, now_us);
     }
 }
 
@@ -431,11 +437,11 @@ void pdfs_ctl_sample_100hz(pdfs_ctl_t *c, uint32_t now_us)
     uint32_t irq = hal_irq_save();
     if (rc_imu != PDFS_E_SENSOR && health_update(&c->imu, rc_imu)) {
         pdfs_ctl_event(c, PDFS_EVT_SENSOR_FAULT, 0, now_us);
-        end_trial(c, PDFS_END_IMU_FAULT, now_us);
+        failsafe_stop(c, PDFS_END_IMU_FAULT, now_us);
     }
     if (rc_pwr != PDFS_E_SENSOR && health_update(&c->pwr, rc_pwr)) {
         pdfs_ctl_event(c, PDFS_EVT_SENSOR_FAULT, 1, now_us);
-        end_trial(c, PDFS_END_POWER_FAULT, now_us);
+        failsafe_stop(c, PDFS_END_POWER_FAULT, now_us);
     }
     const bool faulted = c->imu.fault || c->pwr.fault;
     if (c->state == PDFS_STATE_IDLE && faulted) {

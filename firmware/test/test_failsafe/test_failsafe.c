@@ -362,6 +362,25 @@ static void test_stale_fix_holds_host_action(void **state)
     assert_false(t.flags & PDFS_FLAG_STALE_FIX);
 }
 
+static void test_sensor_fault_stops_an_idle_gait(void **state)
+{
+    (void)state;
+    h_boot();
+    uint8_t g[6];
+    h_gait(g, 3000, 2000, 0);
+    h_expect_ack(PDFS_MSG_SET_GAIT, g, 6);
+    h_run_ms_host_alive(800);
+    assert_true(g_pdfs_app.ctl.cpg.r > 0.3f);
+    const size_t mark = H.n;
+    pdfs_sim_fault_device(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_NACK);
+    h_run_ms_host_alive(600);
+    assert_true(h_find(PDFS_MSG_EVENT, PDFS_EVT_SENSOR_FAULT, mark) >= 0);
+    assert_true(h_find(PDFS_MSG_EVENT, PDFS_EVT_TRIAL_ENDED, mark) < 0);
+    assert_true(g_pdfs_app.ctl.cpg.r < 1e-3f); /* at rest, the host alive all along */
+    assert_int_equal(h_last_telemetry().state, PDFS_STATE_FAULT);
+    pdfs_sim_fault_device(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_NONE);
+}
+
 static void test_imu_nack_ends_trial(void **state)
 {
     (void)state;
@@ -436,6 +455,7 @@ int main(void)
         cmocka_unit_test_setup(test_idle_gait_host_timeout, setup),
         cmocka_unit_test_setup(test_stale_fix_holds_host_action, setup),
         cmocka_unit_test(test_imu_nack_ends_trial),
+        cmocka_unit_test(test_sensor_fault_stops_an_idle_gait),
         cmocka_unit_test(test_imu_hang_ends_trial),
         cmocka_unit_test(test_power_hang_ends_trial),
         cmocka_unit_test(test_power_nack_ends_trial),
