@@ -26,6 +26,9 @@ from pathlib import Path
 
 GENERATOR = "scripts/gen_c_vectors.py"
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "host"))
+
+from pdfs_host.protocol.codes import ErrorCode  # noqa: E402  (the one list of NACK codes)
 
 
 class VectorError(Exception):
@@ -222,6 +225,15 @@ def protocol_header(src: Path, rel: Path) -> str:
         "    uint16_t crc_errors, framing_errors;",
         "    const pv_frame_id_t *frames; uint16_t n_frames;  /* frames the decoder still yields */",
         "} pv_bad_t;",
+        "/* exchanges: one host frame, the reply the board must give (PV_EX_NONE: none) */",
+        "typedef enum { PV_EX_ACK, PV_EX_NACK, PV_EX_INFO, PV_EX_PARAM_VALUE, PV_EX_NONE } pv_ex_kind_t;",
+        "typedef struct {",
+        "    const uint8_t *wire; uint16_t wire_len;",
+        "    pv_ex_kind_t expect;",
+        "    uint8_t nack_error; uint16_t nack_detail;  /* PV_EX_NACK */",
+        "    float value;                                /* PV_EX_PARAM_VALUE */",
+        "} pv_ex_step_t;",
+        "typedef struct { const char *name, *section; const pv_ex_step_t *steps; uint16_t n_steps; } pv_exchange_t;",
         "",
     ]
     # CRC-16
@@ -292,22 +304,45 @@ def protocol_header(src: Path, rel: Path) -> str:
         )
     out.append("static const pv_bad_t pv_bad[] = {")
     out += bad_inits
-    out += ["};", f"#define PV_N_BAD {len(data['bad_frames'])}u", "", "#endif", ""]
+    out += ["};", f"#define PV_N_BAD {len(data['bad_frames'])}u", ""]
+    out += _exchanges(data.get("exchanges", []), rel)
+    out += ["#endif", ""]
     return "\n".join(out)
 
 
-_NACK_CODES = {
-    "E_UNKNOWN_TYPE": 2, "E_BAD_LENGTH": 3, "E_RANGE": 4, "E_STATE": 5, "E_UNKNOWN_PARAM": 6,
-    "E_POLICY_MAGIC": 7, "E_POLICY_VERSION": 8, "E_POLICY_SPEC": 9, "E_POLICY_SHAPE": 10,
-    "E_POLICY_CRC": 11, "E_POLICY_TRUNCATED": 12, "E_POLICY_VALUE": 13, "E_POLICY_TOO_LARGE": 14,
-    "E_OFFSET": 15, "E_FLASH": 16, "E_SENSOR": 17, "E_PROTO_VERSION": 18,
-}  # docs/protocol.md, "NACK error codes"
+_EX_KINDS = {"ACK": "PV_EX_ACK", "NACK": "PV_EX_NACK", "INFO": "PV_EX_INFO",
+             "PARAM_VALUE": "PV_EX_PARAM_VALUE", "none": "PV_EX_NONE"}
+
+
+def _exchanges(exchanges: list, rel: Path) -> list[str]:
+    out: list[str] = []
+    inits = []
+    for i, ex in enumerate(exchanges):
+        steps = []
+        for k, st in enumerate(ex["steps"]):
+            wire = bytes.fromhex(st["send_hex"])
+            e = st["expect"]
+            if e.get("type") not in _EX_KINDS:
+                raise VectorError(f"{rel}: exchanges[{i}].steps[{k}]: unknown reply type {e.get('type')!r}")
+            out.append(f"static const uint8_t pv_ex_wire_{i}_{k}[] = {{\n{_c_bytes(wire)}\n}};")
+            err = _nack_code(e["error"], rel) if e["type"] == "NACK" else 0
+            detail = int(e.get("detail", 0))
+            value = _c_float(float(e.get("value", 0.0)))
+            steps.append(f"    {{pv_ex_wire_{i}_{k}, {len(wire)}u, {_EX_KINDS[e['type']]}, {err}, {detail}u, {value}}},")
+        out.append(f"static const pv_ex_step_t pv_ex_steps_{i}[] = {{")
+        out += steps
+        out.append("};")
+        inits.append(f"    {{{_c_str(ex['name'])}, {_c_str(ex['section'])}, pv_ex_steps_{i}, {len(steps)}u}},")
+    out.append("static const pv_exchange_t pv_exchanges[] = {")
+    out += inits or ["    {NULL, NULL, NULL, 0u},"]
+    out += ["};", f"#define PV_N_EXCHANGES {len(exchanges)}u", ""]
+    return out
 
 
 def _nack_code(name: str, rel: Path) -> int:
-    if name not in _NACK_CODES:
+    if name not in ErrorCode.__members__:
         raise VectorError(f"{rel}: unknown NACK name {name!r} (docs/protocol.md lists the codes)")
-    return _NACK_CODES[name]
+    return int(ErrorCode[name])
 
 
 # --------------------------------------------------------------------- cpg_v1

@@ -420,6 +420,55 @@ static void test_values_checked_before_state(void **state)
     (void)h_expect_nack(PDFS_MSG_POLICY_REVERT, NULL, 0, 5);
 }
 
+/* The shared exchanges (spec/vectors/protocol_v2.json; the conformance suite plays the same
+ * against the emulator): each from a fresh boot, every step answered as the vector says. */
+static void test_vector_exchanges(void **state)
+{
+    (void)state;
+    for (size_t i = 0; i < PV_N_EXCHANGES; i++) {
+        const pv_exchange_t *ex = &pv_exchanges[i];
+        h_boot();
+        h_run_ms(20);
+        for (size_t k = 0; k < ex->n_steps; k++) {
+            const pv_ex_step_t *st = &ex->steps[k];
+            pdfs_frame_t req;
+            assert_int_equal(pdfs_frame_decode(st->wire, st->wire_len - 1u, &req), 0);
+            const size_t mark = H.n;
+            h_send_wire(st->wire, st->wire_len);
+            const pdfs_frame_t *r = NULL;
+            for (uint32_t t = 0; t <= 100u && r == NULL; t++) {
+                for (size_t j = mark; j < H.n && r == NULL; j++) {
+                    if (h_is_reply_to(&H.frames[j], req.type, req.seq)) {
+                        r = &H.frames[j];
+                    }
+                }
+                if (r == NULL) {
+                    h_run_ms(1);
+                }
+            }
+            static const uint8_t want_type[] = {PDFS_MSG_ACK, PDFS_MSG_NACK, PDFS_MSG_INFO,
+                                                PDFS_MSG_PARAM_VALUE, 0};
+            const int ok = st->expect == PV_EX_NONE
+                               ? r == NULL
+                               : r != NULL && r->type == want_type[st->expect] &&
+                                     (st->expect != PV_EX_NACK ||
+                                      (r->payload[2] == st->nack_error &&
+                                       pdfs_rd_u16(r->payload + 4) == st->nack_detail)) &&
+                                     (st->expect != PV_EX_PARAM_VALUE ||
+                                      pdfs_rd_f32(r->payload + 4) == st->value);
+            if (!ok) {
+                print_error("exchange %s (%s), step %zu: expected kind %d (error %u detail %u), got "
+                            "type 0x%02X error %d detail %d\n",
+                            ex->name, ex->section, k, (int)st->expect, st->nack_error,
+                            st->nack_detail, r ? r->type : 0,
+                            r && r->type == PDFS_MSG_NACK ? r->payload[2] : -1,
+                            r && r->type == PDFS_MSG_NACK ? pdfs_rd_u16(r->payload + 4) : -1);
+            }
+            assert_true(ok);
+        }
+    }
+}
+
 static void test_reboot(void **state)
 {
     (void)state;
@@ -446,6 +495,7 @@ int main(void)
         cmocka_unit_test_setup(test_params_get_set, setup),
         cmocka_unit_test_setup(test_servo_rate_param, setup),
         cmocka_unit_test_setup(test_vector_bad_frames_nack, setup),
+        cmocka_unit_test(test_vector_exchanges),
         cmocka_unit_test_setup(test_retry_answered_without_acting_twice, setup),
         cmocka_unit_test_setup(test_link_counters_in_info, setup),
         cmocka_unit_test_setup(test_values_checked_before_state, setup),
