@@ -38,6 +38,7 @@ def board(emulator):
     """The board, freshly rebooted (defaults, no trial, empty retry memory)."""
     w = Wire(emulator.port)
     try:
+        w.handshake()
         w.reboot()
         yield w
     finally:

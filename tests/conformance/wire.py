@@ -20,12 +20,16 @@ REPLIES = (m.Ack, m.Nack, m.Info, m.ParamValue)
 
 
 class Wire:
-    def __init__(self, port: str) -> None:
+    def __init__(self, port: str, wall_scale: float | None = None) -> None:
+        """wall_scale: wait `board_s * wall_scale` wall seconds instead of board time (a board
+        whose clock and TX run at another pace, as the board build under QEMU)."""
+        self.wall_scale = wall_scale
         self.transport = Transport(port)
         self.decoder = FrameDecoder()
         self.frames: list[tuple[int, m.Message]] = []   # (device seq, message)
         self.board_us: int | None = None                # t_us of the latest TELEMETRY
         self._cv = threading.Condition()
+        self._tx = threading.Lock()     # one writer at a time: a frame is never split
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._read, daemon=True)
         self._thread.start()
@@ -54,8 +58,14 @@ class Wire:
         """Writes one frame as is; returns the index of the first frame received after it."""
         with self._cv:
             mark = len(self.frames)
-        self.transport.write(wire)
+        with self._tx:
+            self.transport.write(wire)
         return mark
+
+    def idle_fill(self, n: int) -> None:
+        """n idle 0x00 bytes (not frames, not errors: protocol.md Framing)."""
+        with self._tx:
+            self.transport.write(b"\x00" * n)
 
     def next_seq(self) -> int:
         self.seq = (self.seq + 1) & 0xFF
@@ -73,7 +83,7 @@ class Wire:
         of board time (telemetry clock) and of wall time have passed (the emulator runs paced,
         --realtime; `wall_s` bounds the wait); None if none came."""
         t0 = time.monotonic()
-        deadline = t0 + wall_s
+        deadline = t0 + (wall_s if self.wall_scale is None else board_s * self.wall_scale)
         with self._cv:
             start = self.board_us
             i = since
@@ -84,8 +94,8 @@ class Wire:
                     i += 1
                 # board time, and as much wall time (a burst of late telemetry after a long
                 # flash operation moves the board clock faster than the board replies)
-                if (start is not None and self.board_us is not None and self.board_us - start > board_s * 1e6
-                        and time.monotonic() - t0 > board_s):
+                if (self.wall_scale is None and start is not None and self.board_us is not None
+                        and self.board_us - start > board_s * 1e6 and time.monotonic() - t0 > board_s):
                     return None
                 left = deadline - time.monotonic()
                 if left <= 0:
@@ -142,8 +152,19 @@ class Wire:
         assert isinstance(r, m.Info), r
         return r
 
-    def reboot(self) -> None:
-        """REBOOT, then wait for BOOT and the first telemetry after it."""
+    def handshake(self, tries: int = 20) -> m.Info:
+        """A lone delimiter (ends whatever partial frame the board holds), then HELLO until
+        INFO: the first bytes after opening a port are never assumed to arrive."""
+        self.idle_fill(1)
+        for _ in range(tries):
+            _, r = self.command(m.Hello(), wait_s=0.2)
+            if isinstance(r, m.Info):
+                return r
+        raise AssertionError("the board never answered HELLO")
+
+    def reboot(self, reason: int | None = codes.ResetReason.SOFTWARE) -> None:
+        """REBOOT, then wait for BOOT (with this reset reason unless None) and the first
+        telemetry after it."""
         mark = self.mark()
         seq, r = self.command(m.Reboot())
         assert isinstance(r, m.Ack), r
@@ -151,6 +172,6 @@ class Wire:
                          board_s=5.0, since=mark, wall_s=10.0)
         with self._cv:
             seen = [type(x).__name__ for _, x in self.frames[mark:]]
-        assert boot is not None and boot.value == codes.ResetReason.SOFTWARE, (boot, seen[:12], len(seen))
+        assert boot is not None and (reason is None or boot.value == reason), (boot, seen[:12], len(seen))
         after = self.mark()
         assert self.wait(lambda s, msg: isinstance(msg, m.Telemetry), 1.0, after) is not None
