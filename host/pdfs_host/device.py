@@ -171,7 +171,7 @@ class Device:
         times: a board that took the first one answers with the reply it gave then, without
         acting twice (protocol.md "Retries"). A NACK raises :class:`DeviceNack`, unless it
         answers a retry and ``on_retry_nack(nack)`` says the first attempt has already taken
-        effect (a board older than protocol v2 acts on a retry again).
+        effect (a retry that reached the board after its 2 s reply memory is acted on anew).
         """
         timeout = self.reply_timeout if timeout is None else timeout
         retries = self.retries if retries is None else retries
