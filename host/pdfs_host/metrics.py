@@ -21,7 +21,11 @@ Definitions (all from logged rows, in arrival order):
 - ``lost_frames``: device frames missing by seq gaps over the whole log (the gap before a
   ``BOOT`` event is a reset, not a loss); ``crc_errors``/``framing_errors``: the host's
   counters (last ``link`` row); ``corrupted_frames`` their sum; ``telemetry_lost``:
-  ``tel_seq`` gaps minus ``tx_dropped`` growth; ``board_dropped``: ``tx_dropped`` growth;
+  ``tel_seq`` gaps minus ``tel_dropped`` growth (exact: ``tel_dropped`` counts telemetry
+  only, protocol v2); ``board_dropped``: ``tel_dropped`` growth, telemetry samples the board
+  dropped for lack of TX room;
+- ``board_link``: the board's own counters when the trial ended (``INFO``: its transmit
+  drops by kind, the CRC/framing errors, seq gaps and retries it saw), from the log's meta;
 - ``failsafe_events``: ``HOST_TIMEOUT``, ``STALE_FIX``, ``SENSOR_FAULT`` and ``BOOT``
   events inside the window, plus a reset seen only from ``tel_seq`` going back and an end
   whose event was lost but whose telemetry flags name a failsafe.
@@ -183,6 +187,9 @@ def summarize(log: TrialLog) -> dict[str, Any]:
         "build_id": log.meta.get("build_id"),
         "policy_hash": log.meta.get("policy_hash"),
         "mass_kg": MASS_KG,
+        # the board's own counters at the end (INFO, protocol.md "Counters"), None when the
+        # board did not answer then or the log predates them
+        "board_link": log.meta.get("board_link"),
     }
 
 
@@ -217,10 +224,10 @@ def _link_counters(rows: list[dict]) -> dict[str, int]:
                 resets += 1
                 lost -= since_tel
             elif last_tel is not None:
-                d = max(0, r["tx_dropped"] - last_tel[1])
+                d = max(0, _tel_dropped(r) - last_tel[1])
                 dropped += d
                 tel_lost += max(0, r["tel_seq"] - last_tel[0] - 1 - d)
-            last_tel = (r["tel_seq"], r["tx_dropped"])
+            last_tel = (r["tel_seq"], _tel_dropped(r))
             since_tel = 0
     return {
         "lost_frames": lost,
@@ -232,6 +239,19 @@ def _link_counters(rows: list[dict]) -> dict[str, int]:
         "board_dropped": dropped,
         "resets": resets,
     }
+
+
+def _tel_dropped(r: dict) -> int:
+    # logs of protocol v1 boards carry tx_dropped (drops of every kind: telemetry_lost of such
+    # a log is a lower bound)
+    return r.get("tel_dropped", r.get("tx_dropped", 0)) or 0
+
+
+def _board_line(b: dict[str, int]) -> str:
+    drops = ", ".join(f"{k} {b.get('tx_dropped_' + k, 0)}" for k in ("telemetry", "reply", "event", "cycle"))
+    return (f"board counters   dropped {drops}; received crc {b.get('rx_crc_errors', 0)}, framing "
+            f"{b.get('rx_framing_errors', 0)}, seq gaps {b.get('rx_seq_gaps', 0)}, retries {b.get('rx_retries', 0)} "
+            f"(since boot)")
 
 
 def _num(v: Any, fmt: str, unit: str = "") -> str:
@@ -255,6 +275,7 @@ def format_summary(s: dict[str, Any]) -> str:
         f"dropped on the board {s['board_dropped']})",
         f"corrupted frames {s['corrupted_frames']} (crc {s['crc_errors']}, framing {s['framing_errors']})",
         f"failsafe events  {s['failsafe_events']} ({fs})",
+        *([_board_line(s["board_link"])] if s.get("board_link") else []),
         f"end              {s['end_reason']}{'' if s['complete'] else ' (log incomplete)'}",
     ]
     return "\n".join(lines)

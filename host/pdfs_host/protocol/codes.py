@@ -1,4 +1,4 @@
-"""Numbers of protocol v1 (docs/protocol.md): message types, NACK error codes with
+"""Numbers of protocol v2 (docs/protocol.md): message types, NACK error codes with
 human texts, states, flags, events, reasons, parameters."""
 
 from __future__ import annotations
@@ -61,6 +61,8 @@ class ErrorCode(enum.IntEnum):
     E_FLASH = 16
     E_SENSOR = 17
     E_PROTO_VERSION = 18
+    E_POLICY_HASH = 19
+    E_FIX_STALE = 20
 
     @property
     def text(self) -> str:
@@ -85,6 +87,8 @@ _ERROR_TEXT = {
     ErrorCode.E_FLASH: "flash erase or write failed on the board",
     ErrorCode.E_SENSOR: "a sensor on the board is faulted",
     ErrorCode.E_PROTO_VERSION: "frame protocol version not supported by the board",
+    ErrorCode.E_POLICY_HASH: "policy blob's hash field is not the SHA-256 of its payload",
+    ErrorCode.E_FIX_STALE: "the position fix is stale: the board holds the last action until fixes arrive again",
 }
 
 

@@ -29,7 +29,7 @@ from pdfs_host.device import Device, DeviceNack
 from pdfs_host.emulator import qemu_board
 from pdfs_host.emulator.pty_port import TcpPort
 from pdfs_host.errors import PdfsError
-from pdfs_host.protocol import codes
+from pdfs_host.protocol import PROTOCOL_VERSION, codes
 from pdfs_host.protocol import messages as m
 
 pytestmark = [
@@ -122,7 +122,7 @@ def test_boot_sends_boot_event_and_info(board_elf):
         boot = next(e for e in events if e.code == codes.EventCode.BOOT)
         # RCC_CSR reads 0 under QEMU: no reset flag, reported as unknown, never guessed
         assert boot.value == codes.ResetReason.UNKNOWN == info.reset_reason
-        assert info.proto_version == 1 and info.spec_id == "obs_v1" and not info.is_emulator
+        assert info.proto_version == PROTOCOL_VERSION and info.spec_id == "obs_v1" and not info.is_emulator
     assert first_frame_s < 10.0, f"first INFO after {first_frame_s:.2f} s"
 
 
