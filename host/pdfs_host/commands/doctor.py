@@ -223,6 +223,8 @@ def run_checks() -> list[Check]:
     checks.append(check_upload_tools())
     checks.append(check_compiler("qemu-x86_64", False, "int8 exactness tests on CPUs without VNNI",
                                  "apt-get install qemu-user"))
+    checks.append(check_compiler("qemu-system-arm", False, "the board ELF under QEMU (pdfs emulate --qemu)",
+                                 "apt-get install qemu-system-arm"))
     checks += check_cpu_int8()
     return checks
 
