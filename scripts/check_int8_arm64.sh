@@ -6,14 +6,15 @@
 #
 #   scripts/check_int8_arm64.sh [INT8_ONNX BLOB] [-n N]     (default: the shipped model, 2000 inputs)
 #
-# Set-up it does once (root): `dpkg --add-architecture arm64` and `apt-get update` (so that
-# apt can download arm64 packages: this changes the machine's dpkg configuration, which is why
-# the test suite does not run it), then Debian's arm64 python3.11 and its libraries unpacked
-# into $A64_ROOT (default ~/.cache/pdfs/arm64-root) and the aarch64 wheels into its site dir.
-# qemu-user 7.2 passes the host's /proc/cpuinfo through, and onnxruntime's cpuinfo probe
-# crashes on an x86 one: the script puts an arm64 /proc/cpuinfo matching each CPU model into
-# the sysroot (qemu's -L prefix is looked up first). Exit status 0 when both models give 0
-# mismatches.
+# Set-up it does once, into $A64_ROOT (default ~/.cache/pdfs/arm64-root), without touching the
+# machine's dpkg configuration: apt with its own state, cache and architecture (arm64) under
+# $A64_ROOT/apt downloads Debian's arm64 python3.11 and its libraries, which are unpacked into
+# the sysroot; pip puts the aarch64 wheels of numpy and onnxruntime (the versions this venv
+# has) into $A64_ROOT/site. qemu-user 7.2 passes the host's /proc/cpuinfo through, and
+# onnxruntime's cpuinfo probe crashes on an x86 one: the script puts an arm64 /proc/cpuinfo
+# matching each CPU model into the sysroot (qemu's -L prefix is looked up first).
+# Exit status: 0 when both models give 0 mismatches, 1 on a mismatch, 2 when the set-up
+# cannot be done (no qemu-aarch64, no network to Debian's or PyPI's packages).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=${A64_ROOT:-$HOME/.cache/pdfs/arm64-root}
@@ -29,23 +30,24 @@ DEBS=(python3.11-minimal libpython3.11-minimal libpython3.11-stdlib libc6 libgcc
 
 command -v qemu-aarch64 >/dev/null || { echo "check_int8_arm64: qemu-aarch64 missing (apt-get install qemu-user)" >&2; exit 2; }
 if [ ! -x "$ROOT/usr/bin/python3.11" ]; then
-    if ! dpkg --print-foreign-architectures | grep -qx arm64; then
-        echo "check_int8_arm64: dpkg --add-architecture arm64 && apt-get update" >&2
-        dpkg --add-architecture arm64
-        apt-get update -q >/dev/null
-    fi
-    tmp=$(mktemp -d)
-    chmod 755 "$tmp"   # apt downloads as user _apt
-    (cd "$tmp" && for p in "${DEBS[@]}"; do apt-get download -q "$p:arm64" >/dev/null; done)
-    mkdir -p "$ROOT"
-    for d in "$tmp"/*.deb; do dpkg-deb -x "$d" "$ROOT"; done
-    rm -rf "$tmp"
+    apt_dir=$ROOT/apt
+    mkdir -p "$apt_dir/state/lists/partial" "$apt_dir/cache/archives/partial" "$apt_dir/prefs" "$apt_dir/debs"
+    touch "$apt_dir/state/status"
+    APT=(apt-get -q -o "Dir::State=$apt_dir/state" -o "Dir::State::status=$apt_dir/state/status"
+         -o "Dir::Cache=$apt_dir/cache" -o "Dir::Etc::preferencesparts=$apt_dir/prefs"
+         -o APT::Architecture=arm64 -o "APT::Architectures::=arm64" -o Debug::NoLocking=1)
+    "${APT[@]}" update >/dev/null || { echo "check_int8_arm64: apt-get update (arm64) failed" >&2; exit 2; }
+    chmod 777 "$apt_dir/debs"   # apt downloads as user _apt
+    (cd "$apt_dir/debs" && "${APT[@]}" download "${DEBS[@]}" >/dev/null) \
+        || { echo "check_int8_arm64: downloading the arm64 packages failed" >&2; exit 2; }
+    for d in "$apt_dir"/debs/*.deb; do dpkg-deb -x "$d" "$ROOT"; done
 fi
 if [ ! -d "$SITE/onnxruntime" ]; then
     ver() { .venv/bin/python -c "import importlib.metadata as m; print(m.version('$1'))"; }
     "$PIP" install -q --target "$SITE" --only-binary=:all: --python-version 3.11 --implementation cp \
         --platform manylinux_2_28_aarch64 --platform manylinux2014_aarch64 --platform manylinux_2_17_aarch64 \
         "numpy==$(ver numpy)" "onnxruntime==$(ver onnxruntime)" 2>&1 | grep -v "^WARNING: Location" || true
+    [ -d "$SITE/onnxruntime" ] || { echo "check_int8_arm64: installing the aarch64 wheels failed" >&2; exit 2; }
 fi
 mkdir -p "$ROOT/proc" "$ROOT/sys/devices/system/cpu"
 echo 0 > "$ROOT/sys/devices/system/cpu/possible"

@@ -158,3 +158,26 @@ def test_8bit_weights_saturate_under_qemu_haswell(stress_8bit, summary_line):
     summary_line(f"int8 negative control (8-bit weights), qemu-x86_64 -cpu Haswell: {res['mismatches']} of {res['inputs']} differ")
     assert res["mismatches"] > 0, "an 8-bit model matched under Haswell: the saturating kernel did not run"
     assert np.isfinite(res["max_abs_diff"]) and res["max_abs_diff"] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not X86, reason="the arm64 check runs onnxruntime's aarch64 wheel under qemu-aarch64 from x86-64")
+def test_shipped_model_exact_on_arm64_under_qemu(repo_root, summary_line):
+    """scripts/check_int8_arm64.sh: Debian's arm64 python3.11 and the aarch64 wheels under
+    qemu-aarch64 as cortex-a53 (no dot product: the SMULL + SMLAL int16-pair kernel) and max
+    (SDOT, i8mm). Its first run downloads the sysroot (about a minute) into ~/.cache/pdfs;
+    skipped only when that set-up cannot be done here (exit 2: no qemu-aarch64, no network)."""
+    if shutil.which("qemu-aarch64") is None:
+        pytest.fail("qemu-aarch64 is missing: run scripts/setup.sh (it installs Debian's qemu-user)")
+    r = subprocess.run(["bash", str(repo_root / "scripts/check_int8_arm64.sh"), "models/policy_int8.onnx",
+                        "models/policy.bin", "-n", "1000"], cwd=repo_root, capture_output=True, text=True, timeout=900)
+    if r.returncode == 2:
+        pytest.skip(f"the arm64 sysroot cannot be set up here: {r.stderr.strip()[-300:]}")
+    lines = r.stdout.splitlines()
+    for cpu_line, result in zip([ln for ln in lines if ln.startswith("aarch64")],
+                                [ln for ln in lines if "vs the int8 reference" in ln]):
+        summary_line(f"int8 exactness, {cpu_line.split('; MLAS')[0]}: {result.split(': ', 1)[1]}")
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert lines.count("== qemu-aarch64 -cpu cortex-a53") == 1 and lines.count("== qemu-aarch64 -cpu max") == 1
+    assert sum(" 0 of 1000 inputs differ" in ln for ln in lines) == 2, r.stdout
+    assert any("asimddp no" in ln for ln in lines) and any("asimddp yes" in ln for ln in lines)
