@@ -1,0 +1,55 @@
+/* act_v1 and the policy's own action map, gait messages and their ranges (control_internal.h). */
+#include <math.h>
+
+#include "control_internal.h"
+
+void pdfs_action_to_gait(const float a[3], pdfs_gait_t *g)
+{
+    g->freq_hz = 3.0f + 2.0f * a[0];
+    g->amp_rad = (20.0f + 10.0f * a[1]) * DEG2RAD;
+    g->bias_rad = (10.0f * a[2]) * DEG2RAD;
+}
+
+void pdfs_gait_to_action(const pdfs_gait_t *g, float a[3])
+{
+    a[0] = (g->freq_hz - 3.0f) * 0.5f;
+    a[1] = (g->amp_rad * RAD2DEG - 20.0f) * 0.1f;
+    a[2] = (g->bias_rad * RAD2DEG) * 0.1f;
+}
+
+/* the active policy's own action map (act_offset + act_gain * a), act_v1 without one */
+void ctl_policy_action_to_gait(const pdfs_ctl_t *c, const float a[3], pdfs_gait_t *g)
+{
+    const pdfs_policy_t *p = &c->policy.active;
+    if (!c->policy.has_active || p->act_offset == NULL || p->act_gain == NULL) {
+        pdfs_action_to_gait(a, g);
+        return;
+    }
+    g->freq_hz = p->act_offset[0] + p->act_gain[0] * a[0];
+    g->amp_rad = (p->act_offset[1] + p->act_gain[1] * a[1]) * DEG2RAD;
+    g->bias_rad = (p->act_offset[2] + p->act_gain[2] * a[2]) * DEG2RAD;
+}
+
+void ctl_gait_from_msg(const pdfs_msg_gait_t *m, pdfs_gait_t *g)
+{
+    g->freq_hz = (float)m->freq_mhz * 1e-3f;
+    g->amp_rad = (float)m->amp_cdeg * 0.01f * DEG2RAD;
+    g->bias_rad = (float)m->bias_cdeg * 0.01f * DEG2RAD;
+}
+
+int ctl_check_gait(const pdfs_msg_gait_t *m, uint16_t *detail, uint16_t first_field)
+{
+    if (m->freq_mhz < PDFS_FREQ_MHZ_MIN || m->freq_mhz > PDFS_FREQ_MHZ_MAX) {
+        *detail = first_field;
+        return PDFS_E_RANGE;
+    }
+    if (m->amp_cdeg < PDFS_AMP_CDEG_MIN || m->amp_cdeg > PDFS_AMP_CDEG_MAX) {
+        *detail = (uint16_t)(first_field + 1u);
+        return PDFS_E_RANGE;
+    }
+    if (m->bias_cdeg < PDFS_BIAS_CDEG_MIN || m->bias_cdeg > PDFS_BIAS_CDEG_MAX) {
+        *detail = (uint16_t)(first_field + 2u);
+        return PDFS_E_RANGE;
+    }
+    return 0;
+}
