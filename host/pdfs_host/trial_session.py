@@ -35,7 +35,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from pdfs_host import __version__
+from pdfs_host import __version__, emulator_registry
 from pdfs_host.errors import PdfsError
 from pdfs_host.protocol import codes
 from pdfs_host.protocol import messages as m
@@ -116,6 +116,22 @@ def faulted_sensors(tel) -> str:
 
 class _Terminate(Exception):
     """SIGTERM: treated like Ctrl-C (the fish is stopped, the log closed)."""
+
+
+def resolve_tracker(port: str, tracker: str | None) -> str:
+    from pdfs_host.tracker import parse_url
+
+    if tracker:
+        parse_url(tracker)  # a malformed URL fails before the port is touched
+        return tracker
+    entry = emulator_registry.lookup(port)
+    if entry is None:
+        raise PdfsError(f"no tracker stream known for {port}",
+                        hint="pass --tracker udp://HOST:PORT, the address the tank's tracker bridge sends its fixes to")
+    if not entry.get("tracker"):
+        raise PdfsError(f"no tracker stream known for {port}: it is {entry.get('kind') or 'an emulator'} without a tank",
+                        hint="pass --tracker udp://HOST:PORT, the address a tracker (or a test's fake one) sends fixes to")
+    return entry["tracker"]
 
 
 @dataclass
@@ -506,3 +522,44 @@ def _drain(dev, tracker, rec, q, st, seconds: float, on_frame=None) -> None:
     deadline = dev.clock() + seconds
     while dev.clock() < deadline:
         _pump(dev, tracker, rec, q, st, 0.01, on_frame)
+
+
+@dataclass
+class TrialResult:
+    outcome: Outcome
+    summary: dict | None
+    """the log's summary (pdfs_host.metrics.summarize, plus "log"); None when no trial made it
+    into the log (it failed or was interrupted before the start: outcome says why)"""
+    log_error: PdfsError | None = None
+    """why the log has no summary, when summary is None"""
+
+
+def trial(ta: TrialArgs, tracker_url: str, *, device=None) -> TrialResult:
+    """One whole trial from a port: open it (or use `device`), connect, check a host policy
+    against the board, bind the tracker stream, run and log the trial, summarize the log."""
+    from pdfs_host.device import Device
+    from pdfs_host.metrics import summarize
+    from pdfs_host.tracker import TrackerStream
+    from pdfs_host.trial_log import read_log
+
+    policy = None
+    if ta.mode == Mode.HOST:
+        from pdfs_host.host_policy import HostPolicy
+        policy = HostPolicy()
+    dev = device if device is not None else Device.open(ta.port)
+    try:
+        info = dev.connect()
+        dims = tuple(info.dims[: info.n_layers + 1])
+        if policy is not None:
+            policy.check_board(info.spec_id, dims)
+        with TrackerStream(tracker_url) as tracker:
+            outcome = run_trial(dev, info, tracker, ta, policy)
+    finally:
+        if device is None:
+            dev.close()
+    try:
+        summary = summarize(read_log(ta.log))
+    except PdfsError as exc:
+        return TrialResult(outcome, None, exc)
+    summary["log"] = ta.log
+    return TrialResult(outcome, summary)

@@ -40,23 +40,51 @@ def _say(text: str) -> None:
     print(f"pdfs demo: {text}", file=sys.stderr, flush=True)
 
 
-def _pdfs(argv: list[str]) -> int:
-    from pdfs_host import cli
+def _flash(port: str, policy: Path) -> None:
+    """`pdfs flash --port P --policy FILE --force`, through the library (commands/flash.py)."""
+    from pdfs_host.commands.flash import flash_policy
+    from pdfs_host.device import Device
 
-    _say("$ pdfs " + " ".join(argv))
-    return cli.main(argv)
+    _say(f"$ pdfs flash --port {port} --policy {policy} --force")
+    with Device.open(port) as dev:
+        info = dev.connect()
+        res = flash_policy(dev, info, policy.read_bytes(), source=str(policy), force=True)
+    print(f"flashed policy {res.policy_hash} ({res.size} bytes, crc32 {res.crc32:08x}) to {port} "
+          f"in {res.seconds:.1f} s: verified")
 
 
-def _available(name: str) -> str | None:
-    """None if `pdfs NAME` can run, else why not."""
-    from pdfs_host import cli
+def _trial(port: str, log: Path, target: str, horizon: float, mode: str) -> bool:
+    """`pdfs trial ...`, through the library (pdfs_host.trial_session); True if it completed."""
+    from pdfs_host.metrics import format_summary
+    from pdfs_host.trial_session import MODES, TrialArgs, parse_target, resolve_tracker, trial
 
-    for module in cli.discover_commands():
-        if getattr(module, "name", None) == name:            # an _UnavailableCommand
-            return str(module.exc)
-        if getattr(module, "__name__", "").rsplit(".", 1)[-1] == name:
-            return None
-    return "no such command in this installation"
+    _say(f"$ pdfs trial --port {port} --log {log} --target {target} --horizon {horizon:g} --mode {mode}")
+    ta = TrialArgs(port=port, log=str(log), target=parse_target(target), horizon_s=horizon, mode=MODES[mode],
+                   gait=(3.0, 20.0), tracker=None, json=False)
+    result = trial(ta, resolve_tracker(port, None))
+    if result.summary is not None:
+        print(f"log              {log}")
+        print(format_summary(result.summary))
+        sys.stdout.flush()
+    if result.outcome.failure or result.outcome.interrupted or result.summary is None:
+        why = result.outcome.failure or ("interrupted" if result.outcome.interrupted else str(result.log_error))
+        print(f"pdfs: error: the trial did not complete: {why}", file=sys.stderr)
+        return False
+    return True
+
+
+def _plot(log: Path, png: Path) -> bool:
+    """`pdfs plot LOG -o PNG`, through the library (pdfs_host.plotting)."""
+    _say(f"$ pdfs plot {log} -o {png}")
+    try:
+        from pdfs_host.plotting import plot_log
+    except ImportError as exc:
+        _say(f"no plot: {exc} (pip install matplotlib)")
+        return False
+    from pdfs_host.trial_log import read_log
+
+    print(plot_log(read_log(log), png))
+    return True
 
 
 def run(args) -> int:
@@ -66,9 +94,6 @@ def run(args) -> int:
     policy = args.policy or root / "models" / "policy.bin"
     if not policy.is_file():
         raise PdfsError(f"no policy blob at {policy}", hint="run `pdfs export` or pass --policy FILE")
-    missing = {name: why for name in ("flash", "trial", "plot") if (why := _available(name)) is not None}
-    for name, why in missing.items():
-        _say(f"`pdfs {name}` is not available ({why}): that step is skipped")
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
 
@@ -100,22 +125,19 @@ def run(args) -> int:
         port = port_file.read_text().strip()
         _say(f"emulator ready on {port}")
 
-        steps = [
-            # --force: upload even when the compiled-in policy is the same blob, so the demo shows
-            # the upload, the board-side validation and the verification
-            ("flash", ["flash", "--port", port, "--policy", str(policy), "--force"]),
-            ("trial", ["trial", "--port", port, "--log", str(log), "--target", args.target,
-                       "--horizon", f"{args.horizon:g}", "--mode", args.mode]),
-        ]
-        for name, argv in steps:
-            if name in missing:
-                failed.append(name)
-                continue
-            rc = _pdfs(argv)
-            if rc != 0:
-                failed.append(name)
-                if name == "flash":
-                    raise PdfsError("`pdfs flash` failed; the demo stops here", hint=f"the emulator's log: {emu_log}")
+        # --force: upload even when the compiled-in policy is the same blob, so the demo shows
+        # the upload, the board-side validation and the verification
+        try:
+            _flash(port, policy)
+        except PdfsError as exc:
+            raise PdfsError(f"flashing the policy failed: {exc.message}; the demo stops here",
+                            hint=exc.hint or f"the emulator's log: {emu_log}") from None
+        try:
+            if not _trial(port, log, args.target, args.horizon, args.mode):
+                failed.append("trial")
+        except PdfsError as exc:
+            print(exc.render(), file=sys.stderr)
+            failed.append("trial")
     finally:
         if emu.poll() is None:
             emu.send_signal(signal.SIGTERM)
@@ -124,11 +146,8 @@ def run(args) -> int:
             except subprocess.TimeoutExpired:
                 emu.kill()
                 emu.wait()
-    if log.exists():
-        if "plot" in missing:
-            failed.append("plot")
-        elif _pdfs(["plot", str(log), "-o", str(png)]) != 0:
-            failed.append("plot")
+    if log.exists() and not _plot(log, png):
+        failed.append("plot")
     _say(f"files in {out}/: " + ", ".join(p.name for p in sorted(out.iterdir()) if p.is_file()))
     if failed:
         _say("incomplete: " + ", ".join(f"`pdfs {n}`" for n in failed) + " did not succeed (see above)")

@@ -7,11 +7,10 @@ from __future__ import annotations
 import json
 import sys
 
-from pdfs_host import emulator_registry
 from pdfs_host.errors import PdfsError
 from pdfs_host.protocol.codes import Mode
 from pdfs_host.trial_session import (DEFAULT_GAIT, EXIT_INTERRUPTED, EXIT_TRIAL_ABORTED, MODES, TrialArgs,
-                                     parse_gait, parse_target, run_trial)
+                                     parse_gait, parse_target, resolve_tracker, trial)
 
 
 def register(subparsers) -> None:
@@ -49,49 +48,13 @@ def check_args(args) -> TrialArgs:
                      mode=mode, gait=gait, tracker=args.tracker, json=args.json)
 
 
-def resolve_tracker(port: str, tracker: str | None) -> str:
-    from pdfs_host.tracker import parse_url
-
-    if tracker:
-        parse_url(tracker)  # a malformed URL fails before the port is touched
-        return tracker
-    entry = emulator_registry.lookup(port)
-    if entry is None:
-        raise PdfsError(f"no tracker stream known for {port}",
-                        hint="pass --tracker udp://HOST:PORT, the address the tank's tracker bridge sends its fixes to")
-    if not entry.get("tracker"):
-        raise PdfsError(f"no tracker stream known for {port}: it is {entry.get('kind') or 'an emulator'} without a tank",
-                        hint="pass --tracker udp://HOST:PORT, the address a tracker (or a test's fake one) sends fixes to")
-    return entry["tracker"]
-
-
 def run(args) -> int:
-    from pdfs_host.device import Device
-    from pdfs_host.metrics import format_summary, summarize
-    from pdfs_host.tracker import TrackerStream
-    from pdfs_host.trial_log import read_log
+    from pdfs_host.metrics import format_summary
 
     ta = check_args(args)
-    tracker_url = resolve_tracker(ta.port, ta.tracker)
-    policy = None
-    if ta.mode == Mode.HOST:
-        from pdfs_host.host_policy import HostPolicy
-        policy = HostPolicy()
-
-    dev = Device.open(ta.port)
-    try:
-        info = dev.connect()
-        dims = tuple(info.dims[: info.n_layers + 1])
-        if policy is not None:
-            policy.check_board(info.spec_id, dims)
-        with TrackerStream(tracker_url) as tracker:
-            outcome = run_trial(dev, info, tracker, ta, policy)
-    finally:
-        dev.close()
-
-    try:
-        summary = summarize(read_log(ta.log))
-    except PdfsError:
+    result = trial(ta, resolve_tracker(ta.port, ta.tracker))
+    outcome = result.outcome
+    if result.summary is None:
         # no trial in the log (it failed or was interrupted before the start): say why
         if outcome.interrupted:
             print(f"pdfs: interrupted before the trial started; the log {ta.log} holds what arrived",
@@ -99,8 +62,8 @@ def run(args) -> int:
             return EXIT_INTERRUPTED
         if outcome.failure:
             raise PdfsError(outcome.failure, hint=outcome.hint) from None
-        raise
-    summary["log"] = ta.log
+        raise result.log_error
+    summary = result.summary
     if summary["fixes"] and summary["duration_s"] > 0:
         fix_rate = summary["fixes"] / summary["duration_s"]
         if fix_rate < 20.0:
