@@ -55,6 +55,8 @@ def register(subparsers) -> None:
     p.add_argument("--realtime", action="store_true", help="pace virtual time to the wall clock")
     p.add_argument("--faults", metavar="SPEC", default="", help="faults to inject (grammar below)")
     p.add_argument("--flow", metavar="SPEC", default=None, help="the plant's flow perturbations (below)")
+    p.add_argument("--plant", type=Path, metavar="FILE", default=None,
+                   help="PlantParams overrides TOML (e.g. the fish `pdfs plant fit` wrote; docs/plant.md)")
     p.add_argument("--seed", type=int, default=0, metavar="N",
                    help="seed of everything random (plant, sensors, tracker, faults); default 0")
     p.add_argument("--tcp", type=int, metavar="PORT", default=None,
@@ -91,7 +93,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-HIL_ONLY = (("faults", ""), ("flow", None), ("realtime", False), ("tracker", None), ("flash", None),
+HIL_ONLY = (("faults", ""), ("flow", None), ("plant", None), ("realtime", False), ("tracker", None), ("flash", None),
             ("volatile_flash", False), ("baud", None), ("status", None), ("tx_capture", None))
 
 
@@ -178,6 +180,9 @@ def run(args) -> int:
             FlowSpec.parse(args.flow)
         except (FlowSpecError, ValueError) as exc:
             raise PdfsError(f"bad --flow {args.flow!r}: {exc}", hint="see `pdfs emulate --help` (FLOW)") from None
+    if args.plant is not None:
+        from pdfs_host.emulator.runner import _plant_overrides
+        _plant_overrides(args.plant)   # a bad file is one error line before anything starts
     if not 1 <= args.chunk_ms <= 5:
         raise PdfsError(f"--chunk-ms {args.chunk_ms}: must be 1..5")
     if not 0 < args.lookahead_ms <= 10_000:
@@ -207,7 +212,7 @@ def run(args) -> int:
     opts = EmulatorOptions(realtime=args.realtime, faults=faults, flow=args.flow, seed=args.seed,
                            flash_path=args.flash, volatile_flash=args.volatile_flash, baud=args.baud,
                            chunk_us=args.chunk_ms * 1000, lookahead_s=args.lookahead_ms / 1000.0,
-                           status_path=args.status, tx_capture=args.tx_capture)
+                           status_path=args.status, tx_capture=args.tx_capture, plant=args.plant)
     say = (lambda text: None) if args.quiet else print_event
     emu = Emulator(opts, on_event=say)
     registered: list[str] = []

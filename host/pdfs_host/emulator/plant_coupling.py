@@ -33,7 +33,11 @@ def derive_seed(seed: int, purpose: str) -> int:
 
 class PlantCoupling:
     def __init__(self, *, seed: int, flow: str | None = None, start_pose=START_POSE, chunk_us: int = 5000,
-                 mount: ImuMount | None = None, servos: ServoBank | None = None, tracker_kwargs: dict | None = None) -> None:
+                 mount: ImuMount | None = None, servos: ServoBank | None = None, tracker_kwargs: dict | None = None,
+                 params=None, imu_bias: dict | None = None) -> None:
+        """params: the PlantParams (default the shipped ones); imu_bias: the IMU part's constant
+        biases ({"accel_bias_m_s2": 3 floats, "gyro_bias_rad_s": 3 floats}, either optional: an
+        overrides file's [imu] table) in place of the ones the IMU model draws from the seed."""
         try:
             from pdfs_train.plant import FishPlant, FlowSpec, ImuModel, PlantParams, Tracker
             from pdfs_train.plant.power import PowerModel
@@ -42,7 +46,7 @@ class PlantCoupling:
                             hint="run `bash scripts/setup.sh` (installs mujoco and the training package)") from exc
 
         flow_spec = FlowSpec.parse(flow) if flow else None
-        self.params = PlantParams()
+        self.params = params or PlantParams()
         self.plant = FishPlant(params=self.params, flow=flow_spec, seed=derive_seed(seed, "plant"))
         self.plant.reset(seed=derive_seed(seed, "plant.reset"), pose=tuple(float(v) for v in start_pose))
         self.dt = float(self.params.dt)
@@ -50,6 +54,9 @@ class PlantCoupling:
         # samples at; between draws the same error rides on the moving truth (read_imu).
         self._imu_every = max(1, round(10_000 / chunk_us))
         self.imu_model = ImuModel(seed=derive_seed(seed, "imu"), rate_hz=1e6 / (chunk_us * self._imu_every))
+        for key, attr in (("accel_bias_m_s2", "accel_bias"), ("gyro_bias_rad_s", "gyro_bias")):
+            if imu_bias and key in imu_bias:
+                setattr(self.imu_model, attr, np.array(imu_bias[key], dtype=float))
         self._imu_calls = 0
         self._imu_err = (np.zeros(3), np.zeros(3))
         self.tracker = Tracker(seed=derive_seed(seed, "tracker"), **(tracker_kwargs or {}))

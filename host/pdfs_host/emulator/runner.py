@@ -99,6 +99,7 @@ class EmulatorOptions:
     tx_capture: Path | None = None
     start_pose: tuple[float, float, float] = START_POSE
     library: Path | None = None             # None: located/built by firmware_lib
+    plant: Path | None = None               # PlantParams overrides TOML (pdfs_train.plant.overrides)
 
 
 class _Output:
@@ -163,8 +164,10 @@ class Emulator:
             raise PdfsError(f"the firmware library runs its UART at {self.baud} baud, not {options.baud}",
                             hint=f"{self.fw.source_path} was built for {self.baud}; unset PDFS_FW_LIB or rebuild it "
                                  f"for --baud {options.baud}")
+        overrides = _plant_overrides(options.plant)
         self.plant = PlantCoupling(seed=options.seed, flow=options.flow, start_pose=options.start_pose,
-                                   chunk_us=options.chunk_us)
+                                   chunk_us=options.chunk_us, params=overrides.params() if overrides else None,
+                                   imu_bias=overrides.imu if overrides else None)
         self.nsteps = self.plant.steps_for(options.chunk_us)
         self.chunk_us = options.chunk_us
         self.counts = FaultCounts()
@@ -521,6 +524,18 @@ class Emulator:
         if self._flash_lock is not None:
             self._flash_lock.close()
             self._flash_lock = None
+
+
+def _plant_overrides(path: Path | None):
+    """The overrides file's content (PlantParams values, [imu] biases), or None."""
+    if path is None:
+        return None
+    from pdfs_train.plant.overrides import OverridesError, load_overrides
+
+    try:
+        return load_overrides(path)
+    except OverridesError as exc:
+        raise PdfsError(f"--plant: {exc}", hint="docs/plant.md, 'Fitting the plant to a fish', lists the keys") from None
 
 
 def _port_name(port) -> str:
