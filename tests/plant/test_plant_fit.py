@@ -1,0 +1,113 @@
+"""`pdfs plant fit` (pdfs_train.plant.fit, pdfs_host.log_series): files that are not trial logs
+are refused, logs that cannot inform a constant say so, the clocks are aligned, and the
+constants of a hidden emulated fish come back (tests/plant/test_plant_fit_recovery.py has the
+end-to-end runs against `pdfs emulate --plant`)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from pdfs_host import cli
+from pdfs_host.errors import PdfsError
+from pdfs_host.log_series import series_from_log
+from pdfs_host.trial_log import write_rows
+from pdfs_train.plant import FishPlant, PlantParams
+from pdfs_train.plant.fit import FIT_DEFAULT, LogSeries, clock_offset, fit
+
+META = {"format": "pdfs-trial-log-1", "accel_lsb_per_g": 8192, "gyro_lsb_per_dps_x10": 655, "mode": "open-loop"}
+
+
+def synthetic(params: PlantParams, f_hz: float, amp_deg: float, seconds: float, seed: int,
+              tracker_lag_s: float = 0.0, emulator: bool = False) -> LogSeries:
+    """A log-like series from a FishPlant at `params` (5 ms servo frames, telemetry at 100 Hz,
+    fixes at 50 Hz with 2 mm / 0.01 rad noise, IMU noise, tracker clock = board + lag)."""
+    rng = np.random.default_rng(seed)
+    plant = FishPlant(params=params, seed=seed)
+    plant.reset(seed=seed, pose=(1.0, 0.5, 0.3))
+    a = math.radians(amp_deg)
+
+    def setpoint(tk):
+        ramp = min(1.0, max(0.0, (tk - 0.5) / 0.5)) if f_hz else 0.0
+        ph = 2 * math.pi * f_hz * max(tk - 0.5, 0.0)
+        return (0.3 * ramp * a * math.sin(ph), 0.6 * ramp * a * math.sin(ph - 0.9), ramp * a * math.sin(ph - 1.8))
+
+    t, sp_log, acc, gyr, pw, fix = [], [], [], [], [], []
+    e_prev, p_last = plant.energy_j, plant.power_w()
+    for k in range(int(round(seconds / 0.005))):
+        tk = 0.2 + k * 0.005  # board time = plant time + 0.2
+        if k % 2 == 0:
+            # the board's timing (fit.SETPOINT_LAG_S, SENSOR_LAG_S): a sample at tk reports the
+            # setpoint latched for the next frame, the IMU now and the power of the last chunk
+            t.append(tk)
+            sp_log.append(setpoint(tk + 0.005))
+            sf, w = plant.imu_truth()
+            acc.append(sf + [0.1, -0.05, 0.02] + rng.normal(0, 0.03, 3))
+            gyr.append(w + [0.01, 0.0, -0.02] + rng.normal(0, 7e-4, 3))
+            pw.append(p_last)
+        plant.step(setpoint(tk), 5)
+        p_last, e_prev = (plant.energy_j - e_prev) / 0.005, plant.energy_j
+        if k % 4 == 3:
+            x, y, yaw = plant.pose()
+            fix.append((plant.t + 0.2 + tracker_lag_s, x + rng.normal(0, 0.002), y + rng.normal(0, 0.002),
+                        yaw + rng.normal(0, 0.01)))
+    fix = np.array(fix)
+    return LogSeries(name=f"synthetic-{f_hz:g}Hz", t=np.array(t), setpoints=np.array(sp_log), accel=np.array(acc),
+                     gyro=np.array(gyr), power=np.array(pw), fix_t=fix[:, 0], fix_xy=fix[:, 1:3],
+                     fix_yaw=np.unwrap(fix[:, 3]), emulator=emulator)
+
+
+def test_files_that_are_not_trial_logs_are_refused(tmp_path):
+    txt = tmp_path / "notes.txt"
+    txt.write_text("hello\n")
+    csv = tmp_path / "other.csv"
+    csv.write_text("a,b\n1,2\n")
+    nometa = tmp_path / "nometa.csv"
+    write_rows(nometa, {"format": "something-else"}, [{"kind": "host", "host_t": 0.0, "note": "x"}])
+    short = tmp_path / "short.csv"
+    write_rows(short, META, [{"kind": "tel", "host_t": 0.0, "board_t": 1.0 + 0.01 * i, "accel_x": 0, "accel_y": 0,
+                              "accel_z": 8192, "gyro_x": 0, "gyro_y": 0, "gyro_z": 0, "power_mw": 1600,
+                              "setpoint0_cdeg": 0, "setpoint1_cdeg": 0, "setpoint2_cdeg": 0} for i in range(50)])
+    for path, words in ((txt, "extension '.txt'"), (csv, "not a pdfs trial log"),
+                        (nometa, "not a pdfs trial log"), (short, "only 0.49 s of telemetry"),
+                        (tmp_path / "missing.csv", "does not exist")):
+        with pytest.raises(PdfsError) as exc:
+            series_from_log(path)
+        assert words in str(exc.value), (path, str(exc.value))
+    out = tmp_path / "fit.toml"
+    assert cli.main(["plant", "fit", str(csv), "--out", str(out)]) != 0 and not out.exists()
+
+
+def test_clock_offset_is_found_from_the_heading():
+    s = synthetic(PlantParams(), 3.0, 20.0, 4.0, seed=1, tracker_lag_s=0.137)
+    lag, corr = clock_offset(s)
+    assert corr > 0.95 and lag == pytest.approx(0.137, abs=0.003)
+
+
+def test_a_fish_at_rest_informs_only_the_electronics():
+    s = synthetic(PlantParams(electronics_idle_w=1.9), 0.0, 0.0, 3.0, seed=2, emulator=True)
+    res = fit([s], names=FIT_DEFAULT)
+    assert set(res.not_informed) == {"drag_scale", "thrust_factor", "added_mass_factor", "servo_kp_nm_rad"}
+    assert all("held at" in why for why in res.not_informed.values())
+    assert res.names == ("electronics_idle_w",)
+    assert res.values["electronics_idle_w"] == pytest.approx(1.9, rel=0.01)
+    assert res.values["drag_scale"] == PlantParams().drag_scale
+    assert res.imu["accel_bias_m_s2"] == pytest.approx([0.1, -0.05, 0.02], abs=0.01)
+
+
+def test_hidden_constants_come_back_from_synthetic_logs():
+    hidden = PlantParams(drag_scale=0.6, thrust_factor=0.75, added_mass_factor=1.3, servo_kp_nm_rad=16.0,
+                         electronics_idle_w=2.0)
+    logs = [synthetic(hidden, 3.0, 20.0, 5.0, seed=3), synthetic(hidden, 1.5, 30.0, 5.0, seed=4)]
+    res = fit(logs, names=FIT_DEFAULT)
+    assert not res.not_informed
+    for name in FIT_DEFAULT:
+        got, want = res.values[name], getattr(hidden, name)
+        assert got == pytest.approx(want, rel=0.05), name
+        assert 0 < res.sigma[name] < 0.1 * want
+    for c in ("surge", "accel_x", "power"):
+        assert res.rms_after[c] < 0.5 * res.rms_before[c]
+    assert res.imu["gyro_bias_rad_s"] == pytest.approx([0.01, 0.0, -0.02], abs=2e-3)
