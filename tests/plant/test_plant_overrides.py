@@ -92,3 +92,19 @@ def test_emulator_plant_uses_the_file(tmp_path):
     assert pc.plant.params.servo_kp_nm_rad == 16.0
     assert pc.imu_model.gyro_bias.tolist() == [0.01, -0.02, 0.03]
     assert PlantCoupling(seed=0).imu_model.gyro_bias.tolist() != [0.01, -0.02, 0.03]
+
+
+def test_training_config_takes_the_file(tmp_path):
+    from pdfs_train.config import ConfigError, TrainConfig
+    from pdfs_train.envs.plant_env import PlantVecEnv
+
+    f = tmp_path / "fish.toml"
+    f.write_text("drag_scale = 0.61\n")
+    cfg = TrainConfig.from_dict({"task": {"plant_file": str(f)}}).validate()
+    assert cfg.task.plant_params().drag_scale == 0.61
+    env = PlantVecEnv(1, cfg.task, seed=0)
+    assert env.sim.params.drag_scale == 0.61
+    assert PlantVecEnv(1, TrainConfig().task, seed=0).sim.params.drag_scale == PlantParams().drag_scale
+    f.write_text("drag_scale = 61\n")
+    with pytest.raises(ConfigError, match="task.plant_file: .*drag_scale: 61 is outside its range"):
+        TrainConfig.from_dict({"task": {"plant_file": str(f)}}).validate()

@@ -179,8 +179,20 @@ class TaskConfig:
     """time-limit truncation (bootstrapped), a cap above any horizon at 5 Hz (100 cycles)"""
     flow: str = ""
     """FlowSpec string for the plant environment ("" = still water)"""
+    plant_file: str = ""
+    """PlantParams overrides TOML for the plant environment and the dataset ("" = the shipped
+    plant), e.g. the fitted fish `pdfs plant fit` wrote (docs/plant.md, "Fitting the plant to a
+    fish"); a relative path is taken from the working directory"""
     mass_kg: float = 1.4839
     g: float = 9.81
+
+    def plant_params(self):
+        """The PlantParams of `plant_file` (None: the shipped plant)."""
+        if not self.plant_file:
+            return None
+        from pdfs_train.plant.overrides import load_overrides
+
+        return load_overrides(self.plant_file).params()
 
     @property
     def alpha_beta(self) -> tuple[float, float]:
@@ -393,6 +405,12 @@ def _check(c: TrainConfig) -> None:
                 FlowSpec.parse(spec)
             except FlowSpecError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
+    from pdfs_train.plant.overrides import OverridesError
+
+    try:
+        c.task.plant_params()
+    except OverridesError as exc:
+        raise ConfigError(f"task.plant_file: {exc}") from None
 
 
 # ---- presets ---------------------------------------------------------------------------

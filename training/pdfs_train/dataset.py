@@ -192,13 +192,14 @@ def record(cfg: TrainConfig, log=print) -> Dataset:
     energy = np.zeros((E, K))
     flows = np.empty(E, dtype=object)
     actions = gait_schedule(E, K, ds, cfg.surrogate.mode_tol, rng)
+    params = cfg.task.plant_params()  # task.plant_file: a fitted fish, or None (the shipped plant)
     cycles = 0
     for g0 in range(0, E, n_fish):
         idx = np.arange(g0, min(E, g0 + n_fish))
         flow = ""
         if ds.flow_fraction > 0 and rng.uniform() < ds.flow_fraction:
             flow = str(rng.choice(list(ds.flow_specs)))
-        sim = CycleSim(len(idx), flow=flow, seed=derive_seed(cfg.seed, f"dataset-plant-{g0}"))
+        sim = CycleSim(len(idx), flow=flow, seed=derive_seed(cfg.seed, f"dataset-plant-{g0}"), params=params)
         sim.reset()
         pose[idx, 0] = sim.pose()
         tm[idx, 0] = sim.time()

@@ -27,7 +27,8 @@ class PlantVecEnv(gym.vector.VectorEnv):
     def __init__(self, num_envs: int, task: TaskConfig, seed: int = 0, flow: str | list[str] | None = None,
                  params=None):
         """flow: one FlowSpec string for every fish, or a list dealt out round-robin (fish i
-        gets flow[i % len(flow)]); None: `task.flow`."""
+        gets flow[i % len(flow)]); None: `task.flow`. params: PlantParams; None:
+        `task.plant_file`'s (the shipped plant when that is empty)."""
         self.num_envs = int(num_envs)
         self.task = task
         self.alpha, self.beta = task.alpha_beta
@@ -36,7 +37,7 @@ class PlantVecEnv(gym.vector.VectorEnv):
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
-        self._params = params
+        self._params = params if params is not None else task.plant_params()
         self._seed(seed)
         self.episodes: list[dict] = []
         self.steps = 0
