@@ -1,11 +1,10 @@
 """`pdfs plant fit` (pdfs_train.plant.fit, pdfs_host.log_series): files that are not trial logs
-are refused, logs that cannot inform a constant say so, the clocks are aligned, and the
-constants of a hidden emulated fish come back (tests/plant/test_plant_fit_recovery.py has the
-end-to-end runs against `pdfs emulate --plant`)."""
+are refused, logs that cannot inform a constant say so, and the clocks are aligned, on
+synthetic series from a FishPlant. The recovery of a hidden fish's constants is
+tests/plant/test_plant_fit_recovery.py (end to end, against `pdfs emulate --plant`)."""
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
@@ -22,16 +21,17 @@ META = {"format": "pdfs-trial-log-1", "accel_lsb_per_g": 8192, "gyro_lsb_per_dps
 
 
 def synthetic(params: PlantParams, f_hz: float, amp_deg: float, seconds: float, seed: int,
-              tracker_lag_s: float = 0.0, emulator: bool = False) -> LogSeries:
+              tracker_lag_s: float = 0.0, emulator: bool = False, stop_s: float = math.inf) -> LogSeries:
     """A log-like series from a FishPlant at `params` (5 ms servo frames, telemetry at 100 Hz,
-    fixes at 50 Hz with 2 mm / 0.01 rad noise, IMU noise, tracker clock = board + lag)."""
+    fixes at 50 Hz with 2 mm / 0.01 rad noise, IMU noise, tracker clock = board + lag); the gait
+    starts at board time 0.5 s and stops (0.3 s ramp, then coasting) at stop_s."""
     rng = np.random.default_rng(seed)
     plant = FishPlant(params=params, seed=seed)
     plant.reset(seed=seed, pose=(1.0, 0.5, 0.3))
     a = math.radians(amp_deg)
 
     def setpoint(tk):
-        ramp = min(1.0, max(0.0, (tk - 0.5) / 0.5)) if f_hz else 0.0
+        ramp = min(1.0, max(0.0, (tk - 0.5) / 0.5), max(0.0, 1.0 - (tk - stop_s) / 0.3)) if f_hz else 0.0
         ph = 2 * math.pi * f_hz * max(tk - 0.5, 0.0)
         return (0.3 * ramp * a * math.sin(ph), 0.6 * ramp * a * math.sin(ph - 0.9), ramp * a * math.sin(ph - 1.8))
 
@@ -96,18 +96,3 @@ def test_a_fish_at_rest_informs_only_the_electronics():
     assert res.values["electronics_idle_w"] == pytest.approx(1.9, rel=0.01)
     assert res.values["drag_scale"] == PlantParams().drag_scale
     assert res.imu["accel_bias_m_s2"] == pytest.approx([0.1, -0.05, 0.02], abs=0.01)
-
-
-def test_hidden_constants_come_back_from_synthetic_logs():
-    hidden = PlantParams(drag_scale=0.6, thrust_factor=0.75, added_mass_factor=1.3, servo_kp_nm_rad=16.0,
-                         electronics_idle_w=2.0)
-    logs = [synthetic(hidden, 3.0, 20.0, 5.0, seed=3), synthetic(hidden, 1.5, 30.0, 5.0, seed=4)]
-    res = fit(logs, names=FIT_DEFAULT)
-    assert not res.not_informed
-    for name in FIT_DEFAULT:
-        got, want = res.values[name], getattr(hidden, name)
-        assert got == pytest.approx(want, rel=0.05), name
-        assert 0 < res.sigma[name] < 0.1 * want
-    for c in ("surge", "accel_x", "power"):
-        assert res.rms_after[c] < 0.5 * res.rms_before[c]
-    assert res.imu["gyro_bias_rad_s"] == pytest.approx([0.01, 0.0, -0.02], abs=2e-3)

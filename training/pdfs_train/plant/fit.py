@@ -51,6 +51,7 @@ CHUNK_S = 0.005          # the servo frame: setpoints are held this long (as the
 SETPOINT_LAG_S = 0.005
 SENSOR_LAG_S = 0.0
 WINDOW_S = 0.5
+ONSET_S = 1.5  # left out after the fish starts to swim from rest (prepare)
 BURN_S = 2.0   # a log that starts with the fish moving: its first BURN_S are left out of the
 #   comparison (the replay starts the plant's hidden states, joints, the Jones lag and the wake
 #   memory, afresh; the fish's own carry its last trial's history, docs/plant.md "Fitting")
@@ -153,9 +154,12 @@ def _start_state(s: LogSeries, offset: float, t0: float) -> tuple[tuple, tuple]:
 
 def at_rest(s: LogSeries, offset: float, t0: float) -> bool:
     """Whether the fish is at rest at t0: its setpoints are zero and the fixes from 0.3 s before
-    t0 until it starts to move show it still (under 2 cm/s and 0.05 rad/s). A fish at rest is
-    replayed from rest exactly: a velocity estimated from the fixes' noise would stir the tail
-    and wake states of the plant that the real start does not."""
+    t0 until it starts to move show it still (under 2 cm/s and 0.05 rad/s; in a gentle current
+    a fish let go at the start drifts far slower). A fish at rest is replayed from rest exactly:
+    a velocity estimated from the fixes' noise would stir the tail and wake states of the plant,
+    which the real start does not. A moving fish carries hidden states (the joints' motion, the
+    Jones lag, the wake memory of its last gait) that the replay starts afresh: its first BURN_S
+    are left out of the comparison."""
     if np.any(s.setpoints[s.t <= t0 + 1e-9][-1:] != 0):
         return False
     moving = np.flatnonzero(np.any(s.setpoints != 0, axis=1) & (s.t > t0))
@@ -230,7 +234,13 @@ def prepare(s: LogSeries, offset: float, corr: float) -> Prepared:
     t0, t1 = window_of(s, offset)
     burn = 0.0 if at_rest(s, offset, t0) else BURN_S
     t0 += burn
-    tel = np.flatnonzero((s.t >= t0) & (s.t <= t1))
+    # the first ONSET_S of swimming from rest are left out: whether the plant's wake memory
+    # counts a zero crossing of the tail's first twitch depends on details below what the
+    # logged setpoints resolve (docs/plant.md, "Fitting", "Limits")
+    moving = np.flatnonzero(np.any(s.setpoints != 0, axis=1) & (s.t >= t0))
+    onset = float(s.t[moving[0]]) if len(moving) and not burn else math.inf
+    skip = lambda tt: (tt >= onset) & (tt < onset + ONSET_S)  # noqa: E731
+    tel = np.flatnonzero((s.t >= t0) & (s.t <= t1) & ~skip(s.t))
     tb = s.fix_t - offset
     bounds = np.arange(t0, t1 + 1e-9, WINDOW_S)
     idx = []
@@ -244,7 +254,7 @@ def prepare(s: LogSeries, offset: float, corr: float) -> Prepared:
                          f"{len(tel)} telemetry samples with fixes" + (f" after the first {burn:g} s (the fish "
                                                                        "was moving at the start)" if burn else ""))
     a, b = idx[:-1], idx[1:]
-    keep = (tb[b] - tb[a]) < 1.5 * WINDOW_S
+    keep = ((tb[b] - tb[a]) < 1.5 * WINDOW_S) & ~skip(tb[a]) & ~skip(tb[b]) & ~((tb[a] < onset) & (tb[b] > onset))
     a, b = a[keep], b[keep]
     yaw_a = s.fix_yaw[a]
     d = s.fix_xy[b] - s.fix_xy[a]
@@ -404,7 +414,7 @@ def fit(series: list[LogSeries], names=FIT_DEFAULT, base: PlantParams | None = N
     # covariance: per channel, samples weighted by 1 / (residual variance x autocorrelation time)
     values, sigma = dict(prior), {}
     if which:
-        rows, off = [], 0
+        off = 0
         info = np.zeros((len(which), len(which)))
         for c in used:
             m = len(meas_all[c])
@@ -413,7 +423,6 @@ def fit(series: list[LogSeries], names=FIT_DEFAULT, base: PlantParams | None = N
             var = float(np.mean(r1[c] ** 2)) * _autocorr_time(r1[c])
             if var > 0:
                 info += jc.T @ jc / var
-            rows.append(c)
         try:
             cov = np.linalg.inv(info)
             sx = np.sqrt(np.maximum(np.diag(cov), 0.0))

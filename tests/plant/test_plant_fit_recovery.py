@@ -1,0 +1,60 @@
+"""Recovery: trial logs from `pdfs emulate --plant hidden.toml` (five constants changed by 25-33 %
+at once, and the IMU biases) give the hidden constants back through `pdfs plant fit`: within
+10 % in still water; under a current (inflow 0.05 m/s) the servo, added-mass and electronics
+constants within 10 % but drag_scale and thrust_factor only within 25 % (measured 1-11 % and
+5-18 % over runs: the fish drifts at the start, docs/plant.md "Fitting the plant to a fish",
+"Limits"). The logs come from real `pdfs trial` runs against `pdfs emulate` in fast mode, whose
+virtual timing depends on the host's, so a run's logs are not bitwise repeatable; the seeds are
+fixed. bench/plant_fit_recovery.py is the longer version."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pdfs_host import cli
+from pdfs_host.fit_trials import PROTOCOL, run_trial
+from pdfs_train.plant.overrides import load_overrides
+
+HIDDEN = {"drag_scale": 0.6, "thrust_factor": 0.75, "added_mass_factor": 1.3, "servo_kp_nm_rad": 16.0,
+          "electronics_idle_w": 2.0}
+HIDDEN_IMU = {"accel_bias_m_s2": [0.15, -0.1, 0.2], "gyro_bias_rad_s": [0.01, -0.02, 0.03]}
+
+
+def hidden_file(path):
+    lines = [f"{k} = {v}" for k, v in HIDDEN.items()] + ["", "[imu]"]
+    lines += [f"{k} = {v}" for k, v in HIDDEN_IMU.items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("flow", ["", "inflow=0.05"])
+def test_hidden_constants_come_back(flow, tmp_path, capsys):
+    hidden = hidden_file(tmp_path / "hidden.toml")
+    # the protocol of docs/plant.md: open-loop gaits across f and A, a turn; each ends with a
+    # stop and coast; one log as MCAP, the others CSV
+    logs = [run_trial(t, tmp_path, hidden, seed=20 + i, flow=flow, ext=".mcap" if t.mode == "onboard" else ".csv")
+            for i, t in enumerate(PROTOCOL)]
+    out = tmp_path / "fitted.toml"
+    argv = ["plant", "fit", *map(str, logs), "--out", str(out), "--json"] + (["--flow", flow] if flow else [])
+    assert cli.main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["not_informed"] == {} and doc["weak"] == []
+    for name, want in HIDDEN.items():
+        got = doc["values"][name]
+        tol = 0.25 if flow and name in ("drag_scale", "thrust_factor") else 0.10
+        assert abs(got / want - 1) < tol, (name, got, want)
+        assert 0 < doc["sigma"][name] < 0.1 * want
+    for key, want in HIDDEN_IMU.items():
+        assert doc["imu"][key] == pytest.approx(want, abs=0.01 if key == "accel_bias_m_s2" else 0.006), key
+    for channel, before in doc["residuals"]["before"].items():
+        assert doc["residuals"]["after"][channel] <= before * 1.05, channel
+    assert doc["residuals"]["after"]["power"] < 0.2 * doc["residuals"]["before"]["power"]
+    assert all(abs(lg["clock_offset_s"]) < 0.005 for lg in doc["logs"])  # the emulator's clocks are one
+    # the file holds the same values, and the emulator, sweep and training take it
+    written = load_overrides(out)
+    for name in HIDDEN:
+        assert written.values[name] == pytest.approx(doc["values"][name], rel=1e-5)
+    assert written.imu["gyro_bias_rad_s"] == pytest.approx(doc["imu"]["gyro_bias_rad_s"], abs=1e-6)
