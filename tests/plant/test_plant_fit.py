@@ -96,3 +96,36 @@ def test_a_fish_at_rest_informs_only_the_electronics():
     assert res.values["electronics_idle_w"] == pytest.approx(1.9, rel=0.01)
     assert res.values["drag_scale"] == PlantParams().drag_scale
     assert res.imu["accel_bias_m_s2"] == pytest.approx([0.1, -0.05, 0.02], abs=0.01)
+
+
+def test_the_command_prints_and_writes_a_resting_fish(tmp_path, capsys):
+    """A synthetic log file (as `pdfs trial` writes it) of a fish at rest: the table names the
+    uninformed constants, the electronics and IMU biases are fitted, the TOML holds them."""
+    from pdfs_train.plant.overrides import load_overrides
+    from pdfs_train.plant.sensors import G
+
+    s = synthetic(PlantParams(electronics_idle_w=1.8), 0.0, 0.0, 3.0, seed=5, emulator=True)
+    rows = []
+    for i, t in enumerate(s.t):
+        a = np.round(s.accel[i] / G * 8192).astype(int)
+        g = np.round(np.degrees(s.gyro[i]) * 65.5).astype(int)
+        rows.append({"kind": "tel", "host_t": float(t), "board_t": float(t), "accel_x": int(a[0]), "accel_y": int(a[1]),
+                     "accel_z": int(a[2]), "gyro_x": int(g[0]), "gyro_y": int(g[1]), "gyro_z": int(g[2]),
+                     "power_mw": int(round(s.power[i] * 1000)), "setpoint0_cdeg": 0, "setpoint1_cdeg": 0,
+                     "setpoint2_cdeg": 0})
+    for t, (x, y), yaw in zip(s.fix_t, s.fix_xy, s.fix_yaw):
+        rows.append({"kind": "fix", "host_t": float(t), "fix_t": float(t), "x_m": float(x), "y_m": float(y),
+                     "yaw_rad": float(yaw)})
+    rows.sort(key=lambda r: r["host_t"])
+    log = tmp_path / "rest.csv"
+    write_rows(log, {**META, "emulator": True}, rows)
+    out = tmp_path / "fish.toml"
+    assert cli.main(["plant", "fit", str(log), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "drag_scale" in text and "not informed" in text and "electronics_idle_w" in text
+    assert "residual (RMS)" in text and f"wrote {out}" in text
+    written = load_overrides(out)
+    assert set(written.values) == {"electronics_idle_w"}
+    assert written.values["electronics_idle_w"] == pytest.approx(1.8, rel=0.01)
+    assert written.imu["accel_bias_m_s2"] == pytest.approx([0.1, -0.05, 0.02], abs=0.01)
+    assert "not informed by these logs (kept at the prior): drag_scale" in out.read_text()

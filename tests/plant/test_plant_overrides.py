@@ -108,3 +108,22 @@ def test_training_config_takes_the_file(tmp_path):
     f.write_text("drag_scale = 61\n")
     with pytest.raises(ConfigError, match="task.plant_file: .*drag_scale: 61 is outside its range"):
         TrainConfig.from_dict({"task": {"plant_file": str(f)}}).validate()
+
+
+def test_dataset_records_the_fitted_fish(tmp_path):
+    import dataclasses
+
+    import numpy as np
+
+    from pdfs_train.config import quick_config
+    from pdfs_train.dataset import record
+
+    cfg = quick_config()
+    cfg.dataset = dataclasses.replace(cfg.dataset, n_episodes=4, cycles_per_episode=3, n_fish=4, flow_fraction=0.0)
+    shipped = record(cfg, log=lambda s: None)
+    f = tmp_path / "draggy.toml"
+    f.write_text("drag_scale = 1.5\n")
+    cfg.task = dataclasses.replace(cfg.task, plant_file=str(f))
+    draggy = record(cfg, log=lambda s: None)
+    dist = lambda d: np.linalg.norm(d.pose[:, -1, :2] - d.pose[:, 0, :2], axis=1)  # noqa: E731
+    assert np.all(dist(draggy) < dist(shipped))
