@@ -81,6 +81,20 @@ def test_files_that_are_not_trial_logs_are_refused(tmp_path):
     assert cli.main(["plant", "fit", str(csv), "--out", str(out)]) != 0 and not out.exists()
 
 
+@pytest.mark.parametrize("argv, words", [
+    (["--flow", "inflow=0.05,gust=0.2"], "only a steady inflow"),
+    (["--flow", "lateral=0.2"], "only a steady inflow"),
+    (["--flow", "inflow=x"], "--flow"),
+    (["--params", "drag_scale,mass"], "--params: mass cannot be fitted"),
+    (["--max-evals", "0"], "--max-evals 0"),
+])
+def test_bad_options_are_one_clear_line(argv, words, tmp_path, capsys):
+    out = tmp_path / "fit.toml"
+    assert cli.main(["plant", "fit", str(tmp_path / "x.csv"), "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0].startswith("pdfs: error: ") and words in err[0] and not out.exists()
+
+
 def test_clock_offset_is_found_from_the_heading():
     s = synthetic(PlantParams(), 3.0, 20.0, 4.0, seed=1, tracker_lag_s=0.137)
     lag, corr = clock_offset(s)

@@ -82,6 +82,14 @@ def test_commands_refuse_a_bad_file_in_one_line(cmd, tmp_path, capsys):
     assert err[0].startswith("pdfs: error: --plant:") and "drag_scale" in err[0] and "outside its range" in err[0]
 
 
+def test_emulator_refuses_a_dt_its_chunks_cannot_hold(tmp_path, capsys):
+    f = tmp_path / "dt.toml"
+    f.write_text("dt = 0.0007\n")
+    assert cli.main(["emulate", "--volatile-flash", "--plant", str(f)]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "dt 0.0007 s does not divide" in err[0]
+
+
 def test_emulator_plant_uses_the_file(tmp_path):
     from pdfs_host.emulator.plant_coupling import PlantCoupling
 

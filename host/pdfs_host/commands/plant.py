@@ -154,6 +154,11 @@ def run_fit(args) -> int:
         flow = FlowSpec.parse(args.flow)
     except FlowSpecError as exc:
         raise PdfsError(f"--flow: {exc}", hint="see docs/plant.md, 'Flow perturbations'", exit_code=2) from None
+    if flow.gust_frac is not None or flow.lateral_hz is not None or flow.jets:
+        raise PdfsError(f"--flow {args.flow}: only a steady inflow can be replayed",
+                        hint="gusts and the wave-maker are random (their realisation is not in the log), a jet's "
+                             "time is not the log's; give the tank's mean current, e.g. --flow inflow=0.05",
+                        exit_code=2)
     if args.max_evals < 1:
         raise PdfsError(f"--max-evals {args.max_evals}: must be >= 1", exit_code=2)
     if not args.out.parent.exists():

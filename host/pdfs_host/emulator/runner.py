@@ -533,9 +533,14 @@ def _plant_overrides(path: Path | None):
     from pdfs_train.plant.overrides import OverridesError, load_overrides
 
     try:
-        return load_overrides(path)
+        ov = load_overrides(path)
     except OverridesError as exc:
         raise PdfsError(f"--plant: {exc}", hint="docs/plant.md, 'Fitting the plant to a fish', lists the keys") from None
+    dt = ov.values.get("dt")
+    if dt is not None and abs(1e-3 / dt - round(1e-3 / dt)) > 1e-9:
+        raise PdfsError(f"--plant: {path}: dt {dt:g} s does not divide the emulator's 1 ms chunks",
+                        hint="use a dt of 1 ms / N, or leave dt out")
+    return ov
 
 
 def _port_name(port) -> str:
