@@ -1,8 +1,9 @@
 """System identification of the plant from trial logs (`pdfs plant fit`, docs/plant.md).
 
 Each log (a `LogSeries`: pdfs_host.log_series reads one from a trial log) is replayed through
-a FishPlant: its logged joint setpoints, interpolated (cubic) onto the 5 ms servo-frame grid,
-drive the plant from the pose and velocity the first fixes give; the plant's tracked pose,
+a FishPlant: its logged joint setpoints, interpolated (PCHIP, which keeps a held zero zero)
+onto the 5 ms servo-frame grid, drive the plant from the pose and velocity the first fixes
+give (from rest exactly when the fish is still: `at_rest`); the plant's tracked pose,
 IMU and bus power are compared with the log's, and `scipy.optimize.least_squares` (trust
 region reflective, log-parameters, bounded) minimises the mismatch over the chosen
 PlantParams fields (default `FIT_DEFAULT`).
@@ -15,6 +16,9 @@ the square root of its sample count, so that every channel weighs the same whate
   spoil every later comparison), and `turn`: the heading change over the same windows;
 - `accel_x`, `accel_y`, `gyro_z`: the IMU at every telemetry sample;
 - `power`: the bus power at every telemetry sample.
+
+Left out: the first BURN_S of a log whose fish is already moving, and the first ONSET_S after
+a start from rest (the plant's hidden states, below what a log resolves: docs/plant.md).
 
 The six IMU biases are fitted by variable projection: for given physics constants, each
 bias is the mean of measured minus simulated (accel z and gyro x, y hold only a bias in a
