@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 from pdfs_train.plant import FishPlant, PlantBatch, cstep
-from pdfs_train.plant import model as plant_model
+from pdfs_train.plant import engine as plant_engine
 
-pytestmark = pytest.mark.skipif(plant_model.resolve_backend(None) != "c", reason="the C plant kernel does not build here")
+pytestmark = pytest.mark.skipif(plant_engine.resolve_backend(None) != "c", reason="the C plant kernel does not build here")
 
 FLOWS = {
     "still": None,
@@ -144,7 +144,7 @@ def test_backend_choice_and_errors(monkeypatch):
 
 def test_no_compiler_falls_back_with_a_warning_unless_c_is_asked_for(monkeypatch, tmp_path, caplog):
     monkeypatch.setattr(cstep, "_lib", None)
-    monkeypatch.setattr(plant_model, "_fallback_logged", False)
+    monkeypatch.setattr(plant_engine, "_fallback_logged", False)
     monkeypatch.setenv("PDFS_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     monkeypatch.delenv("PDFS_PLANT_BACKEND", raising=False)

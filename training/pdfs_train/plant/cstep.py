@@ -1,6 +1,6 @@
 """The plant's stepping loop and explicit force model in C (`csrc/plant_step.c`), via ctypes.
 
-`CLink(engine)` binds one `_Engine` (model.py) to the C kernel: the kernel reads and writes the
+`CLink(engine)` binds one `_Engine` (engine.py) to the C kernel: the kernel reads and writes the
 engine's own NumPy arrays (state, sensors, energy, running sums, applied forces, the tail
 force's lag and wake states) and steps one mjData per fish with MuJoCo's C API, so one call
 runs every physics step of a `step()` for every fish, on `nthread` threads, outside Python.
@@ -16,7 +16,7 @@ cache folder keyed by the source hash, the flags, the compiler's version and MuJ
 and path (`$PDFS_CACHE_DIR`, else `$XDG_CACHE_HOME/pdfs`, else `~/.cache/pdfs`; the same root
 as the PPO kernel, `ppo/ckernel.py`), `plant_step/<key>/plant_step.so`. `load()` raises
 `PlantBackendUnavailable` with the reason when there is no compiler, no MuJoCo headers or the
-build fails; the plant then logs one warning and runs the Python engine (model.py).
+build fails; the plant then logs one warning and runs the Python engine (engine.py).
 """
 
 from __future__ import annotations
@@ -175,11 +175,11 @@ def open_library(path: Path) -> ctypes.CDLL:
 def _check_constants(lib: ctypes.CDLL, path: Path) -> None:
     """The constants plant_step.c keeps must equal their Python sources: a change made in one
     place only is an error here, not a silent difference between the engines."""
-    from . import flow, model, wake
+    from . import engine, flow, mjcf, wake
 
-    want = [*wake.JONES_A, *wake.JONES_B, math.pi, model.H_FLOW, flow.JET_RAMP_FRACTION,
-            *model._ACC_X, model._CUM[0], model._CUM[1], model.SENSOR_LAYOUT["te_vel"],
-            model.SENSOR_LAYOUT["te_vel"] + 1, *model._VEL_X, *model._VEL_Y]
+    want = [*wake.JONES_A, *wake.JONES_B, math.pi, engine.H_FLOW, flow.JET_RAMP_FRACTION,
+            *engine._ACC_X, engine._CUM[0], engine._CUM[1], mjcf.SENSOR_LAYOUT["te_vel"],
+            mjcf.SENSOR_LAYOUT["te_vel"] + 1, *engine._VEL_X, *engine._VEL_Y]
     out = (ctypes.c_double * 64)()
     lib.plant_constants.argtypes = [_fp, ctypes.c_int]
     lib.plant_constants.restype = ctypes.c_int
@@ -187,7 +187,7 @@ def _check_constants(lib: ctypes.CDLL, path: Path) -> None:
     got = list(out[:k])
     if got != [float(x) for x in want]:
         raise RuntimeError(f"{path}: plant_step.c's constants {got} differ from the Python model's {want}; "
-                           "change both (wake.py JONES_*, flow.py JET_RAMP_FRACTION, model.py H_FLOW and "
+                           "change both (wake.py JONES_*, flow.py JET_RAMP_FRACTION, engine.py H_FLOW and "
                            "the sensor layout)")
 
 
@@ -250,7 +250,7 @@ class CLink:
         self._keep: list = []
         self._gust_fields: list = []  # [field, gust period, its fish as (engine index, local row), table pointed to]
         self._step1 = self.lib.plant_step1
-        from .model import H_FLOW  # model imports this module
+        from .engine import H_FLOW  # engine imports this module
 
         self._h = H_FLOW
         # worker threads kept between calls (none for one thread); freed by close()

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .cpg import Cpg
-from .model import FishPlant, PlantBatch, _Engine
+from .engine import _Engine
+from .model import FishPlant, PlantBatch
 
 __all__ = ["CycleRunner", "CycleStats"]
 

@@ -25,6 +25,7 @@ import tomllib
 from dataclasses import fields
 from pathlib import Path
 
+from .mjcf import INTEGRATORS as MJCF_INTEGRATORS
 from .params import PlantParams
 
 __all__ = ["OverridesError", "PlantOverrides", "load_overrides", "format_overrides", "FIELD_RANGES"]
@@ -73,7 +74,7 @@ FIELD_RANGES: dict[str, tuple[float, float]] = {
     "battery_ocv_v": (3.0, 30.0),
     "battery_r_ohm": (0.0, 2.0),
 }
-INTEGRATORS = ("implicitfast", "euler")
+INTEGRATORS = tuple(MJCF_INTEGRATORS)  # the integrators load_model knows
 IMU_KEYS = ("accel_bias_m_s2", "gyro_bias_rad_s")
 _FIELDS = {f.name: f for f in fields(PlantParams)}
 _DEFAULTS = PlantParams()
