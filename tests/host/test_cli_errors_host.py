@@ -8,6 +8,11 @@ from pdfs_host.cli import main
 @pytest.mark.parametrize("argv, code, needle", [
     (["trial", "--port", "/dev/ttyPDFS_NOPE", "--log", "x.csv", "--target", "1", "--horizon", "5",
       "--tracker", "udp://127.0.0.1:0"], 1, "does not exist"),
+    # the order a user fixes things: a missing port is said before the tracker is looked for
+    (["trial", "--port", "/dev/ttyPDFS_NOPE", "--log", "x.csv", "--target", "1", "--horizon", "5"], 1,
+     "port /dev/ttyPDFS_NOPE does not exist"),
+    (["trial", "--port", "/dev/ttyPDFS_NOPE", "--log", "x.csv", "--target", "1", "--horizon", "5",
+      "--tracker", "nope"], 1, "udp://HOST:PORT"),
     (["trial", "--port", "socket://127.0.0.1:1", "--log", "x.csv", "--target", "1", "--horizon", "5",
       "--tracker", "udp://127.0.0.1:0"], 1, "nothing is listening"),
     (["trial", "--port", "/dev/null", "--log", "x.csv", "--target", "a,b", "--horizon", "5"], 2, "--target"),

@@ -51,8 +51,18 @@ def check_args(args) -> TrialArgs:
 def run(args) -> int:
     from pdfs_host.metrics import format_summary
 
+    from pdfs_host.device import Device
+    from pdfs_host.tracker import parse_url
+
+    # checks in the order a user fixes things: the options, then the port, then the tracker
     ta = check_args(args)
-    result = trial(ta, resolve_tracker(ta.port, ta.tracker))
+    if ta.tracker:
+        parse_url(ta.tracker)  # a malformed URL fails before the port is touched
+    dev = Device.open(ta.port)
+    try:
+        result = trial(ta, resolve_tracker(ta.port, ta.tracker), device=dev)
+    finally:
+        dev.close()
     outcome = result.outcome
     if result.summary is None:
         # no trial in the log (it failed or was interrupted before the start): say why
