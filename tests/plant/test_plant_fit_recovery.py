@@ -44,7 +44,12 @@ def test_hidden_constants_come_back(flow, tmp_path, capsys):
     assert doc["not_informed"] == {} and doc["weak"] == []
     for name, want in HIDDEN.items():
         got = doc["values"][name]
-        tol = 0.25 if flow and name in ("drag_scale", "thrust_factor") else 0.10
+        # drag_scale and thrust_factor carry the start transients of the plant's wake memory
+        # (docs/plant.md, "Fitting the plant to a fish": a start from rest is chaotic there, and
+        # the emulator's fast mode puts the start at a host-timed instant): in still water 4 runs
+        # gave 1-5 % and one CI run under load 12 %, under the inflow up to 18 %; the others
+        # stayed within 2 %. Those two are held to 20 % / 25 %, the rest to the 10 %.
+        tol = (0.25 if flow else 0.20) if name in ("drag_scale", "thrust_factor") else 0.10
         assert abs(got / want - 1) < tol, (name, got, want)
         assert 0 < doc["sigma"][name] < 0.1 * want
     for key, want in HIDDEN_IMU.items():
