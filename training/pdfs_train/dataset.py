@@ -178,39 +178,72 @@ def _steer(n, cfg: DatasetConfig, rng) -> np.ndarray:
 
 # ---- recording ----------------------------------------------------------------------------
 
-def record(cfg: TrainConfig, log=print) -> Dataset:
-    """Runs the plant under the gait schedules of `cfg.dataset` (seeded by cfg.seed)."""
-    from pdfs_train.envs.plant_runner import CycleSim
-
-    ds, t0 = cfg.dataset, time.perf_counter()
+def record_plan(cfg: TrainConfig):
+    """What `record` draws from the dataset stream before any plant runs: the gait schedules
+    (E, K, 3) and, per group of n_fish episodes, its episode indices and FlowSpec. The groups
+    are then independent (each its own plant, seeded by its first episode) and may run on any
+    worker; `split_episodes` draws from the same stream after them, as it always has."""
+    ds = cfg.dataset
     rng = np_rng(cfg.seed, "dataset")
     E, K, n_fish = ds.n_episodes, ds.cycles_per_episode, ds.n_fish
+    actions = gait_schedule(E, K, ds, cfg.surrogate.mode_tol, rng)
+    groups = []
+    for g0 in range(0, E, n_fish):
+        flow = ""
+        if ds.flow_fraction > 0 and rng.uniform() < ds.flow_fraction:
+            flow = str(rng.choice(list(ds.flow_specs)))
+        groups.append((g0, min(E, g0 + n_fish), flow))
+    return actions, groups, rng
+
+
+def record_group(seed: int, g0: int, actions: np.ndarray, flow: str) -> dict:
+    """One group of episodes (actions (n, K, 3), the first episode's index g0) on its own plant:
+    the same arrays whichever process runs it."""
+    from pdfs_train.envs.plant_runner import CycleSim
+
+    n, K = actions.shape[:2]
+    S = len(STATE_FIELDS)
+    state = np.zeros((n, K + 1, S), np.float32)
+    pose = np.zeros((n, K + 1, 3))
+    tm = np.zeros((n, K + 1))
+    energy = np.zeros((n, K))
+    sim = CycleSim(n, flow=flow, seed=derive_seed(seed, f"dataset-plant-{g0}"))
+    sim.reset()
+    pose[:, 0] = sim.pose()
+    tm[:, 0] = sim.time()
+    for k in range(K):
+        st = sim.run_cycle(actions[:, k])
+        state[:, k + 1] = st.state
+        pose[:, k + 1] = st.end_pose
+        tm[:, k + 1] = st.end_time
+        energy[:, k] = st.energy_j
+    return {"state": state, "pose": pose, "time": tm, "energy": energy}
+
+
+def record(cfg: TrainConfig, log=print, pool=None) -> Dataset:
+    """Runs the plant under the gait schedules of `cfg.dataset` (seeded by cfg.seed). `pool`
+    (`pdfs_train.workers`) spreads the groups of episodes over its workers; each group's
+    arrays are bitwise those of a run on one worker."""
+    from pdfs_train.workers import SerialPool
+
+    ds, t0 = cfg.dataset, time.perf_counter()
+    pool = pool or SerialPool()
+    E, K = ds.n_episodes, ds.cycles_per_episode
     S = len(STATE_FIELDS)
     state = np.zeros((E, K + 1, S), np.float32)
     pose = np.zeros((E, K + 1, 3))
     tm = np.zeros((E, K + 1))
     energy = np.zeros((E, K))
     flows = np.empty(E, dtype=object)
-    actions = gait_schedule(E, K, ds, cfg.surrogate.mode_tol, rng)
-    cycles = 0
-    for g0 in range(0, E, n_fish):
-        idx = np.arange(g0, min(E, g0 + n_fish))
-        flow = ""
-        if ds.flow_fraction > 0 and rng.uniform() < ds.flow_fraction:
-            flow = str(rng.choice(list(ds.flow_specs)))
-        sim = CycleSim(len(idx), flow=flow, seed=derive_seed(cfg.seed, f"dataset-plant-{g0}"))
-        sim.reset()
-        pose[idx, 0] = sim.pose()
-        tm[idx, 0] = sim.time()
-        for k in range(K):
-            st = sim.run_cycle(actions[idx, k])
-            state[idx, k + 1] = st.state
-            pose[idx, k + 1] = st.end_pose
-            tm[idx, k + 1] = st.end_time
-            energy[idx, k] = st.energy_j
-            cycles += len(idx)
-        flows[idx] = flow
-        log(f"dataset: episodes {idx[-1] + 1}/{E} ({cycles} cycles, {time.perf_counter() - t0:.0f} s)")
+    actions, groups, rng = record_plan(cfg)
+    jobs = [(g0, (cfg.seed, g0, actions[g0:g1], flow)) for g0, g1, flow in groups]
+    done = 0
+    for g0, res in pool.imap_unordered(record_group, jobs):
+        g1 = next(b for a, b, _ in groups if a == g0)
+        state[g0:g1], pose[g0:g1], tm[g0:g1], energy[g0:g1] = res["state"], res["pose"], res["time"], res["energy"]
+        flows[g0:g1] = next(f for a, _, f in groups if a == g0)
+        done += g1 - g0
+        log(f"dataset: episodes {done}/{E} ({done * K} cycles, {time.perf_counter() - t0:.0f} s)")
     split = split_episodes(E, ds.split, rng)
     meta = {"seed": cfg.seed, "config": cfg.to_dict(), "episodes": E, "cycles_per_episode": K,
             "transitions": E * K, "wall_s": round(time.perf_counter() - t0, 2),

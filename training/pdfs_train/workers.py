@@ -1,0 +1,130 @@
+"""Where independent pieces of a run go: one process after another, or Ray tasks.
+
+A pool has `imap_unordered(fn, jobs)`: `jobs` is a list of (key, args), each `fn(*args)` a
+pure function of its arguments (its own seeds inside), and it yields (key, result) as results
+come in. The results do not depend on the pool, only their order does; callers put them in
+place by key.
+
+  SerialPool()                          in this process, in order (no Ray needed)
+  RayPool(workers=W)                    a local Ray (`ray.init` on this machine's CPUs, no
+                                        dashboard), at most W tasks at once
+  RayPool(workers=W, address="H:P")     joins a running cluster (`ray start --head`)
+
+Ray retries a task whose worker process died (`max_retries`), and a task is a pure function
+of its arguments, so a retried task returns what the first attempt would have. Ctrl-C in the
+driver cancels the tasks still running and stops Ray before it propagates.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+
+MAX_RETRIES = 3
+"""attempts after the first for a task whose worker process died (Ray's own default)"""
+
+
+class WorkersError(RuntimeError):
+    def __init__(self, message: str, hint: str | None = None):
+        super().__init__(message)
+        self.hint = hint
+
+
+def ray_available() -> bool:
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class SerialPool:
+    kind = "serial"
+    workers = 1
+    address = None
+
+    def imap_unordered(self, fn, jobs):
+        for key, args in jobs:
+            yield key, fn(*args)
+
+    def close(self) -> None:
+        pass
+
+    def describe(self) -> dict:
+        return {"pool": self.kind, "workers": self.workers}
+
+
+def check_address(address: str, timeout_s: float = 3.0) -> None:
+    """One clear error for an address nothing listens on (ray.init would wait a minute)."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        raise WorkersError(f"--ray {address!r} is not HOST:PORT", hint="the address `ray start --head` printed, e.g. 10.0.0.5:6379")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise WorkersError(f"no Ray cluster at {address} ({exc.strerror or exc})",
+                           hint="start one with `ray start --head` there, or leave --ray out to run locally") from None
+
+
+class RayPool:
+    kind = "ray"
+
+    def __init__(self, workers: int | None = None, address: str | None = None, log=None):
+        try:
+            import ray
+        except ImportError:
+            raise WorkersError("Ray is not installed", hint="pip install -e '.[ray]'") from None
+        self._ray = ray
+        self.address = address
+        if address:
+            check_address(address)
+            ray.init(address=address, include_dashboard=False, log_to_driver=True, ignore_reinit_error=True)
+            cpus = int(ray.cluster_resources().get("CPU", 1))
+        else:
+            cpus = int(workers or os.cpu_count() or 1)
+            ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=True, ignore_reinit_error=True)
+        self.workers = max(1, min(int(workers or cpus), cpus))
+        if log is not None:
+            where = f"the cluster at {address}" if address else "a local Ray"
+            log(f"workers: {self.workers} Ray worker(s) on {where} ({cpus} CPUs)")
+
+    def imap_unordered(self, fn, jobs):
+        ray = self._ray
+        remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(fn)
+        todo = list(jobs)
+        running: dict = {}
+        try:
+            while todo or running:
+                while todo and len(running) < self.workers:
+                    key, args = todo.pop(0)
+                    running[remote.remote(*args)] = key
+                ready, _ = ray.wait(list(running), num_returns=1)
+                for ref in ready:
+                    key = running.pop(ref)
+                    yield key, ray.get(ref)
+        except BaseException:
+            for ref in running:
+                ray.cancel(ref, force=True)
+            raise
+
+    def close(self) -> None:
+        if self._ray.is_initialized():
+            self._ray.shutdown()
+
+    def describe(self) -> dict:
+        return {"pool": self.kind, "workers": self.workers, "address": self.address}
+
+
+def make_pool(workers: int | None, address: str | None, log=print):
+    """RayPool where Ray is installed (or an address asks for it), else SerialPool with a note."""
+    if workers is not None and workers < 1:
+        raise WorkersError(f"--workers {workers} is not a positive number", hint="use 1 or more")
+    if address is None and workers == 1:
+        return SerialPool()
+    if not ray_available():
+        if address:
+            raise WorkersError(f"--ray {address} needs Ray, which is not installed", hint="pip install -e '.[ray]'")
+        log("workers: Ray is not installed; running one piece after another (pip install -e '.[ray]' to run them in parallel)")
+        return SerialPool()
+    return RayPool(workers, address, log=log)
