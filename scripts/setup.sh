@@ -82,7 +82,7 @@ PY
 }
 if [ "$want" != "$have" ] || ! installed_ok; then
   say "pip install -e '.[train,dev]' (pyproject.toml changed or install incomplete)"
-  "$VENV/bin/python" -m pip install --progress-bar off -q -e ".[train,dev]"
+  "$VENV/bin/python" -m pip install --progress-bar off -q -e ".[train,dev,ray]"
   installed_ok || die "the editable install of pdfs does not import from $ROOT"
   echo "$want" > "$STAMP"
 else
