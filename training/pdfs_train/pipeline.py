@@ -59,8 +59,11 @@ def _sha256(path: Path) -> str:
 
 
 class Run:
-    def __init__(self, cfg: TrainConfig, out: Path, log):
+    def __init__(self, cfg: TrainConfig, out: Path, log, pool=None):
+        from pdfs_train.workers import SerialPool
+
         self.cfg, self.out, self.log = cfg, Path(out), log
+        self.pool = pool or SerialPool()
         self.out.mkdir(parents=True, exist_ok=True)
         self.report_path = self.out / "report.json"
         self.report = json.loads(self.report_path.read_text()) if self.report_path.exists() else {}
@@ -109,7 +112,7 @@ def stage_dataset(run: Run) -> dict:
     from pdfs_train.dataset import record
 
     t0 = time.perf_counter()
-    ds = record(run.cfg, log=run.log)
+    ds = record(run.cfg, log=run.log, pool=run.pool)
     ds.save(run.path("dataset.npz"))
     run.artifact("dataset.npz")
     E, K = ds.action.shape[:2]
@@ -393,19 +396,24 @@ def stage_evaluate(run: Run) -> dict:
     return res
 
 
+_tb_noted: list = []
+
 STAGES = {"dataset": stage_dataset, "surrogate": stage_surrogate, "pretrain": stage_pretrain,
           "refine": stage_refine, "export": stage_export, "evaluate": stage_evaluate,
           "plant_only": stage_plant_only}
 
 
-def run_stage(stage: str, cfg: TrainConfig, out, log=print) -> dict:
+def run_stage(stage: str, cfg: TrainConfig, out, log=print, pool=None) -> dict:
+    """Runs `stage` (or `all`) in `out`; `pool` (`pdfs_train.workers`) takes the pieces that
+    split over workers (the dataset's groups of episodes); the results do not depend on it."""
+    from pdfs_train import tblog
     from pdfs_train.seeding import seed_everything
 
     if stage != "all" and stage not in STAGES:
         raise PipelineError(f"unknown stage '{stage}'", hint=f"stages: {', '.join(STAGE_ORDER)}, all")
     cfg.validate()
     seed_everything(cfg.seed, threads=cfg.torch_threads)
-    run = Run(cfg, Path(out), log)
+    run = Run(cfg, Path(out), log, pool)
     todo = list(STAGE_ORDER) if stage == "all" else [stage]
     ran = []
     for s in todo:
@@ -414,6 +422,9 @@ def run_stage(stage: str, cfg: TrainConfig, out, log=print) -> dict:
         res = STAGES[s](run)
         res["wall_s"] = round(time.perf_counter() - t0, 2)
         run.report["stages"][s] = res
+        if not tblog.write_stage(run.out, s, res, run.path("surrogate_curves.json")) and not _tb_noted:
+            _tb_noted.append(True)
+            log("tensorboard is not installed: no event files (pip install -e '.[train]')")
         if s == "refine":
             run.report["pdfs_time_to_criterion"] = pdfs_time_to_criterion(run.report, cfg.compare.criterion_success)
         ran.append(s)
