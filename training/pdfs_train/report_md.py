@@ -1,4 +1,5 @@
-"""Markdown tables from a run's report.json (what docs/results.md quotes).
+"""Markdown tables from a run's report.json (what docs/results.md quotes); a multi-seed run
+(`pdfs train all --seeds`) starts with its per-seed table.
 
     python -m pdfs_train.report_md runs/full [--plant-only runs/full_plant_only]
 """
@@ -57,6 +58,21 @@ def transfer_table(rep: dict) -> str:
     return "\n".join(out)
 
 
+def seeds_table(rep: dict) -> str:
+    """A multi-seed run (`pdfs train all --seeds`): one row per seed, the chosen one marked."""
+    ch = rep.get("chosen", {})
+    out = [f"chosen: seed {ch.get('seed')} (by the {ch.get('rule', 'refinement on the plant')}; never by the evaluation)", "",
+           "| seed | stage 1 return | stage 1 success | plant return (last round) | plant success (last round) | "
+           "plant e_pos m | drop | stage 1 s | refine s | policy sha256 |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for seed, s in sorted(rep["seeds"].items(), key=lambda kv: int(kv[0])):
+        mark = " (chosen)" if int(seed) == ch.get("seed") else ""
+        out.append(f"| {seed}{mark} | {_f(s['pretrain_return'])} | {_f(s['pretrain_success'], 2)} | {_f(s['plant_return'])} | "
+                   f"{_f(s['plant_success'], 2)} | {_f(s['plant_e_pos'])} | {_f(s['drop'])} | {_f(s['pretrain_s'], 1)} | "
+                   f"{_f(s['refine_s'], 1)} | {(s.get('policy_sha256') or 'n/a')[:12]} |")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("run", type=Path)
@@ -64,6 +80,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     rep = json.loads((a.run / "report.json").read_text())
     st = rep["stages"]
+    if "seeds" in rep:
+        print(f"## seeds\n\n{seeds_table(rep)}\n")
     for name, fn in (("surrogate", surrogate_tables), ("refine", transfer_table), ("evaluate", eval_table)):
         if name in st:
             print(f"## {name}\n\n{fn(rep)}\n")

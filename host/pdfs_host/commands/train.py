@@ -1,5 +1,10 @@
 """`pdfs train STAGE --config NAME|FILE --out DIR [--seed N]`: the PD-FS training pipeline.
 
+`pdfs train all --seeds N|A-B [--workers W] [--ray ADDRESS] [--resume]` trains several seeds on
+one dataset and surrogate (Ray tasks where Ray is installed) and exports the one whose
+refinement did best on the plant (pdfs_train.multiseed); `pdfs train plot DIR` draws a run's
+curves as PNGs, one figure per stage, seeds overlaid.
+
 Stages (docs/training.md): `dataset` (record plant transitions), `surrogate` (partitioned and
 global surrogates + accuracy), `pretrain` (PPO stage 1 on the surrogate), `refine` (stage 2 on
 the reference plant, Algorithm 2), `export` (policy artifacts via `pdfs_train.export`),
@@ -15,7 +20,7 @@ from pathlib import Path
 
 from pdfs_host.errors import PdfsError
 
-STAGES = ("dataset", "surrogate", "pretrain", "refine", "export", "evaluate", "plant_only", "all")
+STAGES = ("dataset", "surrogate", "pretrain", "refine", "export", "evaluate", "plant_only", "all", "plot")
 
 
 def register(subparsers) -> None:
@@ -24,12 +29,37 @@ def register(subparsers) -> None:
     p.add_argument("stage", choices=STAGES, metavar="STAGE", help=f"one of: {', '.join(STAGES)}")
     p.add_argument("--config", default="quick", metavar="NAME|FILE",
                    help="a preset (quick, full) or a JSON/TOML file (default: quick)")
-    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="run directory (created if needed)")
+    p.add_argument("dir", nargs="?", type=Path, default=None, metavar="DIR", help="the run directory of `plot`")
+    p.add_argument("--out", type=Path, metavar="DIR", help="run directory (created if needed)")
     p.add_argument("--seed", type=int, default=None, metavar="N", help="override the config's seed")
+    p.add_argument("--seeds", default=None, metavar="N|A-B",
+                   help="with `all`: train seeds 0..N-1 (or A..B) on one dataset and surrogate, export the best")
+    p.add_argument("--workers", type=int, default=None, metavar="W",
+                   help="Ray workers for the seeds and the dataset's episodes (default: every CPU; 1: no Ray)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS", help="join the Ray cluster at HOST:PORT (`ray start --head`)")
+    p.add_argument("--resume", action="store_true", help="with --seeds: keep the seeds already finished in DIR")
     p.set_defaults(func=run)
 
 
+def _log(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
 def run(args) -> int:
+    if args.stage == "plot":
+        return _plot(args)
+    if args.out is None:
+        raise PdfsError(f"pdfs train {args.stage} needs --out DIR", hint="the run directory, e.g. --out runs/quick")
+    multi = args.seeds is not None
+    if multi and args.stage != "all":
+        raise PdfsError(f"--seeds goes with `pdfs train all`, not `{args.stage}`", hint="pdfs train all --seeds 4 --out DIR")
+    if multi and args.seed is not None:
+        raise PdfsError("--seed and --seeds together", hint="--seeds A-A trains the one seed A")
+    if args.resume and not multi:
+        raise PdfsError("--resume goes with --seeds", hint="pdfs train all --seeds N --out DIR --resume")
+    if (args.workers is not None or args.ray) and args.stage not in ("all", "dataset"):
+        raise PdfsError(f"--workers and --ray split the dataset and the seeds, not `{args.stage}`",
+                        hint="use them with `pdfs train all` or `pdfs train dataset`")
     try:
         import torch  # noqa: F401
     except ImportError:
@@ -37,6 +67,7 @@ def run(args) -> int:
                         hint="install the training extra: pip install -e '.[train]'") from None
     from pdfs_train.config import ConfigError, load_config
     from pdfs_train.pipeline import PipelineError, run_stage
+    from pdfs_train.workers import WorkersError, make_pool
 
     try:
         cfg = load_config(args.config)
@@ -46,9 +77,53 @@ def run(args) -> int:
         if args.seed < 0:
             raise PdfsError(f"--seed {args.seed} is negative", hint="use a non-negative integer")
         cfg.seed = int(args.seed)
+    pool = None
     try:
-        report = run_stage(args.stage, cfg, args.out, log=lambda line: print(line, file=sys.stderr, flush=True))
-    except (PipelineError, ConfigError) as exc:
+        seeds = None
+        if multi:
+            from pdfs_train.multiseed import parse_seeds
+
+            seeds = parse_seeds(args.seeds)
+        if args.workers is not None or args.ray or multi:
+            pool = make_pool(args.workers, args.ray, log=_log)
+        if multi:
+            from pdfs_train.multiseed import train_seeds
+
+            report = train_seeds(cfg, args.out, seeds, pool, log=_log, resume=args.resume)
+        else:
+            report = run_stage(args.stage, cfg, args.out, log=_log, pool=pool)
+    except KeyboardInterrupt:
+        if not multi:
+            raise
+        from pdfs_train.multiseed import finished_seeds
+
+        done = finished_seeds(args.out, cfg, seeds)
+        raise PdfsError(f"interrupted; {len(done)} of {len(seeds)} seeds finished and kept in {args.out / 'seeds'}",
+                        hint=f"go on with: pdfs train all --seeds {args.seeds} --config {args.config} "
+                             f"--out {args.out} --resume", exit_code=130) from None
+    except (PipelineError, ConfigError, WorkersError) as exc:
         raise PdfsError(str(exc), hint=getattr(exc, "hint", None)) from None
-    print(f"{args.out / 'report.json'}: stages {', '.join(report.get('stages_run', []))}")
+    finally:
+        if pool is not None:
+            pool.close()
+    if multi:
+        print(f"{args.out / 'report.json'}: seeds {', '.join(report['seeds'])}, chosen {report['chosen']['seed']}, "
+              f"stages {', '.join(report.get('stages_run', []))}")
+    else:
+        print(f"{args.out / 'report.json'}: stages {', '.join(report.get('stages_run', []))}")
+    return 0
+
+
+def _plot(args) -> int:
+    d = args.dir or args.out
+    if d is None:
+        raise PdfsError("pdfs train plot needs the run directory", hint="pdfs train plot runs/quick")
+    from pdfs_train.plots import PlotError, plot_run
+
+    try:
+        paths = plot_run(d)
+    except PlotError as exc:
+        raise PdfsError(str(exc), hint=exc.hint) from None
+    for p in paths:
+        print(p)
     return 0
