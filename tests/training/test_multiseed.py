@@ -1,0 +1,242 @@
+"""Many seeds, one choice (`pdfs_train.multiseed`, `pdfs_train.workers`): the same results
+serially and as Ray tasks, a killed worker retried, Ctrl-C and --resume, the dataset's groups
+split over workers, the choice rule, TensorBoard events and the plots.
+
+The quick preset with a short stage 1 and one refinement round (2 seeds); Ray runs locally on
+2 CPUs without a dashboard. The checkpoints are compared bitwise: stage 1 and the refinement
+are deterministic on one thread (docs/training.md, Seeding and determinism)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from pdfs_train import workers
+from pdfs_train.config import quick_config
+from pdfs_train.dataset import Dataset, record
+from pdfs_train.multiseed import FAULT_ENV, choose, finished_seeds, parse_seeds, train_seeds
+from pdfs_train.pipeline import PipelineError, run_stage
+from pdfs_train.workers import RayPool, SerialPool, WorkersError, check_address, make_pool
+
+needs_ray = pytest.mark.skipif(not workers.ray_available(), reason="Ray is not installed (pip install -e '.[ray]')")
+SEEDS = [0, 1]
+
+
+def small_config():
+    c = quick_config()
+    c.surrogate = dataclasses.replace(c.surrogate, max_epochs=3, global_baselines=False)
+    c.ppo = dataclasses.replace(c.ppo, total_steps=8192)
+    c.refine = dataclasses.replace(c.refine, rounds=1, plant_steps=256)
+    c.eval = dataclasses.replace(c.eval, episodes=4, flows=("",), controllers=("policy",))
+    return c.validate()
+
+
+def quiet(line):
+    pass
+
+
+@pytest.fixture(scope="module")
+def shared(tmp_path_factory):
+    """The dataset and surrogate every seed shares (serial)."""
+    d = tmp_path_factory.mktemp("shared")
+    cfg = small_config()
+    for s in ("dataset", "surrogate"):
+        run_stage(s, cfg, d, log=quiet)
+    return d
+
+
+def with_shared(shared, dst):
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in ("dataset.npz", "surrogate.pt", "surrogate_curves.json", "report.json"):
+        shutil.copyfile(shared / name, dst / name)
+    shutil.copytree(shared / "tb", dst / "tb")
+    return dst
+
+
+@pytest.fixture(scope="module")
+def serial_run(shared, tmp_path_factory):
+    """Seeds 0 and 1 one after another, the chosen one evaluated: the reference."""
+    out = with_shared(shared, tmp_path_factory.mktemp("serial"))
+    lines = []
+    rep = train_seeds(small_config(), out, SEEDS, SerialPool(), log=lines.append, resume=True,
+                      stages_after=("evaluate",))
+    return out, rep, lines
+
+
+def policy(out, seed):
+    ck = torch.load(out / "seeds" / f"seed_{seed}" / "policy_refine.pt", map_location="cpu", weights_only=False)
+    return ck
+
+
+def assert_same_policy(a, b):
+    for part in ("actor", "critic"):
+        assert a[part].keys() == b[part].keys()
+        for k in a[part]:
+            assert torch.equal(a[part][k], b[part][k]), (part, k)
+    assert torch.equal(a["log_std"], b["log_std"])
+    for k in ("mean", "var"):
+        assert np.array_equal(a["obs_rms"][k], b["obs_rms"][k])
+    assert a["seed"] == b["seed"]
+
+
+def curves(out, seed):
+    st = json.loads((out / "seeds" / f"seed_{seed}" / "report.json").read_text())["stages"]
+    drop = ("seconds", "wall_s")
+    return [{k: v for k, v in e.items() if k not in drop} for e in st["pretrain"]["curve"] + st["refine"]["plant_curve"]]
+
+
+def test_parse_seeds():
+    assert parse_seeds("3") == [0, 1, 2] and parse_seeds("4-6") == [4, 5, 6] and parse_seeds("2-2") == [2]
+    for bad in ("0", "x", "3-1", "-1", "1-x"):
+        with pytest.raises(PipelineError, match="--seeds"):
+            parse_seeds(bad)
+
+
+def test_choice_is_plant_success_then_return_then_lower_seed():
+    s = lambda succ, ret: {"plant_success": succ, "plant_return": ret}  # noqa: E731
+    assert choose({0: s(0.5, 1.0), 1: s(0.75, -3.0), 2: s(0.25, 9.0)}) == 1
+    assert choose({0: s(0.5, 1.0), 1: s(0.5, 2.0)}) == 1
+    assert choose({3: s(0.5, 2.0), 1: s(0.5, 2.0)}) == 1
+    assert choose({0: s(None, None), 1: s(0.0, -5.0)}) == 1
+
+
+def test_unreachable_address_is_one_clear_error():
+    with pytest.raises(WorkersError, match=r"no Ray cluster at 127\.0\.0\.1:1") as e:
+        check_address("127.0.0.1:1", timeout_s=1.0)
+    assert "ray start --head" in e.value.hint
+    with pytest.raises(WorkersError, match="is not HOST:PORT"):
+        check_address("nowhere")
+
+
+def test_without_ray_the_pieces_run_one_after_another(monkeypatch):
+    monkeypatch.setattr(workers, "ray_available", lambda: False)
+    lines = []
+    pool = make_pool(None, None, log=lines.append)
+    assert isinstance(pool, SerialPool) and len(lines) == 1 and "Ray is not installed" in lines[0]
+    with pytest.raises(WorkersError, match="needs Ray"):
+        make_pool(None, "127.0.0.1:6379", log=lines.append)
+
+
+@pytest.mark.slow
+def test_serial_run_keeps_every_seed_and_exports_the_chosen(serial_run):
+    out, rep, lines = serial_run
+    assert sorted(rep["seeds"]) == ["0", "1"]
+    summaries = {int(k): v for k, v in rep["seeds"].items()}
+    assert rep["chosen"]["seed"] == choose(summaries)
+    for seed in SEEDS:
+        seed_rep = json.loads((out / "seeds" / f"seed_{seed}" / "report.json").read_text())
+        assert seed_rep["config"]["seed"] == seed and {"pretrain", "refine"} <= set(seed_rep["stages"])
+        assert summaries[seed]["plant_return"] == seed_rep["stages"]["refine"]["rounds"][-1]["plant_return"]
+    assert not np.array_equal(policy(out, 0)["log_std"].numpy(), policy(out, 1)["log_std"].numpy()) or \
+        not torch.equal(policy(out, 0)["actor"]["0.weight"], policy(out, 1)["actor"]["0.weight"])
+    chosen = rep["chosen"]["seed"]
+    assert (out / "policy_refine.pt").read_bytes() == (out / "seeds" / f"seed_{chosen}" / "policy_refine.pt").read_bytes()
+    assert rep["stages"]["evaluate"]["policy"] == "policy_refine.pt"
+    assert "dataset and surrogate: kept" in "\n".join(lines)
+
+
+@needs_ray
+@pytest.mark.slow
+def test_ray_gives_the_same_seeds_and_dataset(shared, serial_run, tmp_path):
+    ref, ref_rep, _ = serial_run
+    out = tmp_path / "ray"
+    pool = RayPool(2)
+    try:
+        # the dataset's groups of episodes over 2 workers: every array bitwise as on one
+        ds_ray = record(small_config(), log=quiet, pool=pool)
+        ds_one = Dataset.load(shared / "dataset.npz")
+        for k in ("state", "action", "pose", "time", "energy", "split", "flow"):
+            assert np.array_equal(getattr(ds_ray, k), getattr(ds_one, k)), k
+        rep = train_seeds(small_config(), with_shared(shared, out), SEEDS, pool, log=quiet, resume=True,
+                          stages_after=())
+    finally:
+        pool.close()
+    for seed in SEEDS:
+        assert_same_policy(policy(out, seed), policy(ref, seed))
+        assert curves(out, seed) == curves(ref, seed)
+    assert rep["chosen"]["seed"] == ref_rep["chosen"]["seed"]
+    assert rep["workers"]["pool"] == "ray"
+
+
+@needs_ray
+@pytest.mark.slow
+def test_killed_worker_is_retried_with_the_same_result(shared, serial_run, tmp_path, monkeypatch):
+    ref, _, _ = serial_run
+    marker = tmp_path / "killed"
+    monkeypatch.setenv(FAULT_ENV, f"1:{marker}")     # the workers inherit it from the driver's Ray
+    pool = RayPool(2)
+    try:
+        train_seeds(small_config(), with_shared(shared, tmp_path / "ray"), [1], pool, log=quiet, resume=True,
+                    stages_after=())
+    finally:
+        pool.close()
+    killed_pid = int(marker.read_text())                 # the first attempt died by SIGKILL ...
+    seed_rep = json.loads((tmp_path / "ray" / "seeds" / "seed_1" / "report.json").read_text())
+    assert seed_rep["worker"]["pid"] != killed_pid       # ... and another worker process ran it again
+    assert_same_policy(policy(tmp_path / "ray", 1), policy(ref, 1))
+    assert curves(tmp_path / "ray", 1) == curves(ref, 1)
+
+
+@pytest.mark.slow
+def test_interrupt_keeps_finished_seeds_and_resume_runs_the_rest(shared, serial_run, tmp_path):
+    ref, ref_rep, _ = serial_run
+    out = with_shared(shared, tmp_path / "run")
+    cfg = small_config()
+
+    def stop(seed, summary):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_seeds(cfg, out, SEEDS, SerialPool(), log=quiet, resume=True, stages_after=(), on_seed=stop)
+    assert finished_seeds(out, cfg, SEEDS) == [0]
+    ran = []
+    lines = []
+    rep = train_seeds(cfg, out, SEEDS, SerialPool(), log=lines.append, resume=True, stages_after=(),
+                      on_seed=lambda seed, s: ran.append(seed))
+    assert ran == [1]
+    assert "seeds 0: finished before, kept" in "\n".join(lines)
+    for seed in SEEDS:
+        assert_same_policy(policy(out, seed), policy(ref, seed))
+    timing = ("pretrain_s", "refine_s")
+    assert ({k: {f: v for f, v in s.items() if f not in timing} for k, s in rep["seeds"].items()}
+            == {k: {f: v for f, v in s.items() if f not in timing} for k, s in ref_rep["seeds"].items()})
+    assert rep["chosen"]["seed"] == ref_rep["chosen"]["seed"]
+
+
+@pytest.mark.slow
+def test_tensorboard_events_hold_the_report_curves(serial_run):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    out, _, _ = serial_run
+    for seed in SEEDS:
+        d = out / "seeds" / f"seed_{seed}"
+        st = json.loads((d / "report.json").read_text())["stages"]
+        ea = EventAccumulator(str(d / "tb" / "pretrain")).Reload()
+        ret = [(e.step, e.value) for e in ea.Scalars("pretrain/return")]
+        want = [(c["env_steps"], c["ep_return"]) for c in st["pretrain"]["curve"] if c["ep_return"] is not None]
+        assert [s for s, _ in ret] == [s for s, _ in want]
+        assert np.allclose([v for _, v in ret], [v for _, v in want], rtol=1e-6)   # float32 in the events
+        ea = EventAccumulator(str(d / "tb" / "refine")).Reload()
+        assert {"refine/plant/return", "refine/plant/pg_loss", "refine/round/plant_return",
+                "refine/round/relative_to_stage1", "refine/surrogate/v_loss"} <= set(ea.Tags()["scalars"])
+    ea = EventAccumulator(str(out / "tb" / "surrogate")).Reload()
+    curves_json = json.loads((out / "surrogate_curves.json").read_text())
+    val = [e.value for e in ea.Scalars("surrogate/partitioned/up/val_loss")]
+    assert np.allclose(val, [h[1] for h in curves_json["partitioned"]["up"]], rtol=1e-6)
+
+
+@pytest.mark.slow
+def test_plot_draws_one_figure_per_stage(serial_run):
+    from pdfs_train.plots import plot_run
+
+    out, _, _ = serial_run
+    paths = plot_run(out)
+    assert [p.name for p in paths] == ["surrogate.png", "pretrain.png", "refine.png"]
+    for p in paths:
+        data = p.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
