@@ -11,6 +11,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -111,6 +113,25 @@ def test_unreachable_address_is_one_clear_error():
     assert "ray start --head" in e.value.hint
     with pytest.raises(WorkersError, match="is not HOST:PORT"):
         check_address("nowhere")
+
+
+def _pdfs(*args):
+    code = "import sys; from pdfs_host.cli import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120)
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    cases = [(("all", "--seeds", "2", "--ray", "127.0.0.1:1"), "pdfs: error: no Ray cluster at 127.0.0.1:1"),
+             (("refine", "--seeds", "2"), "pdfs: error: --seeds goes with `pdfs train all`"),
+             (("all", "--seeds", "2", "--seed", "3"), "pdfs: error: --seed and --seeds together"),
+             (("all", "--resume"), "pdfs: error: --resume goes with --seeds"),
+             (("all", "--seeds", "2-1"), "pdfs: error: --seeds '2-1' is neither")]
+    for args, msg in cases:
+        r = _pdfs("train", *args, "--out", str(tmp_path / "x"))
+        assert r.returncode == 1 and r.stderr.strip().splitlines() == [r.stderr.strip()], (args, r.stderr)
+        assert r.stderr.startswith(msg), (args, r.stderr)
+    r = _pdfs("train", "plot", str(tmp_path / "none"))
+    assert r.returncode == 1 and "report.json does not exist" in r.stderr
 
 
 def test_without_ray_the_pieces_run_one_after_another(monkeypatch):

@@ -24,6 +24,7 @@ import os
 import shutil
 import signal
 import socket
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -81,7 +82,7 @@ def train_seed(cfg_dict: dict, seed: int, surrogate: bytes) -> dict:
         (d / "surrogate.pt").write_bytes(surrogate)
 
         def log(line):
-            print(f"seed {seed}: {line}", flush=True)
+            print(f"seed {seed}: {line}", file=sys.stderr, flush=True)   # Ray relays it to the driver's stderr
 
         run_stage("pretrain", cfg, d, log=log)
         _maybe_fault(seed)
@@ -182,7 +183,7 @@ def train_seeds(cfg: TrainConfig, out, seeds: list[int], pool, log=print, resume
             todo.append(seed)
     if reports:
         log(f"== seeds {', '.join(map(str, sorted(reports)))}: finished before, kept (--resume)")
-    log(f"== stage 1 + refinement of seed(s) {', '.join(map(str, todo)) or '-'} on {pool.describe()}")
+    log(f"== stage 1 + refinement of seed(s) {', '.join(map(str, todo)) or '-'} on {pool.workers} {pool.kind} worker(s)")
     it = pool.imap_unordered(train_seed, [(seed, (cfg_dict, seed, surrogate)) for seed in todo])
     try:
         for seed, res in it:
@@ -212,10 +213,12 @@ def train_seeds(cfg: TrainConfig, out, seeds: list[int], pool, log=print, resume
     run.report["workers"] = pool.describe()
     run.report["seeds_wall_s"] = round(time.perf_counter() - t0, 2)
     run.save()
-    rep = run.report
     for s in stages_after:
-        rep = run_stage(s, cfg, out, log=log)
-    return rep
+        run_stage(s, cfg, out, log=log)
+    run = Run(cfg, out, log)
+    run.report["stages_run"] = ["dataset", "surrogate", "seeds", *stages_after]
+    run.save()
+    return run.report
 
 
 def finished_seeds(out, cfg: TrainConfig, seeds: list[int]) -> list[int]:
