@@ -79,7 +79,10 @@ class RayPool:
         self.address = address
         if address:
             check_address(address)
-            ray.init(address=address, include_dashboard=False, log_to_driver=True, ignore_reinit_error=True)
+            try:
+                ray.init(address=address, include_dashboard=False, log_to_driver=True, ignore_reinit_error=True)
+            except (ConnectionError, RuntimeError) as exc:
+                raise _join_error(address, exc) from None
             cpus = int(ray.cluster_resources().get("CPU", 1))
         else:
             cpus = int(workers or os.cpu_count() or 1)
@@ -114,6 +117,16 @@ class RayPool:
 
     def describe(self) -> dict:
         return {"pool": self.kind, "workers": self.workers, "address": self.address}
+
+
+def _join_error(address: str, exc: BaseException) -> WorkersError:
+    text = f"{exc} {exc.__cause__ or ''}"
+    if "InvalidAuthToken" in text or "AuthenticationError" in text or "auth" in text.lower():
+        return WorkersError(f"the Ray cluster at {address} refused this driver's token",
+                            hint="set RAY_AUTH_MODE=token and the cluster's token (~/.ray/auth_token or "
+                                 "RAY_AUTH_TOKEN, as on the head), see docs/training.md, On a cluster")
+    return WorkersError(f"could not join the Ray cluster at {address} ({str(exc).splitlines()[0]})",
+                        hint="`ray status` on the head says whether it runs; the Ray versions must match")
 
 
 def make_pool(workers: int | None, address: str | None, log=print):
