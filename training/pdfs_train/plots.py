@@ -21,10 +21,13 @@ class PlotError(RuntimeError):
         self.hint = hint
 
 
-def _seed_reports(d: Path) -> dict[str, dict]:
+def _seed_reports(d: Path, top: dict) -> dict[str, dict]:
+    """The seeds the top report names (a directory may hold others from an earlier run)."""
     out = {}
-    for p in sorted((d / "seeds").glob("seed_*/report.json"), key=lambda p: int(p.parent.name.split("_")[1])):
-        out[f"seed {p.parent.name.split('_')[1]}"] = json.loads(p.read_text())
+    for seed in sorted(top.get("seeds", {}), key=int):
+        p = d / top["seeds"][seed]["dir"] / "report.json"
+        if p.exists():
+            out[f"seed {seed}"] = json.loads(p.read_text())
     return out
 
 
@@ -43,7 +46,7 @@ def plot_run(d) -> list[Path]:
     if not (d / "report.json").exists():
         raise PlotError(f"{d / 'report.json'} does not exist", hint="plot a run directory of `pdfs train`")
     top = json.loads((d / "report.json").read_text())
-    runs = _seed_reports(d) or {f"seed {top.get('config', {}).get('seed', 0)}": top}
+    runs = _seed_reports(d, top) or {f"seed {top.get('config', {}).get('seed', 0)}": top}
     chosen = (top.get("chosen") or {}).get("seed")
     out = d / "plots"
     out.mkdir(exist_ok=True)

@@ -86,7 +86,10 @@ class RayPool:
             cpus = int(ray.cluster_resources().get("CPU", 1))
         else:
             cpus = int(workers or os.cpu_count() or 1)
-            ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=True, ignore_reinit_error=True)
+            # address="local": always a Ray of our own, never a cluster that RAY_ADDRESS or
+            # /tmp/ray/ray_current_cluster (left by `ray start`) names
+            ray.init(address="local", num_cpus=cpus, include_dashboard=False, log_to_driver=True,
+                     ignore_reinit_error=True)
         self.workers = max(1, min(int(workers or cpus), cpus))
         if log is not None:
             where = f"the cluster at {address}" if address else "a local Ray"
