@@ -261,3 +261,56 @@ def test_plot_draws_one_figure_per_stage(serial_run):
     for p in paths:
         data = p.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+
+
+SMALL_TOML = """base = "quick"
+[surrogate]
+max_epochs = 3
+global_baselines = false
+[ppo]
+total_steps = 8192
+[refine]
+rounds = 1
+plant_steps = 256
+[eval]
+episodes = 4
+flows = [""]
+controllers = ["policy"]
+"""
+
+
+@needs_ray
+@pytest.mark.slow
+def test_ctrl_c_stops_the_cli_and_names_what_is_kept(shared, tmp_path):
+    import re
+    import signal
+
+    from pdfs_train.config import load_config
+
+    (tmp_path / "small.toml").write_text(SMALL_TOML)
+    assert load_config(tmp_path / "small.toml").to_dict() == small_config().to_dict()
+    out = with_shared(shared, tmp_path / "run")       # --resume keeps this dataset and surrogate
+    code = "import sys; from pdfs_host.cli import main; sys.exit(main(sys.argv[1:]))"
+    p = subprocess.Popen([sys.executable, "-c", code, "train", "all", "--seeds", "0-2", "--workers", "2",
+                          "--config", str(tmp_path / "small.toml"), "--out", str(out), "--resume"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    lines = []
+    try:
+        for line in p.stderr:
+            lines.append(line)
+            if "finished (1/3)" in line:
+                p.send_signal(signal.SIGINT)
+                break
+        _, rest = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, "".join(lines[-5:]) + rest
+    assert "dataset and surrogate: kept" in "".join(lines)
+    last = rest.strip().splitlines()[-1]
+    m = re.match(r"pdfs: error: interrupted; (\d) of 3 seeds finished and kept in .*--resume\)$", last)
+    assert m, last
+    kept = finished_seeds(out, small_config(), [0, 1, 2])
+    assert int(m.group(1)) == len(kept) and 1 <= len(kept) < 3
+    assert not (out / "policy_refine.pt").exists()      # nothing chosen or exported
