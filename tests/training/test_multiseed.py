@@ -230,6 +230,21 @@ def test_interrupt_keeps_finished_seeds_and_resume_runs_the_rest(shared, serial_
 
 
 @pytest.mark.slow
+def test_report_md_has_the_per_seed_table(serial_run, capsys):
+    from pdfs_train import report_md
+
+    out, rep, _ = serial_run
+    assert report_md.main([str(out)]) == 0
+    text = capsys.readouterr().out
+    chosen = rep["chosen"]["seed"]
+    assert f"chosen: seed {chosen} " in text
+    for seed, s in rep["seeds"].items():
+        row = next(line for line in text.splitlines() if line.startswith(f"| {seed}"))
+        assert row.startswith(f"| {seed} (chosen) |") == (int(seed) == chosen)
+        assert f"| {s['plant_return']:.3f} |" in row and s["policy_sha256"][:12] in row
+
+
+@pytest.mark.slow
 def test_tensorboard_events_hold_the_report_curves(serial_run):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
