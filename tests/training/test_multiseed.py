@@ -329,3 +329,46 @@ def test_ctrl_c_stops_the_cli_and_names_what_is_kept(shared, tmp_path):
     kept = finished_seeds(out, small_config(), [0, 1, 2])
     assert int(m.group(1)) == len(kept) and 1 <= len(kept) < 3
     assert not (out / "policy_refine.pt").exists()      # nothing chosen or exported
+
+
+def _shard_rollout(pool, steps=30):
+    from pdfs_train.config import TaskConfig
+    from pdfs_train.envs.sharded_plant_env import ShardedPlantVecEnv
+
+    task = TaskConfig(dist_min=0.5, dist_max=0.6, horizon_min=5.0, horizon_max=6.0)
+    env = ShardedPlantVecEnv(8, task, 5, ["", "lateral=0.2"], 2, pool=pool)
+    g = torch.Generator().manual_seed(0)
+    out, eps = [env.reset_tensor()], []
+    for _ in range(steps):
+        out += list(env.step_tensor(torch.rand(8, 3, generator=g) * 2 - 1))
+        eps += env.pop_episodes()
+    env.close()
+    return out, eps
+
+
+@needs_ray
+@pytest.mark.slow
+def test_plant_shards_over_workers_are_bitwise_those_of_one(serial_run, tmp_path):
+    ref, _, _ = serial_run
+    one, eps_one = _shard_rollout(SerialPool())
+    cfg = dataclasses.replace(small_config(), refine=dataclasses.replace(small_config().refine, plant_shards=2))
+    for name in ("serial", "ray"):
+        d = tmp_path / name
+        d.mkdir()
+        for f in ("surrogate.pt",):
+            shutil.copyfile(ref / f, d / f)
+        shutil.copyfile(ref / "seeds" / "seed_0" / "policy_pretrain.pt", d / "policy_pretrain.pt")
+    pool = RayPool(2)
+    try:
+        two, eps_two = _shard_rollout(pool)
+        run_stage("refine", cfg, tmp_path / "ray", log=quiet, pool=pool)
+    finally:
+        pool.close()
+    assert len(eps_one) >= 8                       # every fish finished an episode
+    assert all(torch.equal(a, b) for a, b in zip(one, two)) and eps_one == eps_two
+    run_stage("refine", cfg, tmp_path / "serial", log=quiet)
+    a, b = (torch.load(tmp_path / n / "policy_refine.pt", map_location="cpu", weights_only=False)
+            for n in ("serial", "ray"))
+    assert_same_policy(a, b)
+    unsharded = policy(ref, 0)                     # 1 shard: other random streams, another policy
+    assert not torch.equal(a["actor"]["0.weight"], unsharded["actor"]["0.weight"])

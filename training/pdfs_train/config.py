@@ -220,6 +220,10 @@ class RefineConfig:
     flows[i % len(flows)]; at most ppo_refine.num_envs of them); ("",) is still water. The
     paper augments training with random inflow fields (appendix D); this is that augmentation
     on the plant, with flow sizes other than the evaluation's"""
+    plant_shards: int = 1
+    """the plant fish as this many independent environments (each its own seed), which
+    `--workers` steps in parallel; 1 is one environment as before. The fish's episodes depend
+    on this number, never on the number of workers (envs/sharded_plant_env.py)"""
 
 
 @dataclass
@@ -380,6 +384,8 @@ def _check(c: TrainConfig) -> None:
     need(t.u_min > 0 and t.ceff_max > 0 and t.max_cycles >= 1, "task.u_min, ceff_max > 0 and max_cycles >= 1")
     need(c.refine.rounds >= 0 and c.refine.k_surrogate_iters >= 0 and c.refine.plant_steps >= 0,
          "refine.rounds, k_surrogate_iters and plant_steps must be >= 0")
+    need(1 <= c.refine.plant_shards <= c.ppo_refine.num_envs,
+         f"refine.plant_shards must be in [1, ppo_refine.num_envs = {c.ppo_refine.num_envs}]")
     need(c.torch_threads >= 1, "torch_threads must be >= 1")
     from pdfs_train.plant.flow import FlowSpec, FlowSpecError
 

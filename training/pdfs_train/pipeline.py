@@ -248,8 +248,14 @@ def stage_refine(run: Run) -> dict:
     sur = Surrogate.load(run.need("surrogate.pt", "surrogate"))
     s_env = SurrogateVecEnv(sur, cfg.ppo.num_envs, cfg.task, cfg.obs_noise, seed=derive_seed(cfg.seed, "refine-sur-env"))
     flows = list(rc.flows) if tuple(rc.flows) != ("",) else None   # None: task.flow for every fish
-    p_env = PlantVecEnv(cfg.ppo_refine.num_envs, cfg.task, seed=derive_seed(cfg.seed, "refine-plant-env"),
-                        flow=flows)
+    if rc.plant_shards > 1:
+        from pdfs_train.envs.sharded_plant_env import ShardedPlantVecEnv
+
+        p_env = ShardedPlantVecEnv(cfg.ppo_refine.num_envs, cfg.task, derive_seed(cfg.seed, "refine-plant-env"),
+                                   flows, rc.plant_shards, pool=run.pool)
+    else:
+        p_env = PlantVecEnv(cfg.ppo_refine.num_envs, cfg.task, seed=derive_seed(cfg.seed, "refine-plant-env"),
+                            flow=flows)
     st_s = ppo.phase(s_env, cfg.ppo) if rc.k_surrogate_iters > 0 else None
     st_p = ppo.phase(p_env, cfg.ppo_refine)
     log_s, log_p = PhaseLog("refine-surrogate"), PhaseLog("refine-plant")
@@ -272,6 +278,8 @@ def stage_refine(run: Run) -> dict:
         run.log(f"refine round {k + 1}/{rc.rounds}: plant return {rounds[-1]['plant_return']}, "
                 f"e_pos {rounds[-1]['plant_e_pos']}, success {rounds[-1]['plant_success']}, "
                 f"{time.perf_counter() - t0:.0f} s")
+    if rc.plant_shards > 1:
+        p_env.close()          # the shards' Ray actors
     save_policy(run, ppo, "refine", "policy_refine.pt")
     pre_report = run.report["stages"].get("pretrain", {})
     r_sur = pre_report.get("return_final")
@@ -405,7 +413,8 @@ STAGES = {"dataset": stage_dataset, "surrogate": stage_surrogate, "pretrain": st
 
 def run_stage(stage: str, cfg: TrainConfig, out, log=print, pool=None) -> dict:
     """Runs `stage` (or `all`) in `out`; `pool` (`pdfs_train.workers`) takes the pieces that
-    split over workers (the dataset's groups of episodes); the results do not depend on it."""
+    split over workers (the dataset's groups of episodes, the refinement's plant shards); the
+    results do not depend on it."""
     from pdfs_train import tblog
     from pdfs_train.seeding import seed_everything
 

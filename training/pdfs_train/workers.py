@@ -47,6 +47,16 @@ class SerialPool:
         for key, args in jobs:
             yield key, fn(*args)
 
+    def hosts(self, cls, args_list):
+        """Long-lived objects (one per args), called with `call`: here, in this process."""
+        return [cls(*args) for args in args_list]
+
+    def call(self, hosts, method: str, args_list) -> list:
+        return [getattr(h, method)(*args) for h, args in zip(hosts, args_list)]
+
+    def release(self, hosts) -> None:
+        pass
+
     def close(self) -> None:
         pass
 
@@ -113,6 +123,20 @@ class RayPool:
             for ref in running:
                 ray.cancel(ref, force=True)
             raise
+
+    def hosts(self, cls, args_list):
+        """One Ray actor per args (one CPU each), called with `call`; at most `workers` of them
+        should be asked for. An actor's process that dies is not restarted: its state (a plant
+        mid-episode) cannot be rebuilt, so the call raises and the stage fails."""
+        actor = self._ray.remote(num_cpus=1)(cls)
+        return [actor.remote(*args) for args in args_list]
+
+    def call(self, hosts, method: str, args_list) -> list:
+        return self._ray.get([getattr(h, method).remote(*args) for h, args in zip(hosts, args_list)])
+
+    def release(self, hosts) -> None:
+        for h in hosts:
+            self._ray.kill(h)
 
     def close(self) -> None:
         if self._ray.is_initialized():

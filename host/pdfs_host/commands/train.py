@@ -35,7 +35,7 @@ def register(subparsers) -> None:
     p.add_argument("--seeds", default=None, metavar="N|A-B",
                    help="with `all`: train seeds 0..N-1 (or A..B) on one dataset and surrogate, export the best")
     p.add_argument("--workers", type=int, default=None, metavar="W",
-                   help="Ray workers for the seeds and the dataset's episodes (default: every CPU; 1: no Ray)")
+                   help="Ray workers for the seeds, the dataset's episodes and the plant shards (default: every CPU; 1: no Ray)")
     p.add_argument("--ray", default=None, metavar="ADDRESS", help="join the Ray cluster at HOST:PORT (`ray start --head`)")
     p.add_argument("--resume", action="store_true", help="with --seeds: keep the seeds already finished in DIR")
     p.set_defaults(func=run)
@@ -57,9 +57,9 @@ def run(args) -> int:
         raise PdfsError("--seed and --seeds together", hint="--seeds A-A trains the one seed A")
     if args.resume and not multi:
         raise PdfsError("--resume goes with --seeds", hint="pdfs train all --seeds N --out DIR --resume")
-    if (args.workers is not None or args.ray) and args.stage not in ("all", "dataset"):
-        raise PdfsError(f"--workers and --ray split the dataset and the seeds, not `{args.stage}`",
-                        hint="use them with `pdfs train all` or `pdfs train dataset`")
+    if (args.workers is not None or args.ray) and args.stage not in ("all", "dataset", "refine"):
+        raise PdfsError(f"--workers and --ray split the dataset, the plant shards and the seeds, not `{args.stage}`",
+                        hint="use them with `pdfs train all`, `dataset` or `refine`")
     try:
         import torch  # noqa: F401
     except ImportError:
