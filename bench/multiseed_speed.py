@@ -9,7 +9,10 @@ stage 1 + the refinement of `--seeds` seeds (`train_seeds` without export and ev
   ray2_s       a local Ray with 2 workers
 and speedup = ray1_s / ray2_s (the gain from the second worker, Ray's costs on both sides),
 ray_overhead = ray1_s / serial_s; then the dataset's recording (the quick preset's 3 groups of
-episodes) with 1 and 2 Ray workers, dataset_speedup. Each Ray start (ray.init) is timed
+episodes) with 1 and 2 Ray workers, dataset_speedup; and the refinement of seed 0 with
+`refine.plant_shards = 2` on 1 and 2 Ray workers (actors), refine_shards_speedup. A control
+says whether the machine had a second core to give: two pure-Python busy loops as tasks on 1
+and 2 workers (control_speedup, about 2 on two idle cores). Each Ray start (ray.init) is timed
 apart and left out of the seeds' wall times. The checkpoints of every variant are checked
 equal. The machine is shared: the JSON has the CPU, the load average before and after.
 """
@@ -41,6 +44,15 @@ def cpu_name() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine()
+
+
+def busy_loop(n: int) -> float:
+    """The control: CPU only, no memory traffic, no I/O."""
+    t0 = time.process_time()
+    x = 0
+    for i in range(n):
+        x += i * i
+    return time.process_time() - t0
 
 
 def main(argv=None) -> int:
@@ -79,6 +91,19 @@ def main(argv=None) -> int:
         doc = {"cpu": cpu_name(), "cpus": os.cpu_count(), "seeds": len(seeds), "pretrain_steps": a.pretrain_steps,
                "refine": dataclasses.asdict(cfg.refine), "loadavg_before": [round(v, 2) for v in load0]}
         doc["serial_s"], sha_serial = seeds_wall(SerialPool(), "serial")
+        sharded = dataclasses.replace(cfg, refine=dataclasses.replace(cfg.refine, plant_shards=2))
+        pre = base / "pretrained"
+        shutil.copytree(shared, pre)
+        shutil.copyfile(base / "serial" / "seeds" / "seed_0" / "policy_pretrain.pt", pre / "policy_pretrain.pt")
+
+        def refine_wall(pool, name):
+            d = base / name
+            shutil.copytree(pre, d)
+            t0 = time.perf_counter()
+            run_stage("refine", sharded, d, log=quiet, pool=pool)
+            return time.perf_counter() - t0, json.loads((d / "report.json").read_text())["artifacts"]["policy_refine.pt"]["sha256"]
+
+        sha_refine = {}
         shas = {}
         for w in (1, 2):
             t0 = time.perf_counter()
@@ -89,14 +114,21 @@ def main(argv=None) -> int:
                 t0 = time.perf_counter()
                 record(cfg, log=quiet, pool=pool)
                 doc[f"dataset_ray{w}_s"] = time.perf_counter() - t0
+                doc[f"refine_shards_ray{w}_s"], sha_refine[w] = refine_wall(pool, f"refine{w}")
+                t0 = time.perf_counter()
+                list(pool.imap_unordered(busy_loop, [(k, (15_000_000,)) for k in range(2)]))
+                doc[f"control_ray{w}_s"] = time.perf_counter() - t0
             finally:
                 pool.close()
-        doc["same_checkpoints"] = sha_serial == shas[1] == shas[2]
-        for k in ("serial_s", "ray1_s", "ray2_s", "dataset_ray1_s", "dataset_ray2_s"):
+        doc["same_checkpoints"] = sha_serial == shas[1] == shas[2] and sha_refine[1] == sha_refine[2]
+        for k in ("serial_s", "ray1_s", "ray2_s", "dataset_ray1_s", "dataset_ray2_s", "refine_shards_ray1_s",
+                  "refine_shards_ray2_s", "control_ray1_s", "control_ray2_s"):
             doc[k] = round(doc[k], 2)
         doc["speedup"] = round(doc["ray1_s"] / doc["ray2_s"], 3)
         doc["ray_overhead"] = round(doc["ray1_s"] / doc["serial_s"], 3)
         doc["dataset_speedup"] = round(doc["dataset_ray1_s"] / doc["dataset_ray2_s"], 3)
+        doc["refine_shards_speedup"] = round(doc["refine_shards_ray1_s"] / doc["refine_shards_ray2_s"], 3)
+        doc["control_speedup"] = round(doc["control_ray1_s"] / doc["control_ray2_s"], 3)
         doc["loadavg_after"] = [round(v, 2) for v in os.getloadavg()]
     finally:
         shutil.rmtree(base, ignore_errors=True)
@@ -111,7 +143,11 @@ def main(argv=None) -> int:
         print(f"  Ray, 2 workers               {doc['ray2_s']:8.1f} s   (ray.init {doc['ray2_init_s']} s, not counted)")
         print(f"  speed-up 1 -> 2 workers      {doc['speedup']:8.3f} x   (Ray 1 worker / no Ray: {doc['ray_overhead']})")
         print(f"  dataset (quick) 1 / 2 workers {doc['dataset_ray1_s']:.1f} s / {doc['dataset_ray2_s']:.1f} s = {doc['dataset_speedup']} x")
-        print(f"  same checkpoints in all three: {doc['same_checkpoints']}")
+        print(f"  refine, 2 plant shards, 1 / 2 workers {doc['refine_shards_ray1_s']:.1f} s / "
+              f"{doc['refine_shards_ray2_s']:.1f} s = {doc['refine_shards_speedup']} x")
+        print(f"  control: 2 busy loops, 1 / 2 workers {doc['control_ray1_s']:.2f} s / {doc['control_ray2_s']:.2f} s "
+              f"= {doc['control_speedup']} x (about 2 where a second core is free)")
+        print(f"  same checkpoints (seeds: no Ray, 1, 2 workers; shards: 1, 2 workers): {doc['same_checkpoints']}")
     return 0 if doc["same_checkpoints"] else 1
 
 

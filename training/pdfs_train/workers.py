@@ -118,7 +118,13 @@ class RayPool:
                 ready, _ = ray.wait(list(running), num_returns=1)
                 for ref in ready:
                     key = running.pop(ref)
-                    yield key, ray.get(ref)
+                    try:
+                        res = ray.get(ref)
+                    except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError) as exc:
+                        raise WorkersError(f"the worker process running piece {key} died {MAX_RETRIES + 1} times "
+                                           f"({type(exc).__name__})",
+                                           hint="its log is under /tmp/ray/session_latest/logs on that machine") from None
+                    yield key, res
         except BaseException:
             for ref in running:
                 ray.cancel(ref, force=True)
@@ -132,7 +138,11 @@ class RayPool:
         return [actor.remote(*args) for args in args_list]
 
     def call(self, hosts, method: str, args_list) -> list:
-        return self._ray.get([getattr(h, method).remote(*args) for h, args in zip(hosts, args_list)])
+        try:
+            return self._ray.get([getattr(h, method).remote(*args) for h, args in zip(hosts, args_list)])
+        except self._ray.exceptions.ActorDiedError as exc:
+            raise WorkersError(f"a Ray actor died during `{method}` ({type(exc).__name__})",
+                               hint="run the stage again (with --resume for --seeds)") from None
 
     def release(self, hosts) -> None:
         for h in hosts:
