@@ -372,3 +372,20 @@ def test_plant_shards_over_workers_are_bitwise_those_of_one(serial_run, tmp_path
     assert_same_policy(a, b)
     unsharded = policy(ref, 0)                     # 1 shard: other random streams, another policy
     assert not torch.equal(a["actor"]["0.weight"], unsharded["actor"]["0.weight"])
+
+
+@needs_ray
+@pytest.mark.slow
+def test_a_worker_that_keeps_dying_is_one_error():
+    def always_killed(x):               # a closure: Ray pickles it by value
+        import os
+        import signal
+
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    pool = RayPool(1)
+    try:
+        with pytest.raises(WorkersError, match=r"running piece 7 died 4 times \(WorkerCrashedError\)"):
+            list(pool.imap_unordered(always_killed, [(7, (0,))]))
+    finally:
+        pool.close()
