@@ -7,7 +7,7 @@
 #      qemu-system-arm (the board ELF under QEMU: `pdfs emulate --qemu`, tests/qemu)
 #      (installed only when dpkg says they are missing; `apt-get update` only when apt
 #      cannot find one of them)
-#   2. .venv (created if missing) with `pip install -e '.[train,dev]'`, re-run only when
+#   2. .venv (created if missing) with `pip install -e '.[train,dev,ray]'`, re-run only when
 #      pyproject.toml changed (stamp: .venv/.pdfs-setup-stamp) or the install is broken
 #   3. PlatformIO's core package tool-scons, provisioned offline (scripts/pio_offline.py)
 #
@@ -81,7 +81,7 @@ sys.exit(0 if ok else 1)
 PY
 }
 if [ "$want" != "$have" ] || ! installed_ok; then
-  say "pip install -e '.[train,dev]' (pyproject.toml changed or install incomplete)"
+  say "pip install -e '.[train,dev,ray]' (pyproject.toml changed or install incomplete)"
   "$VENV/bin/python" -m pip install --progress-bar off -q -e ".[train,dev,ray]"
   installed_ok || die "the editable install of pdfs does not import from $ROOT"
   echo "$want" > "$STAMP"
