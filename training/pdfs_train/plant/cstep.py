@@ -22,17 +22,16 @@ build fails; the plant then logs one warning and runs the Python engine (engine.
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import math
 import os
 import platform
-import shutil
-import subprocess
 import threading
 from pathlib import Path
 
 import mujoco
 import numpy as np
+
+from pdfs_train import cbuild
 
 __all__ = ["PlantBackendUnavailable", "CLink", "load", "build", "library_path"]
 
@@ -51,25 +50,7 @@ class PlantBackendUnavailable(RuntimeError):
 
 
 def cache_root() -> Path:
-    """The build cache (the PPO kernel's, ppo/ckernel.py; not imported: the plant has no torch)."""
-    if os.environ.get("PDFS_CACHE_DIR"):
-        return Path(os.environ["PDFS_CACHE_DIR"])
-    if os.environ.get("XDG_CACHE_HOME"):
-        return Path(os.environ["XDG_CACHE_HOME"]) / "pdfs"
-    return Path.home() / ".cache" / "pdfs"
-
-
-def _compiler() -> str:
-    if os.environ.get("CC"):
-        path = shutil.which(os.environ["CC"])
-        if not path:
-            raise PlantBackendUnavailable(f"$CC={os.environ['CC']!r} is not an executable compiler")
-        return path
-    for cand in ("cc", "gcc", "clang"):
-        path = shutil.which(cand)
-        if path:
-            return path
-    raise PlantBackendUnavailable("no C compiler found (cc, gcc, clang; or set $CC)")
+    return cbuild.cache_root()
 
 
 def _mujoco_paths() -> tuple[Path, Path]:
@@ -86,33 +67,11 @@ def _mujoco_paths() -> tuple[Path, Path]:
 def build(root: Path | None = None) -> Path:
     """The cached shared library (under `root`, default cache_root()), compiled if missing.
     Raises PlantBackendUnavailable."""
-    if not SOURCE.is_file():
-        raise PlantBackendUnavailable(f"{SOURCE} is missing (an install without the package's csrc/ data)")
-    cc = _compiler()
+    cc = cbuild.compiler(PlantBackendUnavailable)
     inc, libmj = _mujoco_paths()
-    r = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=60)
-    ver = r.stdout.splitlines()[:1]
-    h = hashlib.sha256()
-    for part in (SOURCE.read_bytes(), " ".join(FLAGS).encode(), "".join(ver).encode(), mujoco.__version__.encode(),
-                 str(libmj).encode(), platform.machine().encode()):
-        h.update(part)
-        h.update(b"\0")
-    out_dir = (root or cache_root()) / "plant_step" / h.hexdigest()[:16]
-    lib = out_dir / "plant_step.so"
-    if lib.exists():
-        return lib
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise PlantBackendUnavailable(f"cannot create the cache folder {out_dir}: {e} (set PDFS_CACHE_DIR)") from e
-    tmp = out_dir / f"plant_step.{os.getpid()}.tmp.so"
-    cmd = [cc, *FLAGS, f"-I{inc}", "-o", str(tmp), str(SOURCE), str(libmj), f"-Wl,-rpath,{libmj.parent}", "-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    if r.returncode != 0:
-        tmp.unlink(missing_ok=True)
-        raise PlantBackendUnavailable(f"compiling {SOURCE.name} with {cc} failed: {r.stderr.strip()[:2000]}")
-    os.replace(tmp, lib)  # atomic: concurrent builders leave one complete file
-    return lib
+    return cbuild.build_cached("plant_step", SOURCE, cc, [*FLAGS, f"-I{inc}"],
+                               [mujoco.__version__.encode(), str(libmj).encode(), platform.machine().encode()],
+                               [str(libmj), f"-Wl,-rpath,{libmj.parent}", "-lm"], PlantBackendUnavailable, root)
 
 
 _fp = ctypes.c_void_p

@@ -19,11 +19,7 @@ then logs one warning and uses the NumPy kernel (`trainer.make_step`).
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
 import platform
-import shutil
-import subprocess
 import tempfile
 import threading
 from pathlib import Path
@@ -31,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pdfs_train import cbuild
 from pdfs_train.ppo.agent import Adam, Agent
 
 SOURCE = Path(__file__).resolve().parent / "csrc" / "ppo_step.c"
@@ -46,29 +43,12 @@ class CKernelUnavailable(RuntimeError):
     """The C kernel cannot be built or loaded here (the message says why)."""
 
 
-def cache_root() -> Path:
-    if os.environ.get("PDFS_CACHE_DIR"):
-        return Path(os.environ["PDFS_CACHE_DIR"])
-    if os.environ.get("XDG_CACHE_HOME"):
-        return Path(os.environ["XDG_CACHE_HOME"]) / "pdfs"
-    return Path.home() / ".cache" / "pdfs"
+cache_root = cbuild.cache_root
+_run = cbuild.run
 
 
 def _compiler() -> str:
-    if os.environ.get("CC"):
-        path = shutil.which(os.environ["CC"])
-        if not path:
-            raise CKernelUnavailable(f"$CC={os.environ['CC']!r} is not an executable compiler")
-        return path
-    for cand in ("cc", "gcc", "clang"):
-        path = shutil.which(cand)
-        if path:
-            return path
-    raise CKernelUnavailable("no C compiler found (cc, gcc, clang; or set $CC)")
-
-
-def _run(cmd: list[str]) -> subprocess.CompletedProcess:
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    return cbuild.compiler(CKernelUnavailable)
 
 
 def _cpu_id() -> str:
@@ -108,31 +88,9 @@ def build(native: bool = True, root: Path | None = None) -> Path:
     """The cached shared library (under `root`, default cache_root()), compiled if missing;
     native=False builds for the compiler's baseline target (tests: the bits must not change).
     Raises CKernelUnavailable."""
-    if not SOURCE.is_file():
-        raise CKernelUnavailable(f"{SOURCE} is missing (an install without the package's csrc/ data)")
     cc = _compiler()
-    flags = _flags(cc, native)
-    ver = _run([cc, "--version"]).stdout.splitlines()[:1]
-    h = hashlib.sha256()
-    for part in (SOURCE.read_bytes(), " ".join(flags).encode(), "".join(ver).encode(), _cpu_id().encode(),
-                 platform.machine().encode()):
-        h.update(part)
-        h.update(b"\0")
-    out_dir = (root or cache_root()) / "ppo_step" / h.hexdigest()[:16]
-    lib = out_dir / "ppo_step.so"
-    if lib.exists():
-        return lib
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise CKernelUnavailable(f"cannot create the cache folder {out_dir}: {e} (set PDFS_CACHE_DIR)") from e
-    tmp = out_dir / f"ppo_step.{os.getpid()}.tmp.so"
-    r = _run([cc, *flags, "-o", str(tmp), str(SOURCE), "-lm"])
-    if r.returncode != 0:
-        tmp.unlink(missing_ok=True)
-        raise CKernelUnavailable(f"compiling {SOURCE.name} with {cc} failed: {r.stderr.strip()[:2000]}")
-    os.replace(tmp, lib)   # atomic: concurrent builders leave one complete file
-    return lib
+    return cbuild.build_cached("ppo_step", SOURCE, cc, _flags(cc, native),
+                               [_cpu_id().encode(), platform.machine().encode()], ["-lm"], CKernelUnavailable, root)
 
 
 def open_library(path: Path) -> ctypes.CDLL:
