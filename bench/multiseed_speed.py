@@ -23,7 +23,6 @@ import argparse
 import dataclasses
 import json
 import os
-import platform
 import shutil
 import sys
 import tempfile
@@ -34,16 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "training"))
 sys.path.insert(0, str(ROOT / "host"))
 
-
-def cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+from pdfs_host.cpu_features import cpu_model  # noqa: E402
 
 
 def busy_loop(n: int) -> float:
@@ -88,7 +78,7 @@ def main(argv=None) -> int:
             rep = train_seeds(cfg, out, seeds, pool, log=quiet, resume=True, stages_after=())
             return time.perf_counter() - t0, {k: v["policy_sha256"] for k, v in rep["seeds"].items()}
 
-        doc = {"cpu": cpu_name(), "cpus": os.cpu_count(), "seeds": len(seeds), "pretrain_steps": a.pretrain_steps,
+        doc = {"cpu": cpu_model(), "cpus": os.cpu_count(), "seeds": len(seeds), "pretrain_steps": a.pretrain_steps,
                "refine": dataclasses.asdict(cfg.refine), "loadavg_before": [round(v, 2) for v in load0]}
         doc["serial_s"], sha_serial = seeds_wall(SerialPool(), "serial")
         sharded = dataclasses.replace(cfg, refine=dataclasses.replace(cfg.refine, plant_shards=2))

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -34,9 +33,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "training"))
+sys.path.insert(0, str(ROOT / "host"))
 
 import mujoco  # noqa: E402
 
+from pdfs_host.cpu_features import cpu_model  # noqa: E402
 from pdfs_train.plant import FishPlant, PlantBatch, PlantParams, load_model  # noqa: E402
 
 EULER = PlantParams(integrator="euler")
@@ -81,17 +82,6 @@ def time_raw(seconds: float, params: PlantParams | None = None) -> float:
     return d.time / (time.perf_counter() - t0)
 
 
-def cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="reference-plant throughput (sim s per wall s), C vs Python engine")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -127,7 +117,7 @@ def main(argv=None) -> int:
         return statistics.median(x / y for x, y in zip(runs[a], runs[b]))
 
     res: dict = {"command": "bench/plant_speed.py " + " ".join(argv if argv is not None else sys.argv[1:]),
-                 "cpu": cpu_name(), "cpus": os.cpu_count(), "seconds_per_run": s, "repeats": args.repeats,
+                 "cpu": cpu_model(), "cpus": os.cpu_count(), "seconds_per_run": s, "repeats": args.repeats,
                  "statistic": "median", **{k: round(v, 1) for k, v in med.items()}}
     res["one_fish_vs_python"] = round(ratio("one_fish_x_realtime", "python_one_fish_x_realtime"), 2)
     res["one_fish_euler_vs_python"] = round(ratio("one_fish_euler_x_realtime", "python_one_fish_x_realtime"), 2)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -79,14 +78,9 @@ def main(argv=None) -> int:
     if not elf.is_file():
         elf = qemu_board.build_elf(quiet=False)
     res = measure(elf, args.runs)
-    res.update(elf=str(elf), cpu=platform.processor() or platform.machine(), cpus=os.cpu_count(),
-               loadavg=list(os.getloadavg()))
-    try:
-        from pdfs_host.cpu_features import cpu_model
+    from pdfs_host.cpu_features import cpu_model
 
-        res["cpu"] = cpu_model()
-    except ImportError:
-        pass
+    res.update(elf=str(elf), cpu=cpu_model(), cpus=os.cpu_count(), loadavg=list(os.getloadavg()))
     print(json.dumps(res, indent=1) if args.json else
           f"start to first frame: median {res['start_to_first_frame_s_median']} s "
           f"({res['start_to_first_frame_s_min']}-{res['start_to_first_frame_s_max']}, {args.runs} runs); "
