@@ -93,6 +93,38 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def _stop_on_signals():
+    """A should_stop() that turns true at SIGINT, SIGTERM or SIGHUP."""
+    stop = {"flag": False}
+
+    def _stop(signum, frame):
+        stop["flag"] = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _stop)
+    return lambda: stop["flag"]
+
+
+def _clear_port_file(path: Path | None) -> None:
+    """A stale FILE from an earlier run must not look like "ready" while this one starts."""
+    if path is None:
+        return
+    try:
+        path.unlink()
+    except FileNotFoundError:
+        pass
+    except OSError as exc:
+        raise PdfsError(f"cannot replace --port-file {path}: {exc.strerror}") from None
+
+
+def _write_port_file(path: Path | None, port: str) -> None:
+    """Written atomically, once the port is ready."""
+    if path is not None:
+        tmp = Path(f"{path}.tmp{os.getpid()}")
+        tmp.write_text(port + "\n")
+        os.replace(tmp, path)
+
+
 HIL_ONLY = (("faults", ""), ("flow", None), ("plant", None), ("realtime", False), ("tracker", None), ("flash", None),
             ("volatile_flash", False), ("baud", None), ("status", None), ("tx_capture", None))
 
@@ -117,15 +149,8 @@ def run_qemu(args) -> int:
     qemu_board.qemu_path()
     if args.icount is not None and not 0 <= args.icount <= 10:
         raise PdfsError(f"--icount {args.icount}: must be 0..10")
-    if args.port_file:
-        args.port_file.unlink(missing_ok=True)
-    stop = {"flag": False}
-
-    def _stop(signum, frame):
-        stop["flag"] = True
-
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, _stop)
+    _clear_port_file(args.port_file)
+    should_stop = _stop_on_signals()
     ports, registered = [], []
     board = None
     try:
@@ -139,16 +164,13 @@ def run_qemu(args) -> int:
         for port in [pty.path] + ([tcp.url] if tcp else []):
             registry.register(port, None, kind="the board firmware under QEMU")
             registered.append(port)
-        if args.port_file:
-            tmp = Path(f"{args.port_file}.tmp{os.getpid()}")
-            tmp.write_text(pty.path + "\n")
-            os.replace(tmp, args.port_file)
+        _write_port_file(args.port_file, pty.path)
         print(pty.path, flush=True)
         if not args.quiet:
             print(f"pdfs emulate: port {pty.path}" + (f", {tcp.url}" if tcp else "") + f"; {elf} under "
                   f"{qemu_board.QEMU} -M {qemu_board.MACHINE}" + (f" -icount shift={args.icount}" if args.icount is not None else "")
                   + f" (started in {__import__('time').monotonic() - t0:.2f} s); Ctrl-C stops", file=sys.stderr, flush=True)
-        qemu_board.bridge(board, ports, lambda: stop["flag"])
+        qemu_board.bridge(board, ports, should_stop)
     finally:
         for port in registered:
             _unregister_mine(registry, port)
@@ -192,22 +214,8 @@ def run(args) -> int:
     if args.tcp is not None and not 0 <= args.tcp <= 65535:
         raise PdfsError(f"--tcp {args.tcp}: not a TCP port number")
 
-    if args.port_file:
-        # a stale FILE from an earlier run must not look like "ready" while this one starts
-        try:
-            args.port_file.unlink()
-        except FileNotFoundError:
-            pass
-        except OSError as exc:
-            raise PdfsError(f"cannot replace --port-file {args.port_file}: {exc.strerror}") from None
-
-    stop = {"flag": False}
-
-    def _stop(signum, frame):
-        stop["flag"] = True
-
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, _stop)
+    _clear_port_file(args.port_file)
+    should_stop = _stop_on_signals()
 
     opts = EmulatorOptions(realtime=args.realtime, faults=faults, flow=args.flow, seed=args.seed,
                            flash_path=args.flash, volatile_flash=args.volatile_flash, baud=args.baud,
@@ -230,16 +238,13 @@ def run(args) -> int:
             registered.append(port)
         emu.status_info = {"port": pty.path, "tcp": tcp.url if tcp else None, "tracker": tracker_url}
         emu.write_status()
-        if args.port_file:
-            tmp = Path(f"{args.port_file}.tmp{os.getpid()}")
-            tmp.write_text(pty.path + "\n")
-            os.replace(tmp, args.port_file)
+        _write_port_file(args.port_file, pty.path)
         print(pty.path, flush=True)
         say(f"port {pty.path}" + (f", {tcp.url}" if tcp else "") + f"; tracker {tracker_url}; "
             f"{emu.baud} baud; flash {emu.flash_path or '(volatile)'}; "
             f"{'real time' if args.realtime else 'fast'}; faults: {faults.describe()}"
             + (f"; status {args.status}" if args.status else "") + "; Ctrl-C stops")
-        emu.run(lambda: stop["flag"], status_cb=emu.write_status)
+        emu.run(should_stop, status_cb=emu.write_status)
     finally:
         for port in registered:
             _unregister_mine(registry, port)
