@@ -36,6 +36,7 @@ import onnxruntime as ort
 from onnx import TensorProto, helper, numpy_helper
 
 from pdfs_host.artifacts import ort_check
+from pdfs_host.artifacts.ort_check import run, session  # noqa: F401 (the exporter's sessions: ORT_ENABLE_ALL, one thread)
 from pdfs_host.artifacts.blob import ACT_V1_GAIN, ACT_V1_OFFSET, LayerParams, PolicyParams
 from pdfs_host.errors import PdfsError
 from pdfs_train.export.onnx_export import INPUT_NAME, OPSET, read_metadata, set_metadata
@@ -48,16 +49,6 @@ CALIBRATE_METHOD = "MinMax"
 CALIBRATION_BATCH = 256
 REDUCE_RANGE = True
 """weights in [-64, 64] so that no onnxruntime int8 kernel saturates (int8_bounds)"""
-
-
-def session(model: bytes | str | Path) -> ort.InferenceSession:
-    """An onnxruntime CPU session with the pinned optimization level and one thread (the same
-    sessions `pdfs doctor` and `pdfs_host.artifacts.ort_check` use)."""
-    return ort_check.session(model)
-
-
-def run(sess: ort.InferenceSession, obs: np.ndarray, chunk: int = 16384) -> np.ndarray:
-    return ort_check.run(sess, obs, chunk)
 
 
 def check_ort_version() -> None:
