@@ -12,7 +12,6 @@ had; scripts/setup.sh installs it.
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import socket
@@ -41,19 +40,10 @@ pytestmark = [
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _pio(env: str) -> Path:
-    pio = Path(sys.executable).parent / "pio"
-    cmd = [str(pio) if pio.exists() else "pio", "run", "-e", env]
-    run_env = dict(os.environ, PLATFORMIO_SETTING_ENABLE_TELEMETRY="no")
-    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, env=run_env, timeout=600)
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    return REPO / ".pio" / "build" / env / "firmware.elf"
-
-
 @pytest.fixture(scope="session")
 def board_elf(tmp_path_factory) -> Path:
     """The board build, copied so that a rebuild in the tree meanwhile changes nothing."""
-    elf = _pio("blackpill_f411ce")
+    elf = qemu_board.build_elf()
     copy = tmp_path_factory.mktemp("elf") / "firmware.elf"
     shutil.copy2(elf, copy)
     return copy
@@ -61,7 +51,7 @@ def board_elf(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def faulttest_elf(tmp_path_factory) -> Path:
-    elf = _pio("blackpill_f411ce_faulttest")
+    elf = qemu_board.build_elf(env_name="blackpill_f411ce_faulttest")
     copy = tmp_path_factory.mktemp("elf_faulttest") / "firmware.elf"
     shutil.copy2(elf, copy)
     return copy

@@ -38,31 +38,32 @@ EM_ARM = 40
 CONNECT_TIMEOUT_S = 10.0
 
 
-def default_elf(root: Path | None = None) -> Path:
+def default_elf(root: Path | None = None, env_name: str = BOARD_ENV) -> Path:
     from pdfs_host.emulator.firmware_lib import repo_root
 
-    return (root or repo_root()) / ".pio" / "build" / BOARD_ENV / "firmware.elf"
+    return (root or repo_root()) / ".pio" / "build" / env_name / "firmware.elf"
 
 
-def build_elf(root: Path | None = None, quiet: bool = True) -> Path:
-    """`pio run -e blackpill_f411ce` (the board build), returning firmware.elf."""
+def build_elf(root: Path | None = None, quiet: bool = True, env_name: str = BOARD_ENV) -> Path:
+    """`pio run -e ENV` (the board build by default; blackpill_f411ce_faulttest for the tests),
+    returning its firmware.elf."""
     import sys
 
     from pdfs_host.emulator.firmware_lib import _pio_command, repo_root
 
     root = root or repo_root()
-    cmd = _pio_command() + ["run", "-e", BOARD_ENV]
+    cmd = _pio_command() + ["run", "-e", env_name]
     env = dict(os.environ)
     env.setdefault("PLATFORMIO_SETTING_ENABLE_TELEMETRY", "no")
     env.setdefault("PLATFORMIO_SETTING_CHECK_PLATFORMIO_INTERVAL", "3650")
     if not quiet:
         print(f"pdfs: building the board firmware: {' '.join(cmd)}", file=sys.stderr, flush=True)
     proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, env=env)
-    elf = default_elf(root)
+    elf = default_elf(root, env_name)
     if proc.returncode != 0 or not elf.is_file():
         tail = "\n".join((proc.stdout + proc.stderr).strip().splitlines()[-15:])
         raise PdfsError(f"building the board firmware failed (`{' '.join(cmd)}` exit {proc.returncode}):\n{tail}",
-                        hint="fix the build error above; `pio run -e blackpill_f411ce` reproduces it")
+                        hint=f"fix the build error above; `pio run -e {env_name}` reproduces it")
     return elf
 
 
