@@ -60,3 +60,15 @@ def make_host_policy_onnx(path: Path, spec_id: str = "obs_v1") -> Path:
     onnx.checker.check_model(model)
     onnx.save(model, str(path))
     return path
+
+
+def telemetry_rows(log: Path) -> int:
+    """Telemetry rows a trial log holds so far: 0 while it does not exist or its header is not
+    written yet (a trial still starting), for tests that wait on a running trial."""
+    from pdfs_host.errors import PdfsError
+    from pdfs_host.trial_log import read_log
+
+    try:
+        return len(read_log(log).of_kind("tel")) if Path(log).exists() else 0
+    except PdfsError:
+        return 0

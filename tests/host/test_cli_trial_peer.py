@@ -12,9 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from pdfs_host.errors import PdfsError
 
-from host_support import make_host_policy_onnx
+from host_support import make_host_policy_onnx, telemetry_rows
 from pdfs_host.cli import main
 from pdfs_host.metrics import MASS_KG, G
 from pdfs_host.protocol import messages as m
@@ -258,14 +257,8 @@ def test_killed_host_leaves_a_readable_log(make_peer, tmp_path):
     peer = make_peer(speed=2.0)
     log = tmp_path / "k.mcap"
     p = _spawn_trial(peer, log)
-    def telemetry_rows() -> int:
-        try:
-            return len(read_log(log).of_kind("tel")) if log.exists() else 0
-        except PdfsError:  # created, header not written yet: the trial is still starting
-            return 0
-
     deadline = time.monotonic() + 15
-    while time.monotonic() < deadline and telemetry_rows() < 300:
+    while time.monotonic() < deadline and telemetry_rows(log) < 300:
         time.sleep(0.1)
     p.kill()
     p.communicate(timeout=10)

@@ -14,8 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from pdfs_host.errors import PdfsError
-
+from host_support import telemetry_rows
 from pdfs_host.cli import main
 from pdfs_host.trial_log import read_log
 
@@ -105,14 +104,8 @@ def test_ctrl_c_stops_the_fish_on_the_emulator(emu, tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "pdfs_host", "trial", "--port", emu["port"], "--log", str(log),
                           "--target", "1", "--horizon", "60", "--json"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
-    def telemetry_rows() -> int:
-        try:
-            return len(read_log(log).of_kind("tel")) if log.exists() else 0
-        except PdfsError:  # created, header not written yet: the trial is still starting
-            return 0
-
     deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and telemetry_rows() < 300:
+    while time.monotonic() < deadline and telemetry_rows(log) < 300:
         time.sleep(0.1)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=30)
