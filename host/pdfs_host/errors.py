@@ -7,9 +7,15 @@ can act on (bad input, missing tool, unreachable port). It is rendered once, at 
     pdfs: error: <message> (<hint>)
 
 and the process exits with `exit_code`. Programming errors stay ordinary exceptions.
+The exit statuses every command shares are here too: 1 (a PdfsError's default), 2 for a
+usage error (bad or missing options, also click's own), 130 for Ctrl-C; a command may
+add its own (`pdfs trial`: 3, the trial was aborted).
 """
 
 from __future__ import annotations
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a process Ctrl-C stopped
 
 
 class PdfsError(Exception):

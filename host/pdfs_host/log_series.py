@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pdfs_host.errors import PdfsError
+from pdfs_host.errors import EXIT_USAGE, PdfsError
 from pdfs_host.trial_log import read_log
 
 G = 9.80665  # the MPU-6050's g (pdfs_train.plant.sensors.G)
@@ -23,7 +23,7 @@ MIN_FIXES = 50
 
 def _refuse(path: Path, why: str) -> PdfsError:
     return PdfsError(f"{path}: {why}", hint="pass trial logs written by `pdfs trial --log` (.csv with its "
-                                            ".meta.json, or .mcap)", exit_code=2)
+                                            ".meta.json, or .mcap)", exit_code=EXIT_USAGE)
 
 
 def series_from_log(path: str | Path):

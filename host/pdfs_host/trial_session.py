@@ -36,7 +36,7 @@ import time
 from dataclasses import dataclass
 
 from pdfs_host import __version__, emulator_registry
-from pdfs_host.errors import PdfsError
+from pdfs_host.errors import EXIT_USAGE, PdfsError
 from pdfs_host.protocol import codes
 from pdfs_host.protocol import messages as m
 from pdfs_host.protocol.codes import EndReason, ErrorCode, EventCode, Flag, Mode, State
@@ -48,8 +48,7 @@ FIRST_FIX_TIMEOUT_S = 5.0
 SILENCE_TIMEOUT_S = 3.0            # no frame at all from the board for this long: it is gone
 KEEPALIVE_S = 0.2                  # host traffic at least this often (board time and host time)
 DRAIN_S = 0.3                      # keep logging this long after the trial ended
-EXIT_TRIAL_ABORTED = 3
-EXIT_INTERRUPTED = 130
+EXIT_TRIAL_ABORTED = 3            # the trial started and was aborted (pdfs trial's own exit status)
 
 
 @dataclass
@@ -72,7 +71,7 @@ def parse_target(text: str) -> tuple[float, float]:
         vals = []
     if len(vals) not in (1, 2) or not all(math.isfinite(v) for v in vals):
         raise PdfsError(f"--target {text!r} is not X or X,Y in metres", hint="e.g. --target 1.5 or --target 1.5,-0.3",
-                        exit_code=2)
+                        exit_code=EXIT_USAGE)
     return (vals[0], vals[1] if len(vals) == 2 else 0.0)
 
 
@@ -81,10 +80,10 @@ def parse_gait(text: str) -> tuple[float, float]:
         f, a = (float(p) for p in text.split(","))
     except ValueError:
         raise PdfsError(f"--gait {text!r} is not F,A", hint="frequency Hz and amplitude deg, e.g. --gait 2.5,25",
-                        exit_code=2) from None
+                        exit_code=EXIT_USAGE) from None
     if not (1.0 <= f <= 5.0 and 10.0 <= a <= 30.0):
         raise PdfsError(f"--gait {text!r} is outside the act_v1 ranges", hint="frequency 1..5 Hz, amplitude 10..30 deg",
-                        exit_code=2)
+                        exit_code=EXIT_USAGE)
     return f, a
 
 
@@ -360,7 +359,7 @@ def _start(dev, rec, ta: TrialArgs, target_tank, st) -> None:
         f_mhz = a_cdeg = b_cdeg = 0
     tx, ty = (int(round(v * 1000)) for v in target_tank)
     if not all(-(2**31) <= v < 2**31 for v in (tx, ty)):
-        raise PdfsError(f"target {ta.target} is too far away", hint="targets are metres in the tank", exit_code=2)
+        raise PdfsError(f"target {ta.target} is too far away", hint="targets are metres in the tank", exit_code=EXIT_USAGE)
     msg = m.StartTrial(mode=int(ta.mode), flags=0, target_x_mm=tx, target_y_mm=ty,
                        horizon_ms=int(round(ta.horizon_s * 1000)), freq_mhz=f_mhz, amp_cdeg=a_cdeg,
                        bias_cdeg=b_cdeg)

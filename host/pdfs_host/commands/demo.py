@@ -9,6 +9,10 @@ import sys
 import time
 from pathlib import Path
 
+import click
+
+from pdfs_host import cli_options as opt
+from pdfs_host.console import note
 from pdfs_host.errors import PdfsError
 
 DESCRIPTION = """\
@@ -20,24 +24,23 @@ runs `pdfs trial` to a target ahead of the fish, prints the summary, and writes 
 """
 
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser("demo", help="end-to-end demo against the emulator: flash, trial, summary, plot",
-                              description=DESCRIPTION)
-    p.add_argument("--out", type=Path, default=Path("pdfs-demo"), metavar="DIR",
-                   help="folder for the log, the plot and the emulator's files (default ./pdfs-demo)")
-    p.add_argument("--target", default="1.0", metavar="X[,Y]",
-                   help="target in the trial frame, metres ahead[,left] of the fish (default 1.0)")
-    p.add_argument("--horizon", type=float, default=10.0, metavar="T", help="trial duration, s (default 10)")
-    p.add_argument("--mode", choices=("onboard", "host", "open-loop"), default="onboard",
-                   help="who decides the gait (default onboard: the board's int8 policy)")
-    p.add_argument("--policy", type=Path, default=None, metavar="FILE",
-                   help="policy blob to flash (default models/policy.bin of this checkout)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="emulator seed (default 0)")
-    p.set_defaults(func=run)
+@opt.command("demo", help=DESCRIPTION)
+@click.option("--out", type=opt.PATH, default=Path("pdfs-demo"), metavar="DIR",
+              help="folder for the log, the plot and the emulator's files (default ./pdfs-demo)")
+@click.option("--target", default="1.0", metavar="X[,Y]",
+              help="target in the trial frame, metres ahead[,left] of the fish (default 1.0)")
+@click.option("--horizon", type=float, default=10.0, metavar="T", help="trial duration, s (default 10)")
+@click.option("--mode", type=click.Choice(("onboard", "host", "open-loop")), default="onboard",
+              help="who decides the gait (default onboard: the board's int8 policy)")
+@click.option("--policy", type=opt.PATH, default=None, metavar="FILE",
+              help="policy blob to flash (default models/policy.bin of this checkout)")
+@opt.seed_option("emulator seed (default 0)")
+def command(**params) -> int:
+    return run(opt.as_args(params))
 
 
 def _say(text: str) -> None:
-    print(f"pdfs demo: {text}", file=sys.stderr, flush=True)
+    note(text, who="pdfs demo")
 
 
 def _flash(port: str, policy: Path) -> None:
@@ -68,7 +71,7 @@ def _trial(port: str, log: Path, target: str, horizon: float, mode: str) -> bool
         sys.stdout.flush()
     if result.outcome.failure or result.outcome.interrupted or result.summary is None:
         why = result.outcome.failure or ("interrupted" if result.outcome.interrupted else str(result.log_error))
-        print(f"pdfs: error: the trial did not complete: {why}", file=sys.stderr)
+        note(f"error: the trial did not complete: {why}")
         return False
     return True
 
@@ -136,7 +139,7 @@ def run(args) -> int:
             if not _trial(port, log, args.target, args.horizon, args.mode):
                 failed.append("trial")
         except PdfsError as exc:
-            print(exc.render(), file=sys.stderr)
+            note(exc.render(), who=None)
             failed.append("trial")
     finally:
         if emu.poll() is None:

@@ -24,6 +24,7 @@ from importlib import metadata
 from pathlib import Path
 
 from pdfs_host import __version__
+from pdfs_host import cli_options as opt
 from pdfs_host.errors import PdfsError
 
 SETUP_HINT = "run `bash scripts/setup.sh`"
@@ -229,14 +230,10 @@ def run_checks() -> list[Check]:
     return checks
 
 
-def register(subparsers) -> None:
-    parser = subparsers.add_parser(
-        "doctor",
-        help="report what this machine has of the toolchain; exit 0 when the deploy set is complete",
-        description=__doc__.split("\n\n")[0],
-    )
-    parser.add_argument("--json", action="store_true", help="print the checks as JSON on stdout")
-    parser.set_defaults(func=run)
+@opt.command("doctor", help=__doc__.split("\n\n")[0])
+@opt.json_option("the checks")
+def command(**params) -> int:
+    return run(opt.as_args(params))
 
 
 def run(args) -> int:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import argparse
 import os
 import signal
-import sys
 from pathlib import Path
 
+import click
+
+from pdfs_host import cli_options as opt
+from pdfs_host.console import note
 from pdfs_host.errors import PdfsError
 
 DESCRIPTION = """\
@@ -22,6 +24,9 @@ Virtual time runs as fast as the machine allows, bounded so that the host's wall
 latencies do not turn into virtual silences (see docs/emulator.md, "co-simulation"), or
 paced to real time with --realtime. The policy sector of the board's flash persists in a
 file across runs (--flash).
+
+With --qemu it runs the exact board build (firmware.elf) under qemu-system-arm instead
+(docs/firmware.md): the options --elf, --icount and --qemu-log go with it.
 """
 
 EPILOG_TAIL = """
@@ -43,54 +48,54 @@ examples:
 """
 
 
-def register(subparsers) -> None:
+def _epilog() -> str:
     from pdfs_host.emulator.faults import SPEC_HELP
 
-    p = subparsers.add_parser(
-        "emulate", help="run the HIL emulator (firmware + simulated fish) behind a virtual serial port",
-        description=DESCRIPTION, epilog="FAULTS: " + SPEC_HELP + EPILOG_TAIL,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--port-file", type=Path, metavar="FILE",
-                   help="also write the port path to FILE (once the emulator is ready)")
-    p.add_argument("--realtime", action="store_true", help="pace virtual time to the wall clock")
-    p.add_argument("--faults", metavar="SPEC", default="", help="faults to inject (grammar below)")
-    p.add_argument("--flow", metavar="SPEC", default=None, help="the plant's flow perturbations (below)")
-    p.add_argument("--plant", type=Path, metavar="FILE", default=None,
-                   help="PlantParams overrides TOML (e.g. the fish `pdfs plant fit` wrote; docs/plant.md)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
-                   help="seed of everything random (plant, sensors, tracker, faults); default 0")
-    p.add_argument("--tcp", type=int, metavar="PORT", default=None,
-                   help="also serve the UART on a TCP socket (pyserial URL socket://127.0.0.1:PORT)")
-    p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
-                   help="address of the TCP socket (default 127.0.0.1: loopback only)")
-    p.add_argument("--tracker", metavar="URL", default=None,
-                   help="send the tracker stream to this udp://HOST:PORT (default: a free port on 127.0.0.1, "
-                        "published for `pdfs trial`)")
-    p.add_argument("--flash", type=Path, metavar="FILE", default=None,
-                   help="file that holds the board's flash policy sector (default ~/.cache/pdfs/emulator-flash.bin)")
-    p.add_argument("--volatile-flash", action="store_true", help="keep the flash in memory only")
-    p.add_argument("--baud", type=int, metavar="B", default=None,
-                   help="UART rate; the rate is part of the firmware build: a non-default rate builds a "
-                        "variant library (default: the firmware's 115200)")
-    p.add_argument("--status", type=Path, metavar="FILE", default=None,
-                   help="write the status (counts, times, trial, faults) as JSON to FILE")
-    p.add_argument("--tx-capture", type=Path, metavar="FILE", default=None,
-                   help="record every byte the board sent (before injected faults) to FILE")
-    p.add_argument("--lookahead-ms", type=float, default=250.0, metavar="MS",
-                   help="fast mode: virtual time may run this far past the host's last byte (default 250)")
-    p.add_argument("--chunk-ms", type=int, default=5, metavar="MS",
-                   help="lockstep chunk of virtual time, 1..5 ms (default 5, one servo frame)")
-    p.add_argument("--quiet", action="store_true", help="no event lines on stderr")
-    q = p.add_argument_group("the board firmware under QEMU (docs/firmware.md)")
-    q.add_argument("--qemu", action="store_true",
-                   help="run the exact board build (firmware.elf) under qemu-system-arm instead of the HIL emulator; "
-                        "same port, same commands (no plant: the sensors are absent, as QEMU models no I2C)")
-    q.add_argument("--elf", type=Path, metavar="FILE", default=None,
-                   help="the board ELF (default .pio/build/blackpill_f411ce/firmware.elf, built when missing)")
-    q.add_argument("--icount", type=int, metavar="N", default=None,
-                   help="QEMU -icount shift=N,sleep=off: repeatable instruction timing")
-    q.add_argument("--qemu-log", type=Path, metavar="FILE", default=None, help="QEMU's own output to FILE")
-    p.set_defaults(func=run)
+    return opt.verbatim("FAULTS: " + SPEC_HELP + EPILOG_TAIL)
+
+
+@opt.command("emulate", help=DESCRIPTION, epilog=_epilog())
+@click.option("--port-file", type=opt.PATH, metavar="FILE",
+              help="also write the port path to FILE (once the emulator is ready)")
+@click.option("--realtime", is_flag=True, help="pace virtual time to the wall clock")
+@click.option("--faults", metavar="SPEC", default="", help="faults to inject (grammar below)")
+@click.option("--flow", metavar="SPEC", default=None, help="the plant's flow perturbations (below)")
+@click.option("--plant", type=opt.PATH, metavar="FILE", default=None,
+              help="PlantParams overrides TOML (e.g. the fish `pdfs plant fit` wrote; docs/plant.md)")
+@opt.seed_option("seed of everything random (plant, sensors, tracker, faults); default 0")
+@click.option("--tcp", type=int, metavar="PORT", default=None,
+              help="also serve the UART on a TCP socket (pyserial URL socket://127.0.0.1:PORT)")
+@click.option("--bind", default="127.0.0.1", metavar="ADDR",
+              help="address of the TCP socket (default 127.0.0.1: loopback only)")
+@click.option("--tracker", metavar="URL", default=None,
+              help="send the tracker stream to this udp://HOST:PORT (default: a free port on 127.0.0.1, "
+                   "published for `pdfs trial`)")
+@click.option("--flash", type=opt.PATH, metavar="FILE", default=None,
+              help="file that holds the board's flash policy sector (default ~/.cache/pdfs/emulator-flash.bin)")
+@click.option("--volatile-flash", is_flag=True, help="keep the flash in memory only")
+@click.option("--baud", type=int, metavar="B", default=None,
+              help="UART rate; the rate is part of the firmware build: a non-default rate builds a "
+                   "variant library (default: the firmware's 115200)")
+@click.option("--status", type=opt.PATH, metavar="FILE", default=None,
+              help="write the status (counts, times, trial, faults) as JSON to FILE")
+@click.option("--tx-capture", type=opt.PATH, metavar="FILE", default=None,
+              help="record every byte the board sent (before injected faults) to FILE")
+@click.option("--lookahead-ms", type=float, default=250.0, metavar="MS",
+              help="fast mode: virtual time may run this far past the host's last byte (default 250)")
+@click.option("--chunk-ms", type=int, default=5, metavar="MS",
+              help="lockstep chunk of virtual time, 1..5 ms (default 5, one servo frame)")
+@click.option("--quiet", is_flag=True, help="no event lines on stderr")
+@click.option("--qemu", is_flag=True,
+              help="run the exact board build (firmware.elf) under qemu-system-arm instead of the HIL emulator; "
+                   "same port, same commands (no plant: the sensors are absent, as QEMU models no I2C)")
+@click.option("--elf", type=opt.PATH, metavar="FILE", default=None,
+              help="with --qemu: the board ELF (default .pio/build/blackpill_f411ce/firmware.elf, built when "
+                   "missing)")
+@click.option("--icount", type=int, metavar="N", default=None,
+              help="with --qemu: QEMU -icount shift=N,sleep=off: repeatable instruction timing")
+@click.option("--qemu-log", type=opt.PATH, metavar="FILE", default=None, help="with --qemu: QEMU's own output to FILE")
+def command(**params) -> int:
+    return run(opt.as_args(params))
 
 
 def _stop_on_signals():
@@ -167,9 +172,9 @@ def run_qemu(args) -> int:
         _write_port_file(args.port_file, pty.path)
         print(pty.path, flush=True)
         if not args.quiet:
-            print(f"pdfs emulate: port {pty.path}" + (f", {tcp.url}" if tcp else "") + f"; {elf} under "
-                  f"{qemu_board.QEMU} -M {qemu_board.MACHINE}" + (f" -icount shift={args.icount}" if args.icount is not None else "")
-                  + f" (started in {__import__('time').monotonic() - t0:.2f} s); Ctrl-C stops", file=sys.stderr, flush=True)
+            note(f"port {pty.path}" + (f", {tcp.url}" if tcp else "") + f"; {elf} under "
+                 f"{qemu_board.QEMU} -M {qemu_board.MACHINE}" + (f" -icount shift={args.icount}" if args.icount is not None else "")
+                 + f" (started in {__import__('time').monotonic() - t0:.2f} s); Ctrl-C stops", who="pdfs emulate")
         qemu_board.bridge(board, ports, should_stop)
     finally:
         for port in registered:
@@ -179,8 +184,8 @@ def run_qemu(args) -> int:
         if board is not None:
             board.close()
             if not args.quiet:
-                print(f"pdfs emulate: QEMU stopped; board sent {board.bytes_from_board} bytes, host "
-                      f"{board.bytes_to_board}", file=sys.stderr, flush=True)
+                note(f"QEMU stopped; board sent {board.bytes_from_board} bytes, host {board.bytes_to_board}",
+                     who="pdfs emulate")
     return 0
 
 
@@ -209,8 +214,6 @@ def run(args) -> int:
         raise PdfsError(f"--chunk-ms {args.chunk_ms}: must be 1..5")
     if not 0 < args.lookahead_ms <= 10_000:
         raise PdfsError(f"--lookahead-ms {args.lookahead_ms:g}: must be in (0, 10000]")
-    if args.seed < 0:
-        raise PdfsError(f"--seed {args.seed}: must be >= 0")
     if args.tcp is not None and not 0 <= args.tcp <= 65535:
         raise PdfsError(f"--tcp {args.tcp}: not a TCP port number")
 
@@ -257,7 +260,7 @@ def run(args) -> int:
             print_event(f"stopped at virtual {st['virtual_s']:.3f} s after {st['wall_s']:.1f} s "
                         f"(x{st['x_realtime'] or 0:.1f}); trials {st['trial']['started']}; "
                         f"board sent {st['link']['board_tx_bytes']} bytes, host {st['link']['host_rx_bytes']}")
-        print(f"pdfs emulate: faults injected: {emu.counts.summary()}", file=sys.stderr, flush=True)
+        note(f"faults injected: {emu.counts.summary()}", who="pdfs emulate")
     return 0
 
 

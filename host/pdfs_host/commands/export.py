@@ -14,6 +14,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import click
+
+from pdfs_host import cli_options as opt
 from pdfs_host.errors import PdfsError
 
 SUMMARY_KEYS = (
@@ -34,30 +37,24 @@ SUMMARY_KEYS = (
 )
 
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "export",
-        help="export a checkpoint to policy.onnx, int8 model, blob, C header, vectors (all parity-checked)",
-        description=__doc__.split("\n\n")[0],
-    )
-    p.add_argument("checkpoint", metavar="CHECKPOINT", help="a pdfs-ckpt-1 checkpoint (.pt) written by training")
-    p.add_argument("--out", required=True, metavar="DIR", help="folder for the artifacts (e.g. models)")
-    p.add_argument("--json", action="store_true", help="print one JSON document with every figure on stdout")
-    p.add_argument("--vectors", type=int, default=128, metavar="N", help="number of test vectors (default 128)")
-    p.add_argument(
-        "--header", type=Path, metavar="PATH", help="also write policy_default.h here (firmware/src/generated/policy_default.h)"
-    )
-    p.add_argument(
-        "--vectors-header", type=Path, metavar="PATH", help="write the C test vectors here (firmware/test/vectors/policy_vectors.h)"
-    )
-    p.add_argument("--calibration", type=Path, metavar="NPY", help="calibration observations, float [N, 12] raw obs_v1 features")
-    p.add_argument(
-        "--per-channel", choices=("auto", "on", "off"), default="auto",
-        help="per-channel weight scales: auto (keep whichever gives the lower int8 error; default), on, off",
-    )
-    p.add_argument("--parity-inputs", type=int, default=100_000, metavar="N", help="inputs of the parity checks (default 100000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the calibration, parity and vector draws (default 0)")
-    p.set_defaults(func=run)
+@opt.command("export", help=__doc__.split("\n\n")[0] + "\n\nCHECKPOINT: a pdfs-ckpt-1 checkpoint (.pt) written by training.")
+@click.argument("checkpoint", metavar="CHECKPOINT")
+@click.option("--out", required=True, metavar="DIR", help="folder for the artifacts (e.g. models)")
+@opt.json_option("every figure")
+@click.option("--vectors", type=int, default=128, metavar="N", help="number of test vectors (default 128)")
+@click.option("--header", type=opt.PATH, metavar="PATH",
+              help="also write policy_default.h here (firmware/src/generated/policy_default.h)")
+@click.option("--vectors-header", type=opt.PATH, metavar="PATH",
+              help="write the C test vectors here (firmware/test/vectors/policy_vectors.h)")
+@click.option("--calibration", type=opt.PATH, metavar="NPY",
+              help="calibration observations, float [N, 12] raw obs_v1 features")
+@click.option("--per-channel", type=click.Choice(("auto", "on", "off")), default="auto",
+              help="per-channel weight scales: auto (keep whichever gives the lower int8 error; default), on, off")
+@click.option("--parity-inputs", type=int, default=100_000, metavar="N",
+              help="inputs of the parity checks (default 100000)")
+@opt.seed_option("seed of the calibration, parity and vector draws (default 0)")
+def command(**params) -> int:
+    return run(opt.as_args(params))
 
 
 def _load_pipeline():

@@ -17,7 +17,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from pdfs_host.errors import PdfsError
+import click
+
+from pdfs_host import cli_options as opt
+from pdfs_host.console import note
+from pdfs_host.errors import EXIT_USAGE, PdfsError
 from pdfs_host.protocol import codes
 from pdfs_host.protocol import messages as m
 from pdfs_host.protocol.codes import ErrorCode
@@ -28,18 +32,16 @@ REPO_ROOT = Path(__file__).resolve().parents[3]
 POLICY_HEADER = Path("firmware/src/generated/policy_default.h")
 
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "flash", help="upload a policy blob over serial and/or build and upload the firmware",
-        description="Upload a policy blob over the serial link (validated and compared with the board before "
-                    "anything is written, verified after), and/or build the board firmware with the current "
-                    "policy header and upload it with PlatformIO.")
-    p.add_argument("--port", required=True, help="serial device path or pyserial URL (socket://HOST:PORT)")
-    p.add_argument("--policy", metavar="FILE", help="policy blob (policy.bin written by `pdfs export`)")
-    p.add_argument("--firmware", action="store_true",
-                   help=f"build `pio run -e {BOARD_ENV}` and upload it (the board's upload protocol)")
-    p.add_argument("--force", action="store_true", help="upload the policy even when the board already runs it")
-    p.set_defaults(func=run)
+@opt.command("flash", help="Upload a policy blob over the serial link (validated and compared with the board "
+                           "before anything is written, verified after), and/or build the board firmware with the "
+                           "current policy header and upload it with PlatformIO.")
+@opt.port_option()
+@click.option("--policy", metavar="FILE", help="policy blob (policy.bin written by `pdfs export`)")
+@click.option("--firmware", is_flag=True,
+              help=f"build `pio run -e {BOARD_ENV}` and upload it (the board's upload protocol)")
+@click.option("--force", is_flag=True, help="upload the policy even when the board already runs it")
+def command(**params) -> int:
+    return run(opt.as_args(params))
 
 
 @dataclass
@@ -55,7 +57,7 @@ def run(args) -> int:
     from pdfs_host.device import Device
 
     if not args.policy and not args.firmware:
-        raise PdfsError("nothing to flash", hint="give --policy FILE and/or --firmware", exit_code=2)
+        raise PdfsError("nothing to flash", hint="give --policy FILE and/or --firmware", exit_code=EXIT_USAGE)
     data = None
     if args.policy:
         try:
@@ -197,7 +199,7 @@ def flash_firmware(port: str) -> str:
         raise PdfsError(f"{POLICY_HEADER} is missing", hint="generate it with `pdfs export`")
     pio = find_pio()
     env = dict(os.environ)
-    print(f"building {BOARD_ENV} in {root}", file=sys.stderr)
+    note(f"building {BOARD_ENV} in {root}", who=None)
     r = subprocess.run([pio, "run", "-d", str(root), "-e", BOARD_ENV], stdout=sys.stderr, stderr=sys.stderr,
                        env=env)
     if r.returncode != 0:
@@ -206,7 +208,7 @@ def flash_firmware(port: str) -> str:
     cmd = [pio, "run", "-d", str(root), "-t", "upload", "-e", BOARD_ENV]
     if "://" not in port:
         cmd += ["--upload-port", port]
-    print(f"uploading with PlatformIO ({' '.join(cmd[1:])})", file=sys.stderr)
+    note(f"uploading with PlatformIO ({' '.join(cmd[1:])})", who=None)
     r = subprocess.run(cmd, stdout=sys.stderr, stderr=sys.stderr, env=env)
     if r.returncode != 0:
         raise PdfsError(f"the firmware upload failed (pio exit {r.returncode})",

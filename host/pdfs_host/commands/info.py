@@ -13,20 +13,19 @@ import json
 import sys
 import time
 
+from pdfs_host import cli_options as opt
 from pdfs_host.errors import PdfsError
 
 TELEMETRY_WAIT_S = 1.0
 
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "info", help="the board's identity and health: versions, build, target, policy, reset reason, clocks, faults",
-        description="Ask the board (or the emulator, or the board ELF under QEMU) who it is and how it is: protocol "
-                    "and firmware version, build id, target, policy hash and source, reset reason, uptime, clock "
-                    "source, sensor status, failsafe state and the last fault record.")
-    p.add_argument("--port", required=True, help="serial device path or pyserial URL (socket://HOST:PORT)")
-    p.add_argument("--json", action="store_true", help="one JSON document on stdout")
-    p.set_defaults(func=run)
+@opt.command("info", help="Ask the board (or the emulator, or the board ELF under QEMU) who it is and how it is: "
+                          "protocol and firmware version, build id, target, policy hash and source, reset reason, "
+                          "uptime, clock source, sensor status, failsafe state and the last fault record.")
+@opt.port_option()
+@opt.json_option("the report")
+def command(**params) -> int:
+    return run(opt.as_args(params))
 
 
 def _hex(v: int) -> str:

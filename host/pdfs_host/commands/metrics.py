@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import json
 
+import click
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser("metrics", help="recompute a trial's summary (e_pos, COT, ...) from its log",
-                              description="Recompute the trial summary from a log written by `pdfs trial --log` "
-                                          "(.csv with its .meta.json sidecar, or .mcap). Tolerates a log cut "
-                                          "short by a crash.")
-    p.add_argument("log", metavar="LOG", help="trial log (.csv or .mcap)")
-    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
-    p.set_defaults(func=run)
+from pdfs_host import cli_options as opt
+
+
+@opt.command("metrics", help="Recompute the trial summary from a log written by `pdfs trial --log` (.csv with its "
+                             ".meta.json sidecar, or .mcap). Tolerates a log cut short by a crash.\n\n"
+                             "LOG: the trial log (.csv or .mcap).")
+@click.argument("log", metavar="LOG")
+@opt.json_option("the summary")
+def command(**params) -> int:
+    return run(opt.as_args(params))
 
 
 def run(args) -> int:

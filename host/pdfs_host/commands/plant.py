@@ -19,53 +19,62 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
-from pathlib import Path
 
-from pdfs_host.errors import PdfsError
+import click
 
-
-def register(subparsers) -> None:
-    p = subparsers.add_parser("plant", help="the reference plant: steady-gait sweep (speed, power, COT, St)",
-                              description=__doc__.split("\n\n")[0])
-    sub = p.add_subparsers(dest="plant_cmd", metavar="SUBCOMMAND")
-    s = sub.add_parser("sweep", help="speed, power, COT and Strouhal number over a grid of (f, A)")
-    s.add_argument("--json", action="store_true", help="print a JSON list of rows instead of a table")
-    s.add_argument("--f", default="1,2,3,4,5", metavar="LIST",
-                   help="comma-separated frequencies, Hz, in 1..5 (default 1,2,3,4,5)")
-    s.add_argument("--amp", default="10,20,30", metavar="LIST",
-                   help="comma-separated joint amplitudes, deg, in 10..30 (default 10,20,30)")
-    s.add_argument("--duration", type=float, default=8.0, metavar="S",
-                   help="seconds of steady swimming per gait after the warm-up, measured over the "
-                        "second half (default 8, at least 2)")
-    s.add_argument("--seed", type=int, default=0, metavar="N", help="seed (default 0)")
-    s.add_argument("--flow", default="", metavar="SPEC",
-                   help="flow perturbations, e.g. 'inflow=0.05,gust=0.2' (docs/plant.md; default still water)")
-    s.add_argument("--plant", type=Path, default=None, metavar="FILE",
-                   help="PlantParams overrides TOML (e.g. written by `pdfs plant fit`; default the shipped plant)")
-    s.set_defaults(func=run_sweep)
-    f = sub.add_parser("fit", help="fit the plant's constants to trial logs (writes a PlantParams overrides TOML)")
-    f.add_argument("logs", nargs="+", type=Path, metavar="LOG", help="trial logs (.csv or .mcap, any mode)")
-    f.add_argument("--out", type=Path, required=True, metavar="FILE", help="the overrides TOML to write")
-    f.add_argument("--json", action="store_true", help="print the result as one JSON document")
-    f.add_argument("--flow", default="", metavar="SPEC",
-                   help="the tank's flow during the trials, e.g. 'inflow=0.05' (default still water)")
-    f.add_argument("--params", default=None, metavar="LIST",
-                   help="comma-separated PlantParams fields to fit (default drag_scale, thrust_factor, "
-                        "added_mass_factor, servo_kp_nm_rad, electronics_idle_w)")
-    f.add_argument("--plant", type=Path, default=None, metavar="FILE",
-                   help="start from these PlantParams overrides (default the shipped plant)")
-    f.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the replay's flow (default 0)")
-    f.add_argument("--max-evals", type=int, default=40, metavar="N",
-                   help="most evaluations of the optimiser (default 40)")
-    f.set_defaults(func=run_fit)
-    p.set_defaults(func=lambda args: _no_subcommand(p))
+from pdfs_host import cli_options as opt
+from pdfs_host.console import note
+from pdfs_host.errors import EXIT_USAGE, PdfsError
 
 
-def _no_subcommand(p) -> int:
-    raise PdfsError("`pdfs plant` needs a subcommand", hint="try `pdfs plant sweep`; see `pdfs plant --help`",
-                    exit_code=2)
+@opt.group("plant", help=__doc__.split("\n\n")[0], invoke_without_command=True,
+           subcommand_metavar="SUBCOMMAND [ARGS]...")
+@click.pass_context
+def command(ctx: click.Context) -> None:
+    if ctx.invoked_subcommand is None:
+        raise PdfsError("`pdfs plant` needs a subcommand", hint="try `pdfs plant sweep`; see `pdfs plant --help`",
+                        exit_code=EXIT_USAGE)
+
+
+@command.command("sweep", short_help="speed, power, COT and Strouhal number over a grid of (f, A)",
+                 help="Speed, electrical power, cost of transport and Strouhal number of the reference plant at "
+                      "steady gaits over a grid of frequency (Hz) and joint amplitude (deg).")
+@opt.json_option("the rows (a list)")
+@click.option("--f", default="1,2,3,4,5", metavar="LIST",
+              help="comma-separated frequencies, Hz, in 1..5 (default 1,2,3,4,5)")
+@click.option("--amp", default="10,20,30", metavar="LIST",
+              help="comma-separated joint amplitudes, deg, in 10..30 (default 10,20,30)")
+@click.option("--duration", type=float, default=8.0, metavar="S",
+              help="seconds of steady swimming per gait after the warm-up, measured over the second half (default 8, "
+                   "at least 2)")
+@opt.seed_option("seed (default 0)")
+@click.option("--flow", default="", metavar="SPEC",
+              help="flow perturbations, e.g. 'inflow=0.05,gust=0.2' (docs/plant.md; default still water)")
+@click.option("--plant", type=opt.PATH, default=None, metavar="FILE",
+              help="PlantParams overrides TOML (e.g. written by `pdfs plant fit`; default the shipped plant)")
+def sweep_command(**params) -> int:
+    return run_sweep(opt.as_args(params))
+
+
+@command.command("fit", short_help="fit the plant's constants to trial logs (writes a PlantParams overrides TOML)",
+                 help="Fit the plant's uncertain constants to trial logs and write them as a PlantParams overrides "
+                      "TOML (docs/plant.md, 'Fitting the plant to a fish').\n\nLOG...: trial logs (.csv or .mcap, "
+                      "any mode).")
+@click.argument("logs", nargs=-1, required=True, type=opt.PATH, metavar="LOG...")
+@click.option("--out", type=opt.PATH, required=True, metavar="FILE", help="the overrides TOML to write")
+@opt.json_option("the result")
+@click.option("--flow", default="", metavar="SPEC",
+              help="the tank's flow during the trials, e.g. 'inflow=0.05' (default still water)")
+@click.option("--params", default=None, metavar="LIST",
+              help="comma-separated PlantParams fields to fit (default drag_scale, thrust_factor, added_mass_factor, "
+                   "servo_kp_nm_rad, electronics_idle_w)")
+@click.option("--plant", type=opt.PATH, default=None, metavar="FILE",
+              help="start from these PlantParams overrides (default the shipped plant)")
+@opt.seed_option("seed of the replay's flow (default 0)")
+@click.option("--max-evals", type=int, default=40, metavar="N", help="most evaluations of the optimiser (default 40)")
+def fit_command(**params) -> int:
+    return run_fit(opt.as_args(params))
 
 
 def _floats(text: str, what: str, lo: float, hi: float) -> list[float]:
@@ -78,13 +87,13 @@ def _floats(text: str, what: str, lo: float, hi: float) -> list[float]:
             v = float(tok)
         except ValueError:
             raise PdfsError(f"--{what}: {tok!r} is not a number",
-                            hint=f"give a comma-separated list, e.g. --{what} {lo:g},{hi:g}", exit_code=2) from None
+                            hint=f"give a comma-separated list, e.g. --{what} {lo:g},{hi:g}", exit_code=EXIT_USAGE) from None
         if not math.isfinite(v) or not lo <= v <= hi:
             raise PdfsError(f"--{what}: {tok} is outside the action range {lo:g}..{hi:g}",
-                            hint=f"use values from {lo:g} to {hi:g}", exit_code=2)
+                            hint=f"use values from {lo:g} to {hi:g}", exit_code=EXIT_USAGE)
         out.append(v)
     if not out:
-        raise PdfsError(f"--{what} is empty", hint=f"give at least one value, e.g. --{what} {lo:g}", exit_code=2)
+        raise PdfsError(f"--{what} is empty", hint=f"give at least one value, e.g. --{what} {lo:g}", exit_code=EXIT_USAGE)
     return out
 
 
@@ -93,9 +102,7 @@ def run_sweep(args) -> int:
     amps = _floats(args.amp, "amp", 10.0, 30.0)
     if not math.isfinite(args.duration) or args.duration < 2.0:
         raise PdfsError(f"--duration {args.duration:g} is too short",
-                        hint="give at least 2 s of steady swimming (default 8)", exit_code=2)
-    if args.seed < 0:
-        raise PdfsError(f"--seed {args.seed} is negative", hint="give a non-negative integer", exit_code=2)
+                        hint="give at least 2 s of steady swimming (default 8)", exit_code=EXIT_USAGE)
     from pdfs_train.plant import FlowSpec
     from pdfs_train.plant.flow import FlowSpecError
     from pdfs_train.plant.sweep import format_table, sweep
@@ -103,13 +110,13 @@ def run_sweep(args) -> int:
     try:
         flow = FlowSpec.parse(args.flow)
     except FlowSpecError as exc:
-        raise PdfsError(f"--flow: {exc}", hint="see docs/plant.md, 'Flow perturbations'", exit_code=2) from None
+        raise PdfsError(f"--flow: {exc}", hint="see docs/plant.md, 'Flow perturbations'", exit_code=EXIT_USAGE) from None
     params = _plant_params(args.plant)
     t0 = time.perf_counter()
-    print(f"pdfs plant sweep: {len(freqs) * len(amps)} gaits, {args.duration:g} s each "
-          f"(+ warm-up), flow {flow.to_string()}", file=sys.stderr)
+    note(f"{len(freqs) * len(amps)} gaits, {args.duration:g} s each (+ warm-up), flow {flow.to_string()}",
+         who="pdfs plant sweep")
     rows = sweep(freqs, amps, duration=args.duration, seed=args.seed, flow=flow, params=params)
-    print(f"pdfs plant sweep: done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    note(f"done in {time.perf_counter() - t0:.1f} s", who="pdfs plant sweep")
     if args.json:
         print(json.dumps(rows, indent=1))
     else:
@@ -127,7 +134,7 @@ def _plant_params(path):
         return load_overrides(path).params()
     except OverridesError as exc:
         raise PdfsError(f"--plant: {exc}", hint="docs/plant.md, 'Fitting the plant to a fish', lists the keys",
-                        exit_code=2) from None
+                        exit_code=EXIT_USAGE) from None
 
 
 def _fmt_value(v: float) -> str:
@@ -149,32 +156,32 @@ def run_fit(args) -> int:
     bad = [n for n in names if n not in FITTABLE]
     if bad or not names:
         raise PdfsError(f"--params: {', '.join(bad) or '(empty)'} cannot be fitted",
-                        hint=f"choose from {', '.join(FITTABLE)}", exit_code=2)
+                        hint=f"choose from {', '.join(FITTABLE)}", exit_code=EXIT_USAGE)
     try:
         flow = FlowSpec.parse(args.flow)
     except FlowSpecError as exc:
-        raise PdfsError(f"--flow: {exc}", hint="see docs/plant.md, 'Flow perturbations'", exit_code=2) from None
+        raise PdfsError(f"--flow: {exc}", hint="see docs/plant.md, 'Flow perturbations'", exit_code=EXIT_USAGE) from None
     if flow.gust_frac is not None or flow.lateral_hz is not None or flow.jets:
         raise PdfsError(f"--flow {args.flow}: only a steady inflow can be replayed",
                         hint="gusts and the wave-maker are random (their realisation is not in the log), a jet's "
                              "time is not the log's; give the tank's mean current, e.g. --flow inflow=0.05",
-                        exit_code=2)
+                        exit_code=EXIT_USAGE)
     if args.max_evals < 1:
-        raise PdfsError(f"--max-evals {args.max_evals}: must be >= 1", exit_code=2)
+        raise PdfsError(f"--max-evals {args.max_evals}: must be >= 1", exit_code=EXIT_USAGE)
     if not args.out.parent.exists():
         raise PdfsError(f"the folder of --out {args.out} does not exist", hint=f"create {args.out.parent} first",
-                        exit_code=2)
+                        exit_code=EXIT_USAGE)
     base = _plant_params(args.plant)
     series = [series_from_log(p) for p in args.logs]
     t0 = time.perf_counter()
-    say = lambda text: print(f"pdfs plant fit: {text}", file=sys.stderr, flush=True)  # noqa: E731
+    say = lambda text: note(text, who="pdfs plant fit")  # noqa: E731
     say(f"{len(series)} logs, {sum(s.t[-1] - s.t[0] for s in series):.1f} s of telemetry; fitting {', '.join(names)}")
     try:
         res = fit(series, names=names, base=base, flow=flow if flow.to_string() != "none" else None, seed=args.seed,
                   max_nfev=args.max_evals, log=say)
     except ValueError as exc:
         raise PdfsError(str(exc), hint="docs/plant.md, 'Fitting the plant to a fish', says which trials inform what",
-                        exit_code=2) from None
+                        exit_code=EXIT_USAGE) from None
     say(f"done in {time.perf_counter() - t0:.1f} s ({res.nfev} evaluations; {res.message})")
     fitted = {n: res.values[n] for n in res.names}
     comments = {n: f"+- {res.sigma[n]:.2g} (1 sigma)" + (", weakly informed" if n in res.weak else "")

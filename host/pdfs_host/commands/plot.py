@@ -4,13 +4,17 @@ power, speed of one trial."""
 from __future__ import annotations
 
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser("plot", help="plot a trial log to a PNG",
-                              description="Draw trajectory and target, joint setpoints, gait and policy actions, "
-                                          "electrical power and speed from a trial log.")
-    p.add_argument("log", metavar="LOG", help="trial log (.csv or .mcap)")
-    p.add_argument("-o", "--output", required=True, metavar="PNG", help="image file to write")
-    p.set_defaults(func=run)
+import click
+
+from pdfs_host import cli_options as opt
+
+
+@opt.command("plot", help="Draw trajectory and target, joint setpoints, gait and policy actions, electrical power "
+                          "and speed from a trial log.\n\nLOG: the trial log (.csv or .mcap).")
+@click.argument("log", metavar="LOG")
+@click.option("-o", "--output", required=True, metavar="PNG", help="image file to write")
+def command(**params) -> int:
+    return run(opt.as_args(params))
 
 
 def run(args) -> int:

@@ -5,12 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from pdfs_host import cli_options as opt
+from pdfs_host.console import note
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser("ports", help="list serial ports (with VID:PID) and running emulators",
-                              description="List candidate serial ports with their USB VID:PID, and the ports of "
-                                          "running `pdfs emulate` instances (ptys are not listed by the OS).")
-    p.set_defaults(func=run)
+
+@opt.command("ports", help="List candidate serial ports with their USB VID:PID, and the ports of running "
+                           "`pdfs emulate` instances (ptys are not listed by the OS).")
+def command(**params) -> int:
+    return run(opt.as_args(params))
 
 
 def list_ports() -> list[dict]:
@@ -49,8 +51,8 @@ def list_emulators() -> list[dict]:
 def run(args) -> int:
     rows = list_ports() + list_emulators()
     if not rows:
-        print("no serial ports found (a board shows up as /dev/ttyACM* or /dev/ttyUSB*; `pdfs emulate` prints "
-              "the emulator's port)", file=__import__("sys").stderr)
+        note("no serial ports found (a board shows up as /dev/ttyACM* or /dev/ttyUSB*; `pdfs emulate` prints "
+             "the emulator's port)", who=None)
         return 0
     for r in rows:
         print(f"{r['port']}\t{r['vid_pid'] or '-'}\t{r['description']}")

@@ -15,34 +15,38 @@ Each run writes DIR/report.json. Needs the training extra (torch): pip install -
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from pdfs_host.errors import PdfsError
+import click
+
+from pdfs_host import cli_options as opt
+from pdfs_host.console import note
+from pdfs_host.errors import EXIT_INTERRUPTED, PdfsError
 
 STAGES = ("dataset", "surrogate", "pretrain", "refine", "export", "evaluate", "plant_only", "all", "plot")
 
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser("train", help="run the PD-FS training pipeline (dataset, surrogate, PPO, export)",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("stage", choices=STAGES, metavar="STAGE", help=f"one of: {', '.join(STAGES)}")
-    p.add_argument("--config", default="quick", metavar="NAME|FILE",
-                   help="a preset (quick, full) or a JSON/TOML file (default: quick)")
-    p.add_argument("dir", nargs="?", type=Path, default=None, metavar="DIR", help="the run directory of `plot`")
-    p.add_argument("--out", type=Path, metavar="DIR", help="run directory (created if needed)")
-    p.add_argument("--seed", type=int, default=None, metavar="N", help="override the config's seed")
-    p.add_argument("--seeds", default=None, metavar="N|A-B",
-                   help="with `all`: train seeds 0..N-1 (or A..B) on one dataset and surrogate, export the best")
-    p.add_argument("--workers", type=int, default=None, metavar="W",
-                   help="Ray workers for the seeds, the dataset's episodes and the plant shards (default: every CPU; 1: no Ray)")
-    p.add_argument("--ray", default=None, metavar="ADDRESS", help="join the Ray cluster at HOST:PORT (`ray start --head`)")
-    p.add_argument("--resume", action="store_true", help="with --seeds: keep the seeds already finished in DIR")
-    p.set_defaults(func=run)
+@opt.command("train", help=__doc__.split("\n\n")[0] + f"\n\nSTAGE: one of {', '.join(STAGES)}. DIR: the run "
+                                                          "directory of `plot`.")
+@click.argument("stage", type=click.Choice(STAGES), metavar="STAGE")
+@click.argument("dir", required=False, type=opt.PATH, default=None, metavar="[DIR]")
+@click.option("--config", default="quick", metavar="NAME|FILE",
+              help="a preset (quick, full) or a JSON/TOML file (default: quick)")
+@click.option("--out", type=opt.PATH, metavar="DIR", help="run directory (created if needed)")
+@opt.seed_option("override the config's seed", default=None)
+@click.option("--seeds", default=None, metavar="N|A-B",
+              help="with `all`: train seeds 0..N-1 (or A..B) on one dataset and surrogate, export the best")
+@click.option("--workers", type=int, default=None, metavar="W",
+              help="Ray workers for the seeds, the dataset's episodes and the plant shards (default: every CPU; 1: no "
+                   "Ray)")
+@click.option("--ray", default=None, metavar="ADDRESS", help="join the Ray cluster at HOST:PORT (`ray start --head`)")
+@click.option("--resume", is_flag=True, help="with --seeds: keep the seeds already finished in DIR")
+def command(**params) -> int:
+    return run(opt.as_args(params))
 
 
 def _log(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
+    note(line, who=None)
 
 
 def run(args) -> int:
@@ -74,8 +78,6 @@ def run(args) -> int:
     except ConfigError as exc:
         raise PdfsError(str(exc), hint="see docs/training.md, section Configuration") from None
     if args.seed is not None:
-        if args.seed < 0:
-            raise PdfsError(f"--seed {args.seed} is negative", hint="use a non-negative integer")
         cfg.seed = int(args.seed)
     pool = None
     try:
@@ -100,7 +102,7 @@ def run(args) -> int:
         done = finished_seeds(args.out, cfg, seeds)
         raise PdfsError(f"interrupted; {len(done)} of {len(seeds)} seeds finished and kept in {args.out / 'seeds'}",
                         hint=f"go on with: pdfs train all --seeds {args.seeds} --config {args.config} "
-                             f"--out {args.out} --resume", exit_code=130) from None
+                             f"--out {args.out} --resume", exit_code=EXIT_INTERRUPTED) from None
     except (PipelineError, ConfigError, WorkersError) as exc:
         raise PdfsError(str(exc), hint=getattr(exc, "hint", None)) from None
     finally:
