@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import shlex
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from pdfs_host.errors import PdfsError
 torch = pytest.importorskip("torch")
 
 from pdfs_host import cli  # noqa: E402
+from pdfs_host.commands.export import command as export_command  # noqa: E402
 from pdfs_train.export import onnx_export, pipeline  # noqa: E402
 
 ARTIFACTS = ("policy.onnx", "policy_int8.onnx", "policy.bin", "vectors.json", "policy_default.h", "manifest.json")
@@ -60,7 +62,7 @@ def test_shipped_models_are_reproduced(tmp_path, repo_root):
     vectors up to date, nothing hand-edited)."""
     manifest = json.loads((repo_root / "models/manifest.json").read_text())
     argv = shlex.split(manifest["command"])[2:]
-    args = cli.build_parser().parse_args(["export", *argv])
+    args = SimpleNamespace(**export_command.make_context("export", argv).params)   # as `pdfs export` parses it
     if args.calibration:  # the calibration input at the same place relative to the output
         for src in (repo_root / args.calibration, (repo_root / args.calibration).with_suffix(".json")):
             (tmp_path / src.relative_to(repo_root)).parent.mkdir(parents=True, exist_ok=True)

@@ -72,3 +72,28 @@ def telemetry_rows(log: Path) -> int:
         return len(read_log(log).of_kind("tel")) if Path(log).exists() else 0
     except PdfsError:
         return 0
+
+
+class CliPdfs:
+    """`pdfs ARGV` in this process through click's CliRunner, as a test calls it:
+    ``pdfs(argv)`` returns the exit status, ``pdfs.readouterr()`` the (out, err) of that run."""
+
+    def __init__(self) -> None:
+        self.out = self.err = ""
+
+    def __call__(self, argv: list[str]) -> int:
+        from click.testing import CliRunner
+
+        from pdfs_host.cli import pdfs
+
+        res = CliRunner().invoke(pdfs, list(argv), prog_name="pdfs")
+        if res.exception is not None and not isinstance(res.exception, SystemExit):
+            raise res.exception
+        self.out, self.err = res.stdout, res.stderr
+        return res.exit_code
+
+    def readouterr(self) -> tuple[str, str]:
+        from collections import namedtuple
+
+        out, err, self.out, self.err = self.out, self.err, "", ""
+        return namedtuple("Captured", "out err")(out, err)

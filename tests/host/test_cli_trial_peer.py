@@ -13,27 +13,28 @@ from pathlib import Path
 import pytest
 
 
-from host_support import make_host_policy_onnx, telemetry_rows
-from pdfs_host.cli import main
+from host_support import CliPdfs, make_host_policy_onnx, telemetry_rows
 from pdfs_host.metrics import MASS_KG, G
 from pdfs_host.protocol import messages as m
 from pdfs_host.trial_log import read_log
 
+pdfs = CliPdfs()   # `pdfs ARGV` in this process (click CliRunner)
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def run_trial(capsys, peer, log, *extra):
-    rc = main(["trial", "--port", peer.port, "--log", str(log), "--target", "0.4,0.1", "--horizon", "3",
+def run_trial(peer, log, *extra):
+    rc = pdfs(["trial", "--port", peer.port, "--log", str(log), "--target", "0.4,0.1", "--horizon", "3",
                "--json", *extra])
-    out, err = capsys.readouterr()
+    out, err = pdfs.readouterr()
     return rc, out, err
 
 
 @pytest.mark.parametrize("ext", ["csv", "mcap"])
-def test_onboard_trial_logs_and_metrics_agree(capsys, make_peer, tmp_path, ext):
+def test_onboard_trial_logs_and_metrics_agree(make_peer, tmp_path, ext):
     peer = make_peer(speed=5.0)
     log = tmp_path / f"trial.{ext}"
-    rc, out, err = run_trial(capsys, peer, log)
+    rc, out, err = run_trial(peer, log)
     assert rc == 0, err
     summary = json.loads(out)
     for key in ("e_pos_m", "cot", "energy_j", "distance_m", "duration_s", "samples", "rate_hz", "lost_frames",
@@ -44,8 +45,8 @@ def test_onboard_trial_logs_and_metrics_agree(capsys, make_peer, tmp_path, ext):
     assert summary["lost_frames"] == 0 and summary["crc_errors"] == 0
 
     # pdfs metrics gives the identical document
-    assert main(["metrics", str(log), "--json"]) == 0
-    again = json.loads(capsys.readouterr().out)
+    assert pdfs(["metrics", str(log), "--json"]) == 0
+    again = json.loads(pdfs.readouterr().out)
     summary.pop("log"), again.pop("log")
     assert again == summary
 
@@ -86,32 +87,32 @@ def test_onboard_trial_logs_and_metrics_agree(capsys, make_peer, tmp_path, ext):
 
     # and plot draws it
     png = tmp_path / "trial.png"
-    assert main(["plot", str(log), "-o", str(png)]) == 0
+    assert pdfs(["plot", str(log), "-o", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_trial_over_a_socket_url(capsys, make_peer, tmp_path):
+def test_trial_over_a_socket_url(make_peer, tmp_path):
     peer = make_peer(transport="tcp", speed=5.0)
-    rc, out, err = run_trial(capsys, peer, tmp_path / "s.csv")
+    rc, out, err = run_trial(peer, tmp_path / "s.csv")
     assert rc == 0, err
     s = json.loads(out)
     assert s["end_reason"] == "horizon" and s["samples"] >= 295 and s["lost_frames"] == 0
 
 
-def test_open_loop_sends_the_gait(capsys, make_peer, tmp_path):
+def test_open_loop_sends_the_gait(make_peer, tmp_path):
     peer = make_peer(speed=5.0)
-    rc, out, err = run_trial(capsys, peer, tmp_path / "o.csv", "--mode", "open-loop", "--gait", "2.5,25")
+    rc, out, err = run_trial(peer, tmp_path / "o.csv", "--mode", "open-loop", "--gait", "2.5,25")
     assert rc == 0, err
     st = next(x for x in peer.log.received if isinstance(x, m.StartTrial))
     assert (st.mode, st.freq_mhz, st.amp_cdeg, st.bias_cdeg) == (0, 2500, 2500, 0)
     assert json.loads(out)["mode"] == "open-loop"
 
 
-def test_host_mode_runs_the_onnx_policy(capsys, make_peer, tmp_path, monkeypatch):
+def test_host_mode_runs_the_onnx_policy(make_peer, tmp_path, monkeypatch):
     onnx_path = make_host_policy_onnx(tmp_path / "policy.onnx")
     monkeypatch.setenv("PDFS_HOST_POLICY", str(onnx_path))
     peer = make_peer(speed=5.0)
-    rc, out, err = run_trial(capsys, peer, tmp_path / "h.csv", "--mode", "host")
+    rc, out, err = run_trial(peer, tmp_path / "h.csv", "--mode", "host")
     assert rc == 0, err
     from pdfs_host.host_policy import HostPolicy
 
@@ -126,20 +127,20 @@ def test_host_mode_runs_the_onnx_policy(capsys, make_peer, tmp_path, monkeypatch
     assert read_log(tmp_path / "h.csv").meta["host_policy"]["sha256"] == pol.sha256
 
 
-def test_tracker_is_found_for_a_registered_port_and_otherwise_named(capsys, make_peer, tmp_path):
+def test_tracker_is_found_for_a_registered_port_and_otherwise_named(make_peer, tmp_path):
     peer = make_peer(speed=5.0, register=False)
-    rc = main(["trial", "--port", peer.port, "--log", str(tmp_path / "x.csv"), "--target", "1", "--horizon", "2"])
-    err = capsys.readouterr().err
+    rc = pdfs(["trial", "--port", peer.port, "--log", str(tmp_path / "x.csv"), "--target", "1", "--horizon", "2"])
+    err = pdfs.readouterr().err
     assert rc == 1 and err.count("\n") == 1 and "--tracker" in err
-    rc = main(["trial", "--port", peer.port, "--log", str(tmp_path / "x.csv"), "--target", "1", "--horizon", "2",
+    rc = pdfs(["trial", "--port", peer.port, "--log", str(tmp_path / "x.csv"), "--target", "1", "--horizon", "2",
                "--tracker", peer.tracker_url, "--json"])
-    assert rc == 0 and json.loads(capsys.readouterr().out)["end_reason"] == "horizon"
+    assert rc == 0 and json.loads(pdfs.readouterr().out)["end_reason"] == "horizon"
 
 
-def test_corrupted_frames_are_counted_and_never_logged(capsys, make_peer, tmp_path):
+def test_corrupted_frames_are_counted_and_never_logged(make_peer, tmp_path):
     peer = make_peer(speed=5.0, corrupt_rate=1e-3, seed=11)
     log = tmp_path / "c.csv"
-    rc, out, err = run_trial(capsys, peer, log)
+    rc, out, err = run_trial(peer, log)
     assert rc == 0, err
     s = json.loads(out)
     assert s["crc_errors"] + s["framing_errors"] > 0
@@ -151,36 +152,36 @@ def test_corrupted_frames_are_counted_and_never_logged(capsys, make_peer, tmp_pa
 
 
 @pytest.mark.parametrize("end_field, reason", [(True, "horizon"), (False, "end_event_lost")])
-def test_lost_start_and_end_events_do_not_hang_the_trial(capsys, make_peer, tmp_path, end_field, reason):
+def test_lost_start_and_end_events_do_not_hang_the_trial(make_peer, tmp_path, end_field, reason):
     """The TRIAL_ENDED frame lost: the flags' END field says how the trial ended (a board
     without it: the reason is unknown, and said so)."""
     peer = make_peer(speed=5.0, drop_events=(1, 2), end_field=end_field)
     log = tmp_path / "e.csv"
-    rc, out, err = run_trial(capsys, peer, log)
+    rc, out, err = run_trial(peer, log)
     assert rc == 0, err
     s = json.loads(out)
     assert s["end_reason"] == reason and s["end_event_lost"]
     assert s["duration_s"] == pytest.approx(3.0, abs=0.05) and 295 <= s["samples"] <= 305
-    assert main(["metrics", str(log), "--json"]) == 0
-    again = json.loads(capsys.readouterr().out)
+    assert pdfs(["metrics", str(log), "--json"]) == 0
+    again = json.loads(pdfs.readouterr().out)
     assert again["energy_j"] == s["energy_j"] and again["samples"] == s["samples"]
 
 
-def test_no_tracker_fix_is_one_clear_error(capsys, make_peer, tmp_path):
+def test_no_tracker_fix_is_one_clear_error(make_peer, tmp_path):
     peer = make_peer(speed=5.0, register=False)
-    rc = main(["trial", "--port", peer.port, "--log", str(tmp_path / "n.csv"), "--target", "1", "--horizon", "2",
+    rc = pdfs(["trial", "--port", peer.port, "--log", str(tmp_path / "n.csv"), "--target", "1", "--horizon", "2",
                "--tracker", "udp://127.0.0.1:0"])   # nothing sends there
-    err = capsys.readouterr().err
+    err = pdfs.readouterr().err
     assert rc == 1 and "no tracker fix arrived" in err.strip().splitlines()[-1]
     assert read_log(tmp_path / "n.csv").of_kind("tel")   # what arrived is logged
     assert not any(isinstance(x, m.StartTrial) for x in peer.log.received)
 
 
-def test_sensor_fault_ends_with_a_clear_report(capsys, make_peer, tmp_path):
+def test_sensor_fault_ends_with_a_clear_report(make_peer, tmp_path):
     peer = make_peer(speed=5.0, sensor_fault_at=2.0)
-    rc = main(["trial", "--port", peer.port, "--log", str(tmp_path / "s.csv"), "--target", "1", "--horizon", "10",
+    rc = pdfs(["trial", "--port", peer.port, "--log", str(tmp_path / "s.csv"), "--target", "1", "--horizon", "10",
                "--json"])
-    out, err = capsys.readouterr()
+    out, err = pdfs.readouterr()
     assert rc == 3
     last = err.strip().splitlines()[-1]
     assert "IMU" in last and last.startswith("pdfs: error:")
@@ -188,11 +189,11 @@ def test_sensor_fault_ends_with_a_clear_report(capsys, make_peer, tmp_path):
     assert s["end_reason"] == "imu_fault" and s["failsafe_breakdown"] == {"SENSOR_FAULT": 1}
 
 
-def test_board_reset_mid_trial_is_reported_and_the_log_is_intact(capsys, make_peer, tmp_path):
+def test_board_reset_mid_trial_is_reported_and_the_log_is_intact(make_peer, tmp_path):
     peer = make_peer(speed=5.0, reset_at=2.0)
     log = tmp_path / "r.csv"
-    rc = main(["trial", "--port", peer.port, "--log", str(log), "--target", "1", "--horizon", "10", "--json"])
-    out, err = capsys.readouterr()
+    rc = pdfs(["trial", "--port", peer.port, "--log", str(log), "--target", "1", "--horizon", "10", "--json"])
+    out, err = pdfs.readouterr()
     assert rc == 3 and "reset" in err and "watchdog" in err
     s = json.loads(out)
     assert s["end_reason"] == "board_reset" and s["resets"] == 1
@@ -203,11 +204,11 @@ def test_board_reset_mid_trial_is_reported_and_the_log_is_intact(capsys, make_pe
     assert s["samples"] >= 50 and s["rate_hz"] > 95   # the trial up to the reset (at board time 2 s)
 
 
-def test_reset_whose_boot_frame_was_lost_is_still_detected(capsys, make_peer, tmp_path):
+def test_reset_whose_boot_frame_was_lost_is_still_detected(make_peer, tmp_path):
     peer = make_peer(speed=5.0, reset_at=2.0, drop_events=(7,))
     log = tmp_path / "r2.csv"
-    rc = main(["trial", "--port", peer.port, "--log", str(log), "--target", "1", "--horizon", "10", "--json"])
-    out, err = capsys.readouterr()
+    rc = pdfs(["trial", "--port", peer.port, "--log", str(log), "--target", "1", "--horizon", "10", "--json"])
+    out, err = pdfs.readouterr()
     last = err.strip().splitlines()[-1]
     assert rc == 3 and "reset" in last and "watchdog" in last   # the reason, from INFO
     s = json.loads(out)
@@ -215,10 +216,10 @@ def test_reset_whose_boot_frame_was_lost_is_still_detected(capsys, make_peer, tm
     assert s["failsafe_breakdown"] == {"BOOT": 1}
 
 
-def test_silent_board_is_detected(capsys, make_peer, tmp_path):
+def test_silent_board_is_detected(make_peer, tmp_path):
     peer = make_peer(speed=4.0, silent_at=1.5)
-    rc = main(["trial", "--port", peer.port, "--log", str(tmp_path / "q.csv"), "--target", "1", "--horizon", "20"])
-    out, err = capsys.readouterr()
+    rc = pdfs(["trial", "--port", peer.port, "--log", str(tmp_path / "q.csv"), "--target", "1", "--horizon", "20"])
+    out, err = pdfs.readouterr()
     assert rc == 3 and "went silent" in err
     assert "samples" in out    # the summary of what was logged is still printed
 
@@ -268,7 +269,7 @@ def test_killed_host_leaves_a_readable_log(make_peer, tmp_path):
     assert len(tel) >= 300
     seqs = [r["tel_seq"] for r in tel]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
-    assert main(["metrics", str(log)]) == 0   # the summary of an incomplete log
+    assert pdfs(["metrics", str(log)]) == 0   # the summary of an incomplete log
 
 
 def test_the_shipped_onnx_policy_loads_and_acts(repo_root, monkeypatch):

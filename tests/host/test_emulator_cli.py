@@ -14,9 +14,10 @@ from pathlib import Path
 
 import pytest
 
-from host_support import telemetry_rows
-from pdfs_host.cli import main
+from host_support import CliPdfs, telemetry_rows
 from pdfs_host.trial_log import read_log
+
+pdfs = CliPdfs()   # `pdfs ARGV` in this process (click CliRunner)
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.slow
@@ -55,35 +56,35 @@ def emu(emulator, monkeypatch):
     return emulator
 
 
-def test_ports_lists_the_emulator(capsys, emu):
-    assert main(["ports"]) == 0
-    assert emu["port"] in capsys.readouterr().out
+def test_ports_lists_the_emulator(emu):
+    assert pdfs(["ports"]) == 0
+    assert emu["port"] in pdfs.readouterr().out
 
 
-def test_flash_the_shipped_policy_verify_and_skip(capsys, emu):
+def test_flash_the_shipped_policy_verify_and_skip(emu):
     blob = ROOT / "models" / "policy.bin"
-    assert main(["flash", "--port", emu["port"], "--policy", str(blob), "--force"]) == 0
-    out = capsys.readouterr().out
+    assert pdfs(["flash", "--port", emu["port"], "--policy", str(blob), "--force"]) == 0
+    out = pdfs.readouterr().out
     assert "verified" in out and blob.read_bytes()[24:32].hex() in out
-    assert main(["flash", "--port", emu["port"], "--policy", str(blob)]) == 0
-    assert "already active" in capsys.readouterr().out
+    assert pdfs(["flash", "--port", emu["port"], "--policy", str(blob)]) == 0
+    assert "already active" in pdfs.readouterr().out
 
 
-def test_firmware_flash_refuses_the_emulator(capsys, emu):
-    assert main(["flash", "--port", emu["port"], "--firmware"]) == 1
-    err = capsys.readouterr().err
+def test_firmware_flash_refuses_the_emulator(emu):
+    assert pdfs(["flash", "--port", emu["port"], "--firmware"]) == 1
+    err = pdfs.readouterr().err
     assert "emulator" in err and "-sim" in err and err.count("\n") == 1
 
 
 @pytest.mark.parametrize("mode", ["onboard", "host", "open-loop"])
-def test_trial_then_metrics_agree(capsys, emu, tmp_path, mode):
+def test_trial_then_metrics_agree(emu, tmp_path, mode):
     log = tmp_path / f"trial_{mode}.csv"
     argv = ["trial", "--port", emu["port"], "--log", str(log), "--target", "0.5,0.1", "--horizon", "4",
             "--mode", mode, "--json"]
     if mode == "open-loop":
         argv += ["--gait", "2.5,25"]
-    rc = main(argv)
-    out, err = capsys.readouterr()
+    rc = pdfs(argv)
+    out, err = pdfs.readouterr()
     assert rc == 0, err
     s = json.loads(out)
     assert s["end_reason"] == "horizon" and s["complete"]
@@ -92,8 +93,8 @@ def test_trial_then_metrics_agree(capsys, emu, tmp_path, mode):
     assert s["distance_m"] > 0.05 and s["e_pos_m"] is not None and s["cot"] is not None
     lg = read_log(log)
     assert lg.meta["build_id"].endswith("-sim") and lg.meta["emulator"] is True
-    assert main(["metrics", str(log), "--json"]) == 0
-    again = json.loads(capsys.readouterr().out)
+    assert pdfs(["metrics", str(log), "--json"]) == 0
+    again = json.loads(pdfs.readouterr().out)
     s.pop("log"), again.pop("log")
     assert again == s
 
