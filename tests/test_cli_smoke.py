@@ -294,3 +294,13 @@ def test_shell_completion_of_a_command_option():
     res = CliRunner().invoke(cli.pdfs, [], prog_name="pdfs",
                              env={"_PDFS_COMPLETE": "bash_complete", "COMP_WORDS": "pdfs trial --ho", "COMP_CWORD": "2"})
     assert res.exit_code == 0 and "plain,--horizon" in res.stdout.splitlines()
+
+
+def test_host_package_does_not_import_torch():
+    """Not even with the training package imported and every command module loaded."""
+    code = ("import sys, pdfs_host.cli, pdfs_train\n"
+            "cmds = [pdfs_host.cli.pdfs.get_command(None, n) for n in pdfs_host.cli.pdfs.list_commands(None)]\n"
+            "print('torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=REPO_ROOT)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"

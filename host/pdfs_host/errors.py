@@ -2,7 +2,7 @@
 
 Code anywhere in pdfs_host raises `PdfsError(message, hint=...)` for a problem the user
 can act on (bad input, missing tool, unreachable port). It is rendered once, at the edge
-(`pdfs_host.cli.main`), as one line on stderr:
+(`pdfs_host.cli`), as one line on stderr:
 
     pdfs: error: <message> (<hint>)
 
