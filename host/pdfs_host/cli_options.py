@@ -54,14 +54,22 @@ class Group(_OwnUsageErrors, click.Group):
     command_class = Command
 
 
+def _short_help(name: str) -> str:
+    try:
+        return COMMANDS[name]
+    except KeyError:
+        raise LookupError(f"command {name!r} has no row in pdfs_host.commands.COMMANDS: add its one-line help "
+                          "there") from None
+
+
 def command(name: str, **kwargs: Any) -> Callable[[Callable], click.Command]:
     """`click.command(name)` with the one-line help of the commands table."""
-    return click.command(name, cls=Command, short_help=COMMANDS[name], **kwargs)
+    return click.command(name, cls=Command, short_help=_short_help(name), **kwargs)
 
 
 def group(name: str, **kwargs: Any) -> Callable[[Callable], click.Group]:
     """`click.group(name)` with the one-line help of the commands table (commands with subcommands)."""
-    return click.group(name, cls=Group, short_help=COMMANDS[name], **kwargs)
+    return click.group(name, cls=Group, short_help=_short_help(name), **kwargs)
 
 
 def as_args(params: dict[str, Any]) -> SimpleNamespace:
