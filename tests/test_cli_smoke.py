@@ -304,3 +304,21 @@ def test_host_package_does_not_import_torch():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=REPO_ROOT)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
+
+
+def test_console_script_is_the_click_group_and_exits_with_the_status():
+    """pyproject's `pdfs` script names the group; called as the script calls it (standalone)
+    it exits with the same one-line errors and statuses as main(argv)."""
+    import tomllib
+
+    project = tomllib.loads((REPO_ROOT / "pyproject.toml").read_text())["project"]
+    assert project["scripts"]["pdfs"] == "pdfs_host.cli:pdfs" and isinstance(cli.pdfs, click.Group)
+    assert "click==8.5.1" in project["dependencies"]
+    code = "import sys; sys.argv[0] = 'pdfs'; from pdfs_host.cli import pdfs; pdfs()"
+    for argv, rc, first in ((["frobnicate"], 2, "pdfs: error: unknown command 'frobnicate'"),
+                            (["metrics", "/nonexistent/log.csv"], 1, "pdfs: error: "),
+                            (["--version"], 0, "")):
+        out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120,
+                             cwd=REPO_ROOT)
+        assert out.returncode == rc, (argv, out.stderr)
+        assert out.stderr.startswith(first) and out.stderr.count("\n") == (1 if first else 0), (argv, out.stderr)
