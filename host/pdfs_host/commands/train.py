@@ -15,8 +15,6 @@ Each run writes DIR/report.json. Needs the training extra (torch): pip install -
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
 
 from pdfs_host import cli_options as opt
