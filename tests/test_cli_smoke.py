@@ -173,10 +173,11 @@ def test_broken_pipe_is_not_an_error():
     """`pdfs ... | head`: stdout closed early exits 0 with nothing on stderr."""
     script = venv_bin("pdfs")
     cmd = [str(script)] if script else [sys.executable, "-m", "pdfs_host"]
-    proc = subprocess.Popen(cmd + ["emulate", "--help"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=REPO_ROOT)
-    proc.stdout.close()   # the reader is gone before pdfs writes
-    err = proc.stderr.read().decode()
-    assert proc.wait(timeout=60) == 0 and err == ""
+    for argv in (["emulate", "--help"], ["--help"]):
+        proc = subprocess.Popen(cmd + argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=REPO_ROOT)
+        proc.stdout.close()   # the reader is gone before pdfs writes
+        err = proc.stderr.read().decode()
+        assert proc.wait(timeout=60) == 0 and err == "", (argv, err)
 
 
 def test_broken_command_module_does_not_break_the_cli(monkeypatch):

@@ -99,16 +99,21 @@ class LazyGroup(click.Group):
 class PdfsGroup(LazyGroup):
     """The `pdfs` group: its `main` renders every failure as one line and returns the status."""
 
+    def make_context(self, info_name: str | None, args: list[str], parent: click.Context | None = None,
+                     **extra: Any) -> click.Context:
+        try:
+            return super().make_context(info_name, args, parent, **extra)
+        except BrokenPipeError:   # `pdfs --help | head`
+            _stdout_to_devnull()
+            raise click.exceptions.Exit(0) from None
+
     def invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
         except KeyboardInterrupt:
             raise _Interrupted() from None
-        except BrokenPipeError:
-            # stdout closed early (e.g. `pdfs ... | head`): not an error of ours. Point stdout
-            # at /dev/null so the interpreter's final flush does not raise again.
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, sys.stdout.fileno())
+        except BrokenPipeError:   # `pdfs COMMAND ... | head`
+            _stdout_to_devnull()
             return 0
 
     def main(self, args: Sequence[str] | None = None, prog_name: str | None = None,  # type: ignore[override]
@@ -118,6 +123,13 @@ class PdfsGroup(LazyGroup):
         if standalone_mode:
             sys.exit(status)
         return status
+
+
+def _stdout_to_devnull() -> None:
+    """stdout closed early (e.g. `pdfs ... | head`) is not an error of ours. Point stdout at
+    /dev/null so the interpreter's final flush does not raise again."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
 
 
 def _status(run) -> int:
