@@ -29,6 +29,8 @@ from pdfs_host.errors import PdfsError
 SIM_API_VERSION = 2          # PDFS_SIM_API_VERSION in sim_api.h
 DEV_IMU, DEV_POWER = 0, 1    # enum pdfs_sim_device
 FAULT_NONE, FAULT_NACK, FAULT_HANG = 0, 1, 2   # enum pdfs_sim_fault
+RESET_REASONS = {0: "power-on", 1: "watchdog", 2: "software", 3: "external pin", 4: "brown-out", 5: "unknown",
+                 6: "CPU fault"}           # the reset reasons reset() and reset_count() take
 
 LIB_NAME = "libpdfs_fw.so"
 ENV_NAME = "emulator"

@@ -112,3 +112,21 @@ class PlantCoupling:
         x, y, yaw = self.pose()
         return {"t": self.t, "x": x, "y": y, "yaw": yaw, "energy_j": float(self.plant.energy_j),
                 "joint_angles": [float(a) for a in self.plant.joint_angles()]}
+
+
+def load_plant_overrides(path):
+    """The `--plant` overrides file's content (PlantParams values, [imu] biases), or None
+    without a file; a bad file, or a dt that does not divide the 1 ms chunks, is one PdfsError."""
+    if path is None:
+        return None
+    from pdfs_train.plant.overrides import OverridesError, load_overrides
+
+    try:
+        ov = load_overrides(path)
+    except OverridesError as exc:
+        raise PdfsError(f"--plant: {exc}", hint="docs/plant.md, 'Fitting the plant to a fish', lists the keys") from None
+    dt = ov.values.get("dt")
+    if dt is not None and abs(1e-3 / dt - round(1e-3 / dt)) > 1e-9:
+        raise PdfsError(f"--plant: {path}: dt {dt:g} s does not divide the emulator's 1 ms chunks",
+                        hint="use a dt of 1 ms / N, or leave dt out")
+    return ov
