@@ -81,23 +81,23 @@ static void test_mpu_nack_and_hang_bounded(void **state)
     (void)state;
     pdfs_mpu6050_t dev;
     pdfs_sim_fault_device(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_NACK);
-    uint64_t t0 = sim_now_ns();
+    uint64_t t0 = sim_clock_now_ns();
     assert_int_equal(pdfs_mpu6050_init(&dev, PDFS_MPU6050_ADDR), PDFS_E_NACK);
-    assert_true(sim_now_ns() - t0 < 100000u); /* an address NACK costs one byte time */
+    assert_true(sim_clock_now_ns() - t0 < 100000u); /* an address NACK costs one byte time */
     assert_true(dev.errors >= 1u);
 
     pdfs_sim_fault_device(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_HANG);
-    t0 = sim_now_ns();
+    t0 = sim_clock_now_ns();
     assert_int_equal(pdfs_mpu6050_init(&dev, PDFS_MPU6050_ADDR), PDFS_E_TIMEOUT);
-    assert_int_equal(sim_now_ns() - t0, (uint64_t)HAL_I2C_TIMEOUT_US * 1000u); /* one deadline */
+    assert_int_equal(sim_clock_now_ns() - t0, (uint64_t)HAL_I2C_TIMEOUT_US * 1000u); /* one deadline */
 
     pdfs_sim_fault_device(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_NONE);
     assert_int_equal(pdfs_mpu6050_init(&dev, PDFS_MPU6050_ADDR), 0);
     pdfs_sim_fault_device(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_HANG);
     pdfs_imu_raw_t raw;
-    t0 = sim_now_ns();
+    t0 = sim_clock_now_ns();
     assert_int_equal(pdfs_mpu6050_read(&dev, &raw), PDFS_E_TIMEOUT);
-    assert_true(sim_now_ns() - t0 <= (uint64_t)HAL_I2C_TIMEOUT_US * 1000u);
+    assert_true(sim_clock_now_ns() - t0 <= (uint64_t)HAL_I2C_TIMEOUT_US * 1000u);
     pdfs_sim_fault_device(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_NONE);
 }
 
@@ -177,10 +177,10 @@ static void test_ina_failures(void **state)
     assert_int_equal(pdfs_ina219_read(&dev, &p), PDFS_E_NACK);
     assert_int_equal(pdfs_ina219_init(&dev, PDFS_INA219_ADDR), PDFS_E_NACK);
     pdfs_sim_fault_device(PDFS_SIM_DEV_POWER, PDFS_SIM_FAULT_HANG);
-    const uint64_t t0 = sim_now_ns();
+    const uint64_t t0 = sim_clock_now_ns();
     assert_int_equal(pdfs_ina219_read(&dev, &p), PDFS_E_TIMEOUT);
     /* the first failed transfer ends the read: one deadline, not three */
-    assert_int_equal(sim_now_ns() - t0, (uint64_t)HAL_I2C_TIMEOUT_US * 1000u);
+    assert_int_equal(sim_clock_now_ns() - t0, (uint64_t)HAL_I2C_TIMEOUT_US * 1000u);
     pdfs_sim_fault_device(PDFS_SIM_DEV_POWER, PDFS_SIM_FAULT_NONE);
     /* a config that does not read back (a different device at 0x40) */
     assert_int_equal(pdfs_ina219_init(&dev, PDFS_INA219_ADDR), 0);

@@ -68,7 +68,7 @@ const uint8_t *hal_flash_policy_base(void)
 int hal_flash_policy_erase(void)
 {
     /* board: a 64 KiB sector takes ~0.5-1.1 s; the CPU stalls on flash meanwhile */
-    sim_consume_ns(550000000ull);
+    sim_clock_consume_ns(550000000ull);
     if (g_fail_erase > 0) {
         g_fail_erase--;
         return PDFS_E_FLASH;
@@ -84,7 +84,7 @@ int hal_flash_policy_write(uint32_t offset, const void *data, size_t n)
         return PDFS_E_ARG;
     }
     const uint8_t *src = (const uint8_t *)data;
-    sim_consume_ns((uint64_t)(n / 4u) * 16000ull); /* ~16 us per word (x32 programming) */
+    sim_clock_consume_ns((uint64_t)(n / 4u) * 16000ull); /* ~16 us per word (x32 programming) */
     for (size_t i = 0; i < n; i++) {
         FLASH[offset + i] &= src[i];
     }

@@ -6,6 +6,8 @@
  * byte completions (sim_uart.c) and main-loop iterations (every loop period, default
  * 100 us, unless stalled). HAL calls that take bus time (I2C) advance the CPU's clock, so
  * events due meanwhile run late, as on a busy CPU. The watchdog is checked on every tick.
+ * The clock itself is sim_clock.c's; this unit is the scheduler on it (sim_internal.h: who
+ * depends on whom).
  */
 #include <string.h>
 
@@ -20,8 +22,6 @@
 
 static struct {
     bool initialised;
-    uint64_t now_ns;
-    uint64_t boot_ns;
     uint64_t next_tick_ns, next_sample_ns, next_servo_ns, next_loop_ns;
     uint64_t servo_period_ns;
     uint64_t loop_period_ns;
@@ -45,27 +45,7 @@ static struct {
     bool in_app;
 } S = {.pending_reset = -1, .loop_period_ns = 100000ull};
 
-/* ---- time ---------------------------------------------------------------------------- */
-
-uint64_t sim_now_ns(void)
-{
-    return S.now_ns;
-}
-
-void sim_consume_ns(uint64_t ns)
-{
-    S.now_ns += ns;
-}
-
-uint32_t hal_time_us(void)
-{
-    return (uint32_t)((S.now_ns - S.boot_ns) / NS_PER_US);
-}
-
-uint32_t hal_time_ms(void)
-{
-    return (uint32_t)((S.now_ns - S.boot_ns) / 1000000ull);
-}
+/* ---- interrupts and LED -------------------------------------------------------------- */
 
 uint32_t hal_irq_save(void)
 {
@@ -112,12 +92,12 @@ void hal_watchdog_start(uint32_t timeout_ms)
 {
     S.wdt_running = true;
     S.wdt_timeout_ns = (uint64_t)timeout_ms * 1000000ull;
-    S.wdt_last_kick_ns = S.now_ns;
+    S.wdt_last_kick_ns = sim_clock_now_ns();
 }
 
 void hal_watchdog_kick(void)
 {
-    S.wdt_last_kick_ns = S.now_ns;
+    S.wdt_last_kick_ns = sim_clock_now_ns();
 }
 
 void hal_system_reset(void)
@@ -173,17 +153,17 @@ void pdfs_sim_fault(int exception, uint32_t pc)
 
 void hal_init(uint32_t servo_rate_hz)
 {
-    S.boot_ns = S.now_ns;
+    sim_clock_mark_boot();
     if (hal_pwm_set_rate(servo_rate_hz) != 0) {
         S.servo_period_ns = 1000000000ull / 50u;
     }
     memset(S.pwm_pending, 0, sizeof S.pwm_pending);
     memset(S.pwm_out, 0, sizeof S.pwm_out);
     S.wdt_running = false;
-    S.next_tick_ns = S.now_ns + TICK_NS;
-    S.next_sample_ns = S.now_ns + SAMPLE_NS;
-    S.next_servo_ns = S.now_ns + S.servo_period_ns;
-    S.next_loop_ns = S.now_ns;
+    S.next_tick_ns = sim_clock_now_ns() + TICK_NS;
+    S.next_sample_ns = sim_clock_now_ns() + SAMPLE_NS;
+    S.next_servo_ns = sim_clock_now_ns() + S.servo_period_ns;
+    S.next_loop_ns = sim_clock_now_ns();
 }
 
 /* Power-on / reset of the board: RAM state is rebuilt by app_init(); the flash file, the
@@ -222,7 +202,7 @@ int pdfs_sim_init(const char *flash_path, uint32_t seed)
     sim_flash_close();
     memset(S.reset_counts, 0, sizeof S.reset_counts);
     S.servo_frames = 0;
-    S.now_ns = 0;
+    sim_clock_restart();
     S.seed = seed;
     S.loop_period_ns = 100000ull;
     const int rc = sim_flash_open(flash_path);
@@ -261,7 +241,7 @@ void pdfs_sim_advance_us(uint32_t us)
     if (!S.initialised) {
         return;
     }
-    const uint64_t end = S.now_ns + (uint64_t)us * NS_PER_US;
+    const uint64_t end = sim_clock_now_ns() + (uint64_t)us * NS_PER_US;
     for (;;) {
         const uint64_t loop_at = S.next_loop_ns < S.stall_until_ns ? S.stall_until_ns
                                                                     : S.next_loop_ns;
@@ -276,29 +256,28 @@ void pdfs_sim_advance_us(uint32_t us)
         if (t > end) {
             break;
         }
-        if (t > S.now_ns) {
-            S.now_ns = t;
-        }
+        sim_clock_advance_to_ns(t);
+        const uint64_t now = sim_clock_now_ns();
         /* UART first (highest interrupt priority on the board) */
-        sim_uart_run_until(S.now_ns);
-        if (S.next_tick_ns <= S.now_ns) {
+        sim_uart_run_until(now);
+        if (S.next_tick_ns <= now) {
             S.next_tick_ns += TICK_NS;
-            if (S.wdt_running && S.now_ns - S.wdt_last_kick_ns > S.wdt_timeout_ns) {
+            if (S.wdt_running && now - S.wdt_last_kick_ns > S.wdt_timeout_ns) {
                 S.reset_counts[HAL_RESET_WATCHDOG]++;
                 board_boot(HAL_RESET_WATCHDOG);
                 continue;
             }
             app_isr_tick_1khz();
-        } else if (S.next_servo_ns <= S.now_ns) {
+        } else if (S.next_servo_ns <= now) {
             S.next_servo_ns += S.servo_period_ns;
             memcpy(S.pwm_out, S.pwm_pending, sizeof S.pwm_out); /* latched at frame start */
             S.servo_frames++;
             app_isr_servo_frame();
-        } else if (S.next_sample_ns <= S.now_ns) {
+        } else if (S.next_sample_ns <= now) {
             S.next_sample_ns += SAMPLE_NS;
             app_isr_sample_100hz();
-        } else if (loop_at <= S.now_ns) {
-            S.next_loop_ns = S.now_ns + S.loop_period_ns;
+        } else if (loop_at <= now) {
+            S.next_loop_ns = now + S.loop_period_ns;
             S.in_app = true;
             app_poll();
             S.in_app = false;
@@ -309,15 +288,13 @@ void pdfs_sim_advance_us(uint32_t us)
             }
         }
     }
-    if (S.now_ns < end) {
-        S.now_ns = end;
-    }
-    sim_uart_run_until(S.now_ns);
+    sim_clock_advance_to_ns(end);
+    sim_uart_run_until(sim_clock_now_ns());
 }
 
 uint64_t pdfs_sim_time_us(void)
 {
-    return S.now_ns / NS_PER_US;
+    return sim_clock_now_ns() / NS_PER_US;
 }
 
 void pdfs_sim_servo_us(uint16_t out[3])
@@ -329,7 +306,7 @@ void pdfs_sim_servo_us(uint16_t out[3])
 
 void pdfs_sim_stall_ms(uint32_t ms)
 {
-    S.stall_until_ns = S.now_ns + (uint64_t)ms * 1000000ull;
+    S.stall_until_ns = sim_clock_now_ns() + (uint64_t)ms * 1000000ull;
 }
 
 uint32_t pdfs_sim_reset_count(int reason)

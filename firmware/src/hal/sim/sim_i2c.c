@@ -30,19 +30,19 @@ int hal_i2c_write_read(uint8_t addr7, const uint8_t *w, size_t wn, uint8_t *r, s
     }
     sim_i2c_dev_t *d = find(addr7);
     if (d != NULL && d->fault == PDFS_SIM_FAULT_HANG) {
-        sim_consume_ns((uint64_t)timeout_us * 1000ull);
+        sim_clock_consume_ns((uint64_t)timeout_us * 1000ull);
         return PDFS_E_TIMEOUT;
     }
     if (d == NULL || d->fault == PDFS_SIM_FAULT_NACK) {
-        sim_consume_ns(BYTE_NS);
+        sim_clock_consume_ns(BYTE_NS);
         return PDFS_E_NACK;
     }
     const uint64_t cost = BYTE_NS * (uint64_t)(1u + wn + (rn > 0u ? 1u + rn : 0u));
     if (cost > (uint64_t)timeout_us * 1000ull) {
-        sim_consume_ns((uint64_t)timeout_us * 1000ull);
+        sim_clock_consume_ns((uint64_t)timeout_us * 1000ull);
         return PDFS_E_TIMEOUT; /* a transfer longer than its deadline */
     }
-    sim_consume_ns(cost);
+    sim_clock_consume_ns(cost);
     d->transfers++;
     if (wn > 0u && !d->write(d, w, wn)) {
         return PDFS_E_NACK;

@@ -1,6 +1,10 @@
 /*
  * Simulation HAL internals shared by its files, and the test-only hooks the unit tests use
  * beyond sim_api.h (fault injection the emulator does not need).
+ *
+ * The units depend one way: sim_clock.c (the clock) <- sim_uart.c, sim_i2c.c, sim_flash.c,
+ * emul_*.c (the peripherals and device models) <- sim_hal.c (the scheduler: timers, main
+ * loop, boot and resets, the sim_api.h seam). No unit calls into one to its right.
  */
 #ifndef PDFS_SIM_INTERNAL_H
 #define PDFS_SIM_INTERNAL_H
@@ -10,6 +14,7 @@
 #include <stdint.h>
 
 #include "pdfs/sim_api.h"
+#include "sim_clock.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -50,10 +55,7 @@ uint16_t emul_ina219_reg(emul_ina219_t *m, uint8_t reg);
 extern emul_mpu6050_t g_sim_mpu;
 extern emul_ina219_t g_sim_ina;
 
-/* ---- virtual time ---- */
-uint64_t sim_now_ns(void);
-/* Time spent by the CPU inside a HAL call (bus transfers): later events run late. */
-void sim_consume_ns(uint64_t ns);
+/* ---- virtual time: sim_clock.h ---- */
 
 /* ---- flash ---- */
 int sim_flash_open(const char *path); /* 0 or negative */

@@ -138,7 +138,7 @@ int hal_uart_write(const uint8_t *buf, size_t n)
     for (size_t i = 0; i < n; i++) {
         (void)fifo_put(&tx_ring, buf[i]);
     }
-    tx_start_if_idle(sim_now_ns());
+    tx_start_if_idle(sim_clock_now_ns());
     return 0;
 }
 
@@ -166,7 +166,7 @@ size_t pdfs_sim_uart_rx(const uint8_t *buf, size_t n)
         i++;
     }
     if (i > 0u && rx_done_ns == NEVER) {
-        rx_done_ns = sim_now_ns() + sim_uart_byte_ns();
+        rx_done_ns = sim_clock_now_ns() + sim_uart_byte_ns();
     }
     return i;
 }
