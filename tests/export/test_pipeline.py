@@ -73,8 +73,8 @@ def test_shipped_models_are_reproduced(tmp_path, repo_root):
     )
     pipeline.export(repo_root / args.checkpoint, opts)
     for name in ARTIFACTS:
-        if name == "manifest.json":
-            continue
+        if name == "manifest.json" or (name == "policy_default.h" and args.header):
+            continue  # the header is written to --header only, and compared there below
         assert (tmp_path / args.out / name).read_bytes() == (repo_root / args.out / name).read_bytes(), name
     # The manifest records one figure of torch's own float kernels, whose rounding differs
     # between CPUs (1.19e-6 on an AVX-512 Xeon, 1.43e-6 on an AVX2 EPYC for the same

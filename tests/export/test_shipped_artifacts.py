@@ -52,7 +52,8 @@ def test_manifest_hashes_match_files(models, manifest):
 def test_headers_hold_the_blob(repo_root, models):
     blob = (models / "policy.bin").read_bytes()
     parsed = parse_blob(blob)
-    for path in (repo_root / "firmware/src/generated/policy_default.h", models / "policy_default.h"):
+    assert not (models / "policy_default.h").exists()  # committed once, where the firmware reads it
+    for path in (repo_root / "firmware/src/generated/policy_default.h",):
         text = path.read_text()
         assert header_blob(text) == blob, f"{path} is stale: re-run the export in models/manifest.json"
         assert f'#define PDFS_DEFAULT_POLICY_HASH "{parsed.policy_hash.hex()}"' in text

@@ -2,8 +2,8 @@
 parity check at every change of representation (docs/export.md).
 
 Writes policy.onnx, policy_int8.onnx, policy.bin, vectors.json, policy_default.h and
-manifest.json into DIR (and, if asked, copies of the C headers where the firmware reads
-them), but only when every check passed. Progress and the figure of each check go to
+manifest.json into DIR (policy_default.h to --header instead where asked, and the C test
+vectors to --vectors-header), but only when every check passed. Progress and the figure of each check go to
 stderr; the summary (or with --json one JSON document) to stdout.
 
 Needs torch (the checkpoint is a torch file): `pip install -e '.[train]'`.
@@ -45,7 +45,7 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON document with every figure on stdout")
     p.add_argument("--vectors", type=int, default=128, metavar="N", help="number of test vectors (default 128)")
     p.add_argument(
-        "--header", type=Path, metavar="PATH", help="also write policy_default.h here (firmware/src/generated/policy_default.h)"
+        "--header", type=Path, metavar="PATH", help="write policy_default.h here instead of into DIR (firmware/src/generated/policy_default.h)"
     )
     p.add_argument(
         "--vectors-header", type=Path, metavar="PATH", help="write the C test vectors here (firmware/test/vectors/policy_vectors.h)"

@@ -51,7 +51,8 @@ class ExportCheckError(PdfsError):
 class ExportOptions:
     out_dir: Path
     header: Path | None = None
-    """an extra copy of policy_default.h (e.g. firmware/src/generated/policy_default.h)"""
+    """where policy_default.h goes (e.g. firmware/src/generated/policy_default.h) instead of
+    out_dir: the header is written to one place, so that it is committed once"""
     vectors_header: Path | None = None
     """where to write the C test vectors (e.g. firmware/test/vectors/policy_vectors.h)"""
     n_vectors: int = DEFAULT_VECTORS
@@ -265,10 +266,8 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
         out / "policy_int8.onnx": int8_onnx,
         out / "policy.bin": blob,
         out / "vectors.json": vec.vectors_json(doc).encode(),
-        out / "policy_default.h": header_text.encode(),
+        Path(opts.header) if opts.header is not None else out / "policy_default.h": header_text.encode(),
     }
-    if opts.header is not None:
-        files[Path(opts.header)] = header_text.encode()
     if opts.vectors_header is not None:
         files[Path(opts.vectors_header)] = vectors_header_text.encode()
     for path, data in files.items():
