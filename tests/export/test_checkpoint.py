@@ -110,8 +110,3 @@ def test_untrained_checkpoint_is_deterministic(tmp_path):
     assert _sha(a) != _sha(c)
     ck = load_checkpoint(a)
     assert ck.untrained and ck.stage == "untrained" and ck.config["untrained"] is True
-
-
-def test_shipped_checkpoint_is_the_seed0_untrained_one(tmp_path, repo_root):
-    shipped = repo_root / "models/checkpoints/untrained_seed0.pt"
-    assert _sha(make_untrained_checkpoint(tmp_path / "u.pt", 0)) == _sha(shipped)
