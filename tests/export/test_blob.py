@@ -40,9 +40,9 @@ def test_round_trip_is_byte_identical(shipped):
 
 
 def test_error_codes_equal_the_firmware_enum(repo_root):
-    header = (repo_root / "firmware/include/pdfs/policy.h").read_text()
+    header = (repo_root / "firmware/include/pdfs/err.h").read_text()
     for code in BlobErrorCode:
-        match = re.search(rf"PDFS_POLICY_E_{code.name}\s*=\s*(-\d+)", header)
+        match = re.search(rf"PDFS_E_POLICY_{code.name}\s*=\s*(-\d+)", header)
         assert match, code.name
         assert int(match.group(1)) == -code.value
 

@@ -10,6 +10,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "pdfs/err.h"
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -30,19 +32,8 @@ extern "C" {
 #define PDFS_POLICY_N_LAYERS 3u
 #define PDFS_POLICY_DIMS {12u, 64u, 64u, 3u}
 
-/* Errors: negative; the values equal protocol NACK codes (docs/protocol.md) negated. */
-typedef enum {
-    PDFS_POLICY_OK = 0,
-    PDFS_POLICY_E_MAGIC = -7,
-    PDFS_POLICY_E_VERSION = -8,
-    PDFS_POLICY_E_SPEC = -9,
-    PDFS_POLICY_E_SHAPE = -10,
-    PDFS_POLICY_E_CRC = -11,
-    PDFS_POLICY_E_TRUNCATED = -12,
-    PDFS_POLICY_E_VALUE = -13,
-    PDFS_POLICY_E_TOO_LARGE = -14,
-    PDFS_POLICY_E_HASH = -19, /* policy hash field is not the SHA-256 of the payload */
-} pdfs_policy_err_t;
+/* Errors: pdfs_err_t (pdfs/err.h), the PDFS_E_POLICY_* codes, which equal the protocol's NACK
+ * codes negated (docs/protocol.md); success is PDFS_OK. */
 
 typedef struct {
     float s_y;             /* output scale of the Linear */
@@ -81,7 +72,7 @@ int pdfs_policy_load(pdfs_policy_t *p, const uint8_t *blob, size_t len);
 /* Raw obs_v1 features -> action in [-1, 1]^3 (contracts.md 6: normalise, quantize, int8
  * layers, dequantize, clip). Optional: codes_out (if not NULL) receives the int8 codes of
  * every layer output (for the test vectors): layer l's codes at codes_out + sum of previous
- * outs. Returns PDFS_POLICY_OK. Never allocates. */
+ * outs. Returns PDFS_OK. Never allocates. */
 int pdfs_policy_infer(const pdfs_policy_t *p, const float *obs, float *action,
                       int8_t *codes_out);
 

@@ -145,94 +145,94 @@ int pdfs_policy_load(pdfs_policy_t *p, const uint8_t *blob, size_t len)
     pdfs_policy_t t;
 
     if (p == NULL || blob == NULL) {
-        return PDFS_POLICY_E_TRUNCATED;
+        return PDFS_E_POLICY_TRUNCATED;
     }
     if (((uintptr_t)blob & 3u) != 0u) {
-        return PDFS_POLICY_E_VALUE; /* caller bug: the API requires 4-byte alignment */
+        return PDFS_E_POLICY_VALUE; /* caller bug: the API requires 4-byte alignment */
     }
     if (len > PDFS_POLICY_MAX_BYTES) {
-        return PDFS_POLICY_E_TOO_LARGE;
+        return PDFS_E_POLICY_TOO_LARGE;
     }
     if (len < 4u) {
-        return PDFS_POLICY_E_TRUNCATED;
+        return PDFS_E_POLICY_TRUNCATED;
     }
     if (memcmp(blob, PDFS_POLICY_MAGIC, 4u) != 0) {
-        return PDFS_POLICY_E_MAGIC;
+        return PDFS_E_POLICY_MAGIC;
     }
     if (len < PDFS_POLICY_HEADER_SIZE) {
-        return PDFS_POLICY_E_TRUNCATED;
+        return PDFS_E_POLICY_TRUNCATED;
     }
     if (rd16(blob + 4) != PDFS_POLICY_FORMAT_VERSION || rd16(blob + 6) != PDFS_POLICY_HEADER_SIZE) {
-        return PDFS_POLICY_E_VERSION;
+        return PDFS_E_POLICY_VERSION;
     }
 
     memset(&t, 0, sizeof t);
     t.n_layers = rd16(blob + 32);
     if (t.n_layers < 1u || t.n_layers > PDFS_POLICY_MAX_LAYERS) {
-        return PDFS_POLICY_E_SHAPE;
+        return PDFS_E_POLICY_SHAPE;
     }
     for (uint32_t i = 0; i < PDFS_POLICY_MAX_LAYERS + 1u; i++) {
         uint16_t d = rd16(blob + 34u + 2u * i);
         if (i <= t.n_layers ? (d < 1u || d > PDFS_POLICY_MAX_WIDTH) : d != 0u) {
-            return PDFS_POLICY_E_SHAPE;
+            return PDFS_E_POLICY_SHAPE;
         }
         t.dims[i] = d;
     }
     /* the firmware's own shape before the sizes: a blob of another shape is E_SHAPE even when
      * its byte count happens to match (protocol.md, POLICY_COMMIT) */
     if (t.n_layers != PDFS_POLICY_N_LAYERS) {
-        return PDFS_POLICY_E_SHAPE;
+        return PDFS_E_POLICY_SHAPE;
     }
     for (uint32_t i = 0; i <= PDFS_POLICY_N_LAYERS; i++) {
         if (t.dims[i] != fw_dims[i]) {
-            return PDFS_POLICY_E_SHAPE;
+            return PDFS_E_POLICY_SHAPE;
         }
     }
     const uint32_t psize = rd32(blob + 48);
     if (psize != payload_size(t.dims, t.n_layers)) {
-        return PDFS_POLICY_E_TRUNCATED;
+        return PDFS_E_POLICY_TRUNCATED;
     }
     /* psize <= about 100 KiB for MAX_LAYERS x MAX_WIDTH, so this sum cannot overflow */
     if (len != (size_t)PDFS_POLICY_HEADER_SIZE + psize + 4u) {
-        return PDFS_POLICY_E_TRUNCATED;
+        return PDFS_E_POLICY_TRUNCATED;
     }
     const uint32_t crc_stored = rd32(blob + PDFS_POLICY_HEADER_SIZE + psize);
     if (pdfs_crc32(blob, PDFS_POLICY_HEADER_SIZE + psize) != crc_stored) {
-        return PDFS_POLICY_E_CRC;
+        return PDFS_E_POLICY_CRC;
     }
     {
         const size_t n = sizeof PDFS_POLICY_SPEC_ID - 1u;
         if (memcmp(blob + 8, PDFS_POLICY_SPEC_ID, n) != 0) {
-            return PDFS_POLICY_E_SPEC;
+            return PDFS_E_POLICY_SPEC;
         }
         for (size_t i = n; i < SPEC_FIELD; i++) {
             if (blob[8u + i] != 0u) {
-                return PDFS_POLICY_E_SPEC;
+                return PDFS_E_POLICY_SPEC;
             }
         }
     }
     const uint32_t flags = rd32(blob + 52);
     if ((flags & ~KNOWN_FLAGS) != 0u || rd32(blob + 56) != 0u || rd32(blob + 60) != 0u) {
-        return PDFS_POLICY_E_VALUE;
+        return PDFS_E_POLICY_VALUE;
     }
 
     /* payload: every section starts 4-byte aligned (blob aligned, all sizes multiples of 4) */
     const uint8_t *b = blob + PDFS_POLICY_HEADER_SIZE;
     const uint32_t d0 = t.dims[0];
     if (!check_floats(b, d0, 0) || !check_floats(b + 4u * d0, d0, 1)) {
-        return PDFS_POLICY_E_VALUE;
+        return PDFS_E_POLICY_VALUE;
     }
     t.mean = (const float *)(const void *)b;
     t.inv_std = (const float *)(const void *)(b + 4u * d0);
     b += 8u * d0;
     if (!check_floats(b, 2u, 1)) { /* clip, s_in */
-        return PDFS_POLICY_E_VALUE;
+        return PDFS_E_POLICY_VALUE;
     }
     t.clip = rdf32(b);
     t.s_in = rdf32(b + 4);
     t.zp_in = (int32_t)rd32(b + 8);
     if (!zp_ok(t.zp_in)) {
-        return PDFS_POLICY_E_VALUE;
+        return PDFS_E_POLICY_VALUE;
     }
     b += 12;
     for (uint32_t l = 0; l < t.n_layers; l++) {
@@ -240,12 +240,12 @@ int pdfs_policy_load(pdfs_policy_t *p, const uint8_t *blob, size_t len)
         ly->in = t.dims[l];
         ly->out = t.dims[l + 1u];
         if (!check_floats(b, 1u, 1)) {
-            return PDFS_POLICY_E_VALUE;
+            return PDFS_E_POLICY_VALUE;
         }
         ly->s_y = rdf32(b);
         ly->zp_y = (int32_t)rd32(b + 4);
         if (!zp_ok(ly->zp_y) || !check_floats(b + 8, ly->out, 1)) {
-            return PDFS_POLICY_E_VALUE;
+            return PDFS_E_POLICY_VALUE;
         }
         b += 8;
         ly->mult = (const float *)(const void *)b;
@@ -254,17 +254,17 @@ int pdfs_policy_load(pdfs_policy_t *p, const uint8_t *blob, size_t len)
         b += 4u * ly->out;
         ly->weight = (const int8_t *)(const void *)b;
         if (!padding_zero(b, (uint32_t)ly->in * ly->out)) {
-            return PDFS_POLICY_E_VALUE;
+            return PDFS_E_POLICY_VALUE;
         }
         b += pad4((uint32_t)ly->in * ly->out);
         if (l + 1u < t.n_layers) {
             if (!check_floats(b, 1u, 1)) {
-                return PDFS_POLICY_E_VALUE;
+                return PDFS_E_POLICY_VALUE;
             }
             ly->s_t = rdf32(b);
             ly->zp_t = (int32_t)rd32(b + 4);
             if (!zp_ok(ly->zp_t)) {
-                return PDFS_POLICY_E_VALUE;
+                return PDFS_E_POLICY_VALUE;
             }
             ly->table = (const int8_t *)(const void *)(b + 8);
             b += 8u + TABLE_SIZE;
@@ -276,7 +276,7 @@ int pdfs_policy_load(pdfs_policy_t *p, const uint8_t *blob, size_t len)
     }
     const uint32_t dl = t.dims[t.n_layers];
     if (!check_floats(b, 2u * dl, 0)) {
-        return PDFS_POLICY_E_VALUE;
+        return PDFS_E_POLICY_VALUE;
     }
     t.act_offset = (const float *)(const void *)b;
     t.act_gain = (const float *)(const void *)(b + 4u * dl);
@@ -288,14 +288,14 @@ int pdfs_policy_load(pdfs_policy_t *p, const uint8_t *blob, size_t len)
         uint8_t digest[PDFS_SHA256_BYTES];
         pdfs_sha256(blob + PDFS_POLICY_HEADER_SIZE, psize, digest); /* last: the costliest */
         if (memcmp(digest, blob + 24, 8u) != 0) {
-            return PDFS_POLICY_E_HASH;
+            return PDFS_E_POLICY_HASH;
         }
     }
     memcpy(t.hash, blob + 24, sizeof t.hash);
     t.crc32 = crc_stored;
     t.size = (uint32_t)len;
     *p = t;
-    return PDFS_POLICY_OK;
+    return PDFS_OK;
 }
 
 /* ---- arithmetic: shared steps ------------------------------------------------------------ */
@@ -586,15 +586,15 @@ static void infer_dsp(const pdfs_policy_t *p, const float *obs, float *action, i
 int pdfs_policy_infer(const pdfs_policy_t *p, const float *obs, float *action, int8_t *codes_out)
 {
     if (p == NULL || obs == NULL || action == NULL || p->n_layers < 1u || p->n_layers > PDFS_POLICY_MAX_LAYERS) {
-        return PDFS_POLICY_E_VALUE;
+        return PDFS_E_POLICY_VALUE;
     }
 #if PDFS_POLICY_USE_DSP
     /* a loaded policy always has the compiled shape (pdfs_policy_load checks it) */
     if (dsp_shape_ok() && p->n_layers == PDFS_POLICY_N_LAYERS) {
         infer_dsp(p, obs, action, codes_out);
-        return PDFS_POLICY_OK;
+        return PDFS_OK;
     }
 #endif
     infer_plain(p, obs, action, codes_out);
-    return PDFS_POLICY_OK;
+    return PDFS_OK;
 }

@@ -73,7 +73,7 @@ static unsigned run_vectors(const pdfs_policy_t *p, unsigned *first_bad)
     for (unsigned v = 0; v < PDFS_VECTORS_COUNT; v++) {
         float action[PDFS_VECTORS_ACT_DIM];
         int8_t codes[PDFS_VECTORS_N_CODES];
-        assert_int_equal(pdfs_policy_infer(p, pdfs_vectors_obs[v], action, codes), PDFS_POLICY_OK);
+        assert_int_equal(pdfs_policy_infer(p, pdfs_vectors_obs[v], action, codes), PDFS_OK);
         if (memcmp(codes, pdfs_vectors_codes[v], sizeof codes) != 0 ||
             memcmp(action, pdfs_vectors_action[v], sizeof action) != 0) {
             if (bad == 0) {
@@ -90,7 +90,7 @@ static void test_vectors_blob_loads(void **state)
     (void)state;
     static const uint16_t dims[] = PDFS_POLICY_DIMS;
     pdfs_policy_t p;
-    assert_int_equal(pdfs_policy_load(&p, pdfs_vectors_blob, PDFS_VECTORS_BLOB_SIZE), PDFS_POLICY_OK);
+    assert_int_equal(pdfs_policy_load(&p, pdfs_vectors_blob, PDFS_VECTORS_BLOB_SIZE), PDFS_OK);
     assert_int_equal(p.n_layers, PDFS_POLICY_N_LAYERS);
     for (unsigned i = 0; i <= PDFS_POLICY_N_LAYERS; i++) {
         assert_int_equal(p.dims[i], dims[i]);
@@ -107,7 +107,7 @@ static void test_kernel_equals_reference_on_vectors(void **state)
     (void)state;
     pdfs_policy_t p;
     unsigned first_bad;
-    assert_int_equal(pdfs_policy_load(&p, pdfs_vectors_blob, PDFS_VECTORS_BLOB_SIZE), PDFS_POLICY_OK);
+    assert_int_equal(pdfs_policy_load(&p, pdfs_vectors_blob, PDFS_VECTORS_BLOB_SIZE), PDFS_OK);
     unsigned bad = run_vectors(&p, &first_bad);
     printf("# kernel vs reference: %u vectors, %u mismatches\n", (unsigned)PDFS_VECTORS_COUNT, bad);
     if (bad != 0u) {
@@ -120,10 +120,10 @@ static void test_codes_out_is_optional(void **state)
 {
     (void)state;
     pdfs_policy_t p;
-    assert_int_equal(pdfs_policy_load(&p, pdfs_vectors_blob, PDFS_VECTORS_BLOB_SIZE), PDFS_POLICY_OK);
+    assert_int_equal(pdfs_policy_load(&p, pdfs_vectors_blob, PDFS_VECTORS_BLOB_SIZE), PDFS_OK);
     for (unsigned v = 0; v < PDFS_VECTORS_COUNT; v += 7u) {
         float action[PDFS_VECTORS_ACT_DIM];
-        assert_int_equal(pdfs_policy_infer(&p, pdfs_vectors_obs[v], action, NULL), PDFS_POLICY_OK);
+        assert_int_equal(pdfs_policy_infer(&p, pdfs_vectors_obs[v], action, NULL), PDFS_OK);
         assert_memory_equal(action, pdfs_vectors_action[v], sizeof action);
         for (unsigned a = 0; a < PDFS_VECTORS_ACT_DIM; a++) {
             assert_true(action[a] >= -1.0f && action[a] <= 1.0f);
@@ -136,7 +136,7 @@ static void test_default_policy_is_the_vectors_policy(void **state)
     (void)state;
     pdfs_policy_t p;
     unsigned first_bad;
-    assert_int_equal(pdfs_policy_load(&p, pdfs_default_policy_blob, pdfs_default_policy_blob_len), PDFS_POLICY_OK);
+    assert_int_equal(pdfs_policy_load(&p, pdfs_default_policy_blob, pdfs_default_policy_blob_len), PDFS_OK);
     if (p.crc32 != PDFS_VECTORS_POLICY_CRC32 || memcmp(p.hash, pdfs_vectors_policy_hash, 8) != 0) {
         fail_msg("the compiled-in policy (crc 0x%08X) is not the one the vectors were made from (crc 0x%08X): "
                  "re-run `pdfs export` with --header and --vectors-header",
@@ -150,13 +150,13 @@ static void test_infer_rejects_bad_arguments(void **state)
     (void)state;
     pdfs_policy_t p;
     float action[PDFS_VECTORS_ACT_DIM];
-    assert_int_equal(pdfs_policy_load(&p, pdfs_vectors_blob, PDFS_VECTORS_BLOB_SIZE), PDFS_POLICY_OK);
-    assert_int_equal(pdfs_policy_infer(NULL, pdfs_vectors_obs[0], action, NULL), PDFS_POLICY_E_VALUE);
-    assert_int_equal(pdfs_policy_infer(&p, NULL, action, NULL), PDFS_POLICY_E_VALUE);
-    assert_int_equal(pdfs_policy_infer(&p, pdfs_vectors_obs[0], NULL, NULL), PDFS_POLICY_E_VALUE);
+    assert_int_equal(pdfs_policy_load(&p, pdfs_vectors_blob, PDFS_VECTORS_BLOB_SIZE), PDFS_OK);
+    assert_int_equal(pdfs_policy_infer(NULL, pdfs_vectors_obs[0], action, NULL), PDFS_E_POLICY_VALUE);
+    assert_int_equal(pdfs_policy_infer(&p, NULL, action, NULL), PDFS_E_POLICY_VALUE);
+    assert_int_equal(pdfs_policy_infer(&p, pdfs_vectors_obs[0], NULL, NULL), PDFS_E_POLICY_VALUE);
     pdfs_policy_t empty;
     memset(&empty, 0, sizeof empty);
-    assert_int_equal(pdfs_policy_infer(&empty, pdfs_vectors_obs[0], action, NULL), PDFS_POLICY_E_VALUE);
+    assert_int_equal(pdfs_policy_infer(&empty, pdfs_vectors_obs[0], action, NULL), PDFS_E_POLICY_VALUE);
 }
 
 /* ---- corrupted and mismatched blobs ---------------------------------------------------- */
@@ -166,13 +166,13 @@ static void test_bad_crc_refused(void **state)
     (void)state;
     size_t len = fresh_copy();
     WORK[64 + 200] ^= 0x01u; /* one payload bit */
-    assert_int_equal(load_work(len), PDFS_POLICY_E_CRC);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_CRC);
     len = fresh_copy();
     WORK[len - 1u] ^= 0x80u; /* the stored CRC itself */
-    assert_int_equal(load_work(len), PDFS_POLICY_E_CRC);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_CRC);
     len = fresh_copy();
     WORK[24] ^= 0xFFu; /* the policy hash is covered by the CRC too */
-    assert_int_equal(load_work(len), PDFS_POLICY_E_CRC);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_CRC);
 }
 
 static void test_bad_magic_refused(void **state)
@@ -181,8 +181,8 @@ static void test_bad_magic_refused(void **state)
     size_t len = fresh_copy();
     WORK[0] = 'X';
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_MAGIC);
-    assert_int_equal(load_work(3), PDFS_POLICY_E_TRUNCATED); /* too short to hold a magic */
+    assert_int_equal(load_work(len), PDFS_E_POLICY_MAGIC);
+    assert_int_equal(load_work(3), PDFS_E_POLICY_TRUNCATED); /* too short to hold a magic */
 }
 
 static void test_bad_version_refused(void **state)
@@ -191,11 +191,11 @@ static void test_bad_version_refused(void **state)
     size_t len = fresh_copy();
     wr16(WORK + 4, 2);
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_VERSION);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_VERSION);
     len = fresh_copy();
     wr16(WORK + 6, 60); /* header size */
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_VERSION);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_VERSION);
 }
 
 static void test_wrong_spec_refused(void **state)
@@ -204,11 +204,11 @@ static void test_wrong_spec_refused(void **state)
     size_t len = fresh_copy();
     memcpy(WORK + 8, "obs_v2", 6);
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_SPEC);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_SPEC);
     len = fresh_copy();
     WORK[8 + 7] = 'x'; /* "obs_v1\0x": not NUL-padded */
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_SPEC);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_SPEC);
 }
 
 /* payload size of a shape, as contracts.md 6 lays it out (independent of policy.c) */
@@ -238,7 +238,7 @@ static void test_wrong_shape_refused(void **state)
     wr32(WORK + 48, p);
     size_t len = 64u + p + 4u;
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_SHAPE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_SHAPE);
 
     /* one layer more than the firmware: 12-64-64-64-3 */
     static const uint16_t deeper[] = {12u, 64u, 64u, 64u, 3u};
@@ -252,47 +252,47 @@ static void test_wrong_shape_refused(void **state)
     wr32(WORK + 48, p);
     len = 64u + p + 4u;
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_SHAPE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_SHAPE);
 
     /* malformed shapes: no layers, too many, a zero width, a width above the maximum, a
      * non-zero dim after the last layer */
     len = fresh_copy();
     wr16(WORK + 32, 0);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_SHAPE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_SHAPE);
     len = fresh_copy();
     wr16(WORK + 32, PDFS_POLICY_MAX_LAYERS + 1u);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_SHAPE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_SHAPE);
     len = fresh_copy();
     wr16(WORK + 36, 0);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_SHAPE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_SHAPE);
     len = fresh_copy();
     wr16(WORK + 36, PDFS_POLICY_MAX_WIDTH + 1u);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_SHAPE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_SHAPE);
     len = fresh_copy();
     wr16(WORK + 34 + 2 * 4, 7);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_SHAPE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_SHAPE);
 }
 
 static void test_truncated_refused(void **state)
 {
     (void)state;
     size_t len = fresh_copy();
-    assert_int_equal(load_work(len - 1u), PDFS_POLICY_E_TRUNCATED);
-    assert_int_equal(load_work(len - 100u), PDFS_POLICY_E_TRUNCATED);
-    assert_int_equal(load_work(63), PDFS_POLICY_E_TRUNCATED);
-    assert_int_equal(load_work(0), PDFS_POLICY_E_TRUNCATED);
-    assert_int_equal(load_work(len + 4u), PDFS_POLICY_E_TRUNCATED); /* trailing bytes */
+    assert_int_equal(load_work(len - 1u), PDFS_E_POLICY_TRUNCATED);
+    assert_int_equal(load_work(len - 100u), PDFS_E_POLICY_TRUNCATED);
+    assert_int_equal(load_work(63), PDFS_E_POLICY_TRUNCATED);
+    assert_int_equal(load_work(0), PDFS_E_POLICY_TRUNCATED);
+    assert_int_equal(load_work(len + 4u), PDFS_E_POLICY_TRUNCATED); /* trailing bytes */
     wr32(WORK + 48, rd32(WORK + 48) - 4u);                         /* payload size field */
-    assert_int_equal(load_work(len), PDFS_POLICY_E_TRUNCATED);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_TRUNCATED);
     pdfs_policy_t p;
-    assert_int_equal(pdfs_policy_load(&p, NULL, len), PDFS_POLICY_E_TRUNCATED);
+    assert_int_equal(pdfs_policy_load(&p, NULL, len), PDFS_E_POLICY_TRUNCATED);
 }
 
 static void test_too_large_refused(void **state)
 {
     (void)state;
     (void)fresh_copy();
-    assert_int_equal(load_work(PDFS_POLICY_MAX_BYTES + 1u), PDFS_POLICY_E_TOO_LARGE);
+    assert_int_equal(load_work(PDFS_POLICY_MAX_BYTES + 1u), PDFS_E_POLICY_TOO_LARGE);
 }
 
 /* Writes a float into the blob at the position a loaded policy's pointer shows. */
@@ -311,10 +311,10 @@ static void test_bad_values_refused(void **state)
 
     /* NaN weights: the requantization multiplier of layer 1, output 5 */
     len = fresh_copy();
-    assert_int_equal(pdfs_policy_load(&p, WORK, len), PDFS_POLICY_OK);
+    assert_int_equal(pdfs_policy_load(&p, WORK, len), PDFS_OK);
     poke_float(&p.layers[1].mult[5], nan);
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_VALUE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_VALUE);
 
     const struct {
         size_t offset_from_payload; /* bytes after the header */
@@ -330,47 +330,47 @@ static void test_bad_values_refused(void **state)
         len = fresh_copy();
         memcpy(WORK + 64u + floats[i].offset_from_payload, &floats[i].value, sizeof(float));
         reseal(len);
-        assert_int_equal(load_work(len), PDFS_POLICY_E_VALUE);
+        assert_int_equal(load_work(len), PDFS_E_POLICY_VALUE);
     }
 
     /* the output scale of layer 0 and the tanh output scale */
     len = fresh_copy();
-    assert_int_equal(pdfs_policy_load(&p, WORK, len), PDFS_POLICY_OK);
+    assert_int_equal(pdfs_policy_load(&p, WORK, len), PDFS_OK);
     poke_float((const uint8_t *)p.layers[0].mult - 8, 0.0f); /* s_y sits 8 bytes before M */
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_VALUE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_VALUE);
     len = fresh_copy();
-    assert_int_equal(pdfs_policy_load(&p, WORK, len), PDFS_POLICY_OK);
+    assert_int_equal(pdfs_policy_load(&p, WORK, len), PDFS_OK);
     poke_float(p.layers[0].table - 8, inf); /* s_t sits 8 bytes before the table */
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_VALUE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_VALUE);
 
     /* zero points out of int8 range: zp_in, and layer 2's zp_y */
     len = fresh_copy();
     wr32(WORK + 64u + 8u * PDFS_OBS_DIM + 8u, 200u);
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_VALUE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_VALUE);
     len = fresh_copy();
-    assert_int_equal(pdfs_policy_load(&p, WORK, len), PDFS_POLICY_OK);
+    assert_int_equal(pdfs_policy_load(&p, WORK, len), PDFS_OK);
     wr32((uint8_t *)(uintptr_t)p.layers[2].mult - 4, (uint32_t)-129);
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_VALUE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_VALUE);
 
     /* act_gain NaN (the last float before the CRC) */
     len = fresh_copy();
     poke_float(WORK + len - 8u, nan);
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_VALUE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_VALUE);
 
     /* unknown flag bit, reserved words */
     len = fresh_copy();
     wr32(WORK + 52, 0x2u);
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_VALUE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_VALUE);
     len = fresh_copy();
     wr32(WORK + 60, 1u);
     reseal(len);
-    assert_int_equal(load_work(len), PDFS_POLICY_E_VALUE);
+    assert_int_equal(load_work(len), PDFS_E_POLICY_VALUE);
 }
 
 static void test_misaligned_blob_refused(void **state)
@@ -379,7 +379,7 @@ static void test_misaligned_blob_refused(void **state)
     size_t len = fresh_copy();
     memmove(WORK + 1, WORK, len);
     pdfs_policy_t p;
-    assert_int_equal(pdfs_policy_load(&p, WORK + 1, len), PDFS_POLICY_E_VALUE);
+    assert_int_equal(pdfs_policy_load(&p, WORK + 1, len), PDFS_E_POLICY_VALUE);
 }
 
 static void test_refused_load_leaves_policy_untouched(void **state)
@@ -390,7 +390,7 @@ static void test_refused_load_leaves_policy_untouched(void **state)
     memcpy(&before, &p, sizeof p);
     size_t len = fresh_copy();
     WORK[100] ^= 0x10u;
-    assert_int_equal(pdfs_policy_load(&p, WORK, len), PDFS_POLICY_E_CRC);
+    assert_int_equal(pdfs_policy_load(&p, WORK, len), PDFS_E_POLICY_CRC);
     assert_memory_equal(&p, &before, sizeof p);
 }
 

@@ -9,7 +9,7 @@
  *     OUT   written: per observation, float32 action[dims[L]] then int8 codes[sum of outs]
  *
  * Exit status: 0 done; 2 usage or I/O error; 3 the blob was refused (the error code,
- * negative as pdfs_policy_err_t, is printed on stdout as "load: <code>").
+ * negative as pdfs_err_t, is printed on stdout as "load: <code>").
  * Built with the firmware sources, never linked into the firmware.
  */
 #include <stdint.h>
@@ -47,7 +47,7 @@ int main(int argc, char **argv)
 
     pdfs_policy_t pol;
     int rc = pdfs_policy_load(&pol, blob, len);
-    if (rc != PDFS_POLICY_OK) {
+    if (rc != PDFS_OK) {
         printf("load: %d\n", rc);
         return 3;
     }
@@ -71,7 +71,7 @@ int main(int argc, char **argv)
     int8_t codes[PDFS_POLICY_MAX_WIDTH * PDFS_POLICY_MAX_LAYERS];
     unsigned long count = 0;
     while (fread(obs, sizeof(float), d0, in) == d0) {
-        if (pdfs_policy_infer(&pol, obs, action, codes) != PDFS_POLICY_OK) {
+        if (pdfs_policy_infer(&pol, obs, action, codes) != PDFS_OK) {
             fclose(in);
             fclose(out);
             return fail("pdfs_policy_infer failed on row of", argv[2]);

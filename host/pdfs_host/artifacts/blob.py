@@ -63,7 +63,7 @@ assert _HEADER.size == HEADER_SIZE
 
 class BlobErrorCode(enum.IntEnum):
     """Why a blob is refused; the values are the protocol's NACK codes (docs/protocol.md)
-    and, negated, the firmware's `pdfs_policy_err_t`."""
+    and, negated, the firmware's `PDFS_E_POLICY_*` codes (firmware/include/pdfs/err.h)."""
 
     MAGIC = 7
     VERSION = 8
