@@ -11,7 +11,8 @@ Measures (medians over repeats):
   column (64 envs x 32 steps = 2048 per update, mini-batch 64, 10 epochs), updates included
   (target >= 20,000), with the default update kernel (`ppo_kernel`: the one actually used,
   `c` unless it fell back), the rollout / update seconds per update, and the same with the
-  NumPy kernel (`ppo_numpy_kernel_*`) as the in-run baseline of the kernel;
+  autograd path (`ppo_autograd_kernel_*`: the oracle, and the fallback without a C compiler)
+  as the in-run baseline of the kernel, with `ppo_c_vs_autograd` the ratio;
 - sb3_ppo_env_steps_per_s: Stable-Baselines3 PPO on the same environment with the same settings
   (VecNormalize obs + reward, clip 10; Tanh 64x64 actor and critic; same env steps).
 The machine is shared: the JSON records the load average before and after.
@@ -195,7 +196,7 @@ def main(argv=None) -> int:
     cfg = PPOConfig.surrogate()
     updates = 3 if args.quick else 8
     ppo = bench_ppo(sur, cfg, updates, 1 if args.quick else 3)
-    ppo_np = bench_ppo(sur, dataclasses.replace(cfg, kernel="numpy"), updates, 1 if args.quick else 3)
+    ppo_ag = bench_ppo(sur, dataclasses.replace(cfg, kernel="autograd"), updates, 1 if args.quick else 3)
     sb3_rate = bench_sb3(sur, cfg, 1 if args.quick else 2, 1 if args.quick else 2)
     ppo_rate = ppo["rate"]
     out = {
@@ -207,8 +208,9 @@ def main(argv=None) -> int:
         "ppo_vs_sb3": round(ppo_rate / sb3_rate, 2),
         "ppo_kernel": ppo["kernel"],
         "ppo_seconds_per_update": {"rollout": round(ppo["rollout_s"], 4), "update": round(ppo["update_s"], 4)},
-        "ppo_numpy_kernel_env_steps_per_s": round(ppo_np["rate"], 1),
-        "ppo_numpy_kernel_seconds_per_update": {"rollout": round(ppo_np["rollout_s"], 4), "update": round(ppo_np["update_s"], 4)},
+        "ppo_autograd_kernel_env_steps_per_s": round(ppo_ag["rate"], 1),
+        "ppo_autograd_kernel_seconds_per_update": {"rollout": round(ppo_ag["rollout_s"], 4), "update": round(ppo_ag["update_s"], 4)},
+        "ppo_c_vs_autograd": round(ppo_rate / ppo_ag["rate"], 2),
         "settings": {"surrogate_envs": args.envs, "plant_fish": 16, "ppo": {k: getattr(cfg, k) for k in (
             "num_envs", "num_steps", "minibatch_size", "update_epochs", "lr", "kernel")},
             "torch_threads": {"surrogate": 2, "ppo": 1}, "repeats": rep, "surrogate_weights": str(args.surrogate or "fresh")},

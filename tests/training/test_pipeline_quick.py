@@ -37,7 +37,7 @@ def test_quick_pipeline_learns(tmp_path):
     pre = st["pretrain"]
     assert pre["env_steps"] >= cfg.ppo.total_steps == 600_000
     assert pre["return_final"] > pre["return_first"] + 1.0             # the return improves
-    assert pre["success_final"] > 0.5  # 0.87-0.99 with the c, numpy and torch kernels (300k steps: 0.06-0.75)
+    assert pre["success_final"] > 0.5  # 0.87-0.99 with the c kernel and the numpy and torch ones since removed (300k steps: 0.06-0.75)
     ref = st["refine"]
     assert ref["plant_env_steps"] == 2 * 256
     assert ref["return_final"] is not None

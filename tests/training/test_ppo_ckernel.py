@@ -1,10 +1,9 @@
 """The C update kernel (ppo/csrc/ppo_step.c) against autograd + torch's own clipping and Adam;
 its bits do not depend on the instruction set it was built for; the trainer uses it by
-default and falls back to NumPy, with a logged warning, where it cannot be built.
+default and falls back to autograd, with a logged warning, where it cannot be built.
 
 Tolerances (float32): the rollout's forward pass (mean, value) atol 1e-6 + rtol 1e-5; gradient
-atol 1e-6 + rtol 1e-4 (as the torch/NumPy kernels' test: the
-sums run in another order than torch's matmuls); ratio, logratio and the losses rtol 1e-5;
+atol 1e-6 + rtol 1e-4 (the sums run in another order than torch's matmuls); ratio, logratio and the losses rtol 1e-5;
 parameters after 12 clipped Adam steps atol 1e-6 (one step moves a parameter by up to ~lr =
 3e-4); the kernel's tanh within 6 ulp (4e-7 absolute) of the float64 tanh."""
 
@@ -80,7 +79,7 @@ def test_c_gradient_and_statistics_equal_autograd(clip_vloss):
     ref = _flat_autograd_grad(ag, b, clip_vloss)
     assert torch.allclose(ag.grad, ref, atol=1e-6, rtol=1e-4), (ag.grad - ref).abs().max()
     ag2 = _agent()
-    pg_t, vl_t, ratio_t, logratio_t = ag2.loss_and_grad(*b, CLIP, ENT, VF, clip_vloss, False)
+    pg_t, vl_t, ratio_t, logratio_t = ag2.grad_autograd(*b, CLIP, ENT, VF, clip_vloss, False)
     assert np.allclose(ratio, ratio_t.numpy(), rtol=1e-5) and np.allclose(logratio, logratio_t.numpy(), rtol=1e-5, atol=1e-6)
     assert pg == pytest.approx(float(pg_t), rel=1e-5) and vl == pytest.approx(float(vl_t), rel=1e-5)
     assert (np.abs(ratio - 1) > CLIP).any() and (np.abs(ratio - 1) <= CLIP).any()   # both branches ran
@@ -164,7 +163,7 @@ def test_c_tanh_accuracy():
     assert np.abs(y - ref).max() < 4e-7 and np.all(np.abs(y) <= 1)
 
 
-def test_trainer_default_is_c_and_falls_back_to_numpy_with_a_warning(monkeypatch, tmp_path, caplog):
+def test_trainer_default_is_c_and_falls_back_to_autograd_with_a_warning(monkeypatch, tmp_path, caplog):
     assert PPOConfig().kernel == "c"
     ag = Agent(gen=torch.Generator().manual_seed(0))
     assert make_step(ag, Adam(ag.theta, 3e-4), "c")[0] == "c"
@@ -173,7 +172,7 @@ def test_trainer_default_is_c_and_falls_back_to_numpy_with_a_warning(monkeypatch
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     with caplog.at_level(logging.WARNING, logger="pdfs_train.ppo.trainer"):
         name, step = make_step(ag, Adam(ag.theta, 3e-4), "c")
-    assert name == "numpy" and step is not None
+    assert name == "autograd" and step is None
     assert any("C update kernel unavailable" in r.getMessage() and "no-such-cc" in r.getMessage() for r in caplog.records)
     with pytest.raises(ValueError, match="unknown PPO kernel"):
         make_step(ag, Adam(ag.theta, 3e-4), "fortran")

@@ -1,12 +1,20 @@
-"""The hand-written PPO gradient, global-norm clipping and Adam equal torch's (autograd,
-clip_grad_norm_, optim.Adam); the NumPy kernel equals the torch kernel."""
+"""The two forms of the PPO update that stay (docs/training.md, PPO): the C kernel's gradient
+equals autograd's with and without the clipped value loss and the per-mini-batch advantage
+normalisation; the autograd path (gradient, global-norm clipping, Adam), the trainer's
+fallback, equals the C kernel step for step; its clipping and Adam equal torch's
+(clip_grad_norm_, optim.Adam)."""
 
 import pytest
 import torch
 from torch import nn
 
+from pdfs_train.ppo import ckernel
 from pdfs_train.ppo.agent import Adam, Agent, clip_grad_norm_
-from pdfs_train.ppo.npkernel import NumpyStep
+
+try:
+    ckernel.load()
+except ckernel.CKernelUnavailable as e:  # pragma: no cover - machines without a C compiler
+    pytest.skip(f"C kernel unavailable: {e}", allow_module_level=True)
 
 
 def _batch(seed=0, B=64):
@@ -22,12 +30,16 @@ def _batch(seed=0, B=64):
 
 @pytest.mark.parametrize("clip_vloss", [True, False])
 @pytest.mark.parametrize("norm_adv", [True, False])
-def test_manual_gradient_equals_autograd(clip_vloss, norm_adv):
+def test_c_gradient_equals_autograd(clip_vloss, norm_adv):
     ag = Agent(gen=torch.Generator().manual_seed(1))
     with torch.no_grad():  # move off the init so that every term is active
         ag.theta.add_(0.05 * torch.randn(ag.theta.shape, generator=torch.Generator().manual_seed(2)))
     b = _batch()
-    ag.loss_and_grad(*b, 0.2, 0.01, 0.5, clip_vloss, norm_adv)
+    x, act, old, adv, ret, ov = b
+    # the C kernel takes normalised advantages (the trainer normalises per mini-batch first)
+    adv_c = Agent.normalize_minibatch_adv(adv[None])[0] if norm_adv else adv
+    ckernel.CStep(ag, Adam(ag.theta, 3e-4)).grad_only(*(t.numpy() for t in (x, act, old, adv_c, ret, ov)),
+                                                      0.2, 0.01, 0.5, clip_vloss)
     loss, actor, critic, log_std = ag.loss_autograd(*b, 0.2, 0.01, 0.5, clip_vloss, norm_adv)
     H = ag.hidden
     pairs = [(ag.g["W1"][:H], actor[0].weight.grad), (ag.g["b1"][:H], actor[0].bias.grad),
@@ -61,18 +73,18 @@ def test_adam_and_clip_equal_torch():
     assert torch.allclose(theta, ref.detach(), atol=1e-7)
 
 
-def test_numpy_kernel_equals_torch_kernel():
+def test_autograd_path_equals_c_kernel():
     a1 = Agent(gen=torch.Generator().manual_seed(4))
     a2 = Agent(gen=torch.Generator().manual_seed(4))
     o1, o2 = Adam(a1.theta, 3e-4), Adam(a2.theta, 3e-4)
-    ns = NumpyStep(a2, o2)
+    cs = ckernel.CStep(a2, o2)
     for i in range(10):
         x, act, old, adv, ret, ov = _batch(i)
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-        a1.loss_and_grad(x, act, old, adv, ret, ov, 0.2, 0.01, 0.5, True, False, stats=False)
+        a1.grad_autograd(x, act, old, adv, ret, ov, 0.2, 0.01, 0.5, True, False)
         clip_grad_norm_(a1.grad, 0.5)
         o1.step(a1.grad)
-        ns.step(x.numpy(), act.numpy(), old.numpy(), adv.numpy(), ret.numpy(), ov.numpy(), 0.2, 0.01, 0.5, True, 0.5)
+        cs.step(x.numpy(), act.numpy(), old.numpy(), adv.numpy(), ret.numpy(), ov.numpy(), 0.2, 0.01, 0.5, True, 0.5)
     assert torch.allclose(a1.theta, a2.theta, atol=1e-6)
     assert o1.t == o2.t == 10
 

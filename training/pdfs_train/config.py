@@ -119,10 +119,10 @@ class PPOConfig:
     total_steps: int = 2_000_000
     """environment steps (cycles) of this phase"""
     kernel: str = "c"
-    """mini-batch update implementation: `c` (fastest: ppo/csrc/ppo_step.c, built on first use;
-    falls back to `numpy` with a logged warning where no C compiler works), `numpy` or `torch`;
-    all compute the same loss gradient, clipping and Adam step (tests check them against
-    autograd + torch.optim.Adam)"""
+    """mini-batch update implementation: `c` (ppo/csrc/ppo_step.c, built on first use; falls
+    back to `autograd` with a logged warning where no C compiler works) or `autograd` (the
+    same loss through torch autograd, the oracle the C kernel is tested against; several
+    times slower); both compute the same loss gradient, clipping and Adam step"""
 
     @property
     def batch_size(self) -> int:
@@ -382,7 +382,7 @@ def _check(c: TrainConfig) -> None:
         need(p.minibatch_size >= 2 and p.batch_size % p.minibatch_size == 0,
              f"{name}.minibatch_size must be >= 2 and divide num_envs * num_steps = {p.batch_size}")
         need(0 < p.gamma <= 1 and 0 <= p.gae_lambda <= 1, f"{name}.gamma in (0, 1], gae_lambda in [0, 1]")
-        need(p.kernel in ("c", "numpy", "torch"), f"{name}.kernel must be 'c', 'numpy' or 'torch', got '{p.kernel}'")
+        need(p.kernel in ("c", "autograd"), f"{name}.kernel must be 'c' or 'autograd', got '{p.kernel}'")
         need(p.lr > 0 and p.update_epochs >= 1 and p.total_steps >= 0, f"{name}.lr > 0, update_epochs >= 1, total_steps >= 0")
     t = c.task
     need(0 < t.dist_min <= t.dist_max, "task.dist_min must be in (0, dist_max]")

@@ -1,18 +1,17 @@
-"""Gaussian PPO actor-critic with a fast, autograd-free update kernel.
+"""Gaussian PPO actor-critic on one flat parameter buffer, and the PPO loss through autograd.
 
 Networks (contracts.md 6): actor `Linear(12,64) Tanh Linear(64,64) Tanh Linear(64,3)` giving
 the action mean; a state-independent `log_std` (3); critic of the same shape with one output.
 Initialisation as CleanRL: orthogonal, gain sqrt(2) for hidden layers, 0.01 for the actor
 output, 1 for the critic output, zero biases.
 
-All parameters live in one flat tensor `theta` (views give each weight), so that the Adam step
-and the global gradient-norm clipping are a handful of tensor ops. `loss_and_grad` computes the
-CleanRL PPO loss (clipped surrogate, optionally clipped value loss, entropy bonus) and its exact
-gradient by hand: on a 2-core CPU autograd costs about 0.6 ms per mini-batch of 64, which caps
-PPO at a few thousand steps per second; the hand-written backward is about 5x cheaper.
-`loss_autograd` is the same loss through autograd: `tests/training/test_ppo_grad.py` checks that
-both give the same gradient. `actor_module()` / `critic_module()` return ordinary
-`nn.Sequential`s with the same weights (checkpoints, export).
+All parameters live in one flat tensor `theta` (views give each weight), the layout the C
+update kernel (ckernel.py, csrc/ppo_step.c) works on in place; `Adam` holds the moments it
+updates. `grad_autograd` is the CleanRL PPO loss (clipped surrogate, optionally clipped value
+loss, entropy bonus) through autograd on ordinary `nn.Sequential` modules with the same
+weights: the oracle the C kernel is tested against (tests/training/test_ppo_ckernel.py), and
+the trainer's slow path where the C kernel cannot be built (docs/training.md, PPO).
+`actor_module()` / `critic_module()` return those modules (checkpoints, export).
 """
 
 from __future__ import annotations
@@ -42,9 +41,6 @@ class Agent:
         self.grad = torch.zeros(n)
         self.p = self._views(self.theta)
         self.g = self._views(self.grad)
-        self._pt = {k: v.t() for k, v in self.p.items() if v.dim() == 2}   # live transposed views
-        self._zero = torch.zeros(())
-        self._lp_const = 0.5 * act_dim * LOG_2PI
         self._init(init_log_std, gen)
 
     def _views(self, flat: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -109,77 +105,19 @@ class Agent:
         return float((0.5 + 0.5 * LOG_2PI + self.p["log_std"]).sum())
 
     # ---- update -----------------------------------------------------------------------------
-    def loss_and_grad(self, x, act, old_lp, adv, ret, old_v, clip_coef: float, ent_coef: float,
-                      vf_coef: float, clip_vloss: bool, norm_adv: bool, stats: bool = True):
-        """Writes d loss / d theta into self.grad. With stats: returns (pg_loss, v_loss,
-        ratio, logratio) as tensors; without, returns (None, None, ratio, logratio).
-
-        `adv` is normalised here when norm_adv (CleanRL: per mini-batch); `Agent.
-        normalize_minibatch_adv` does the same for many mini-batches at once, after which
-        the caller passes norm_adv=False."""
-        p, g, pt, H = self.p, self.g, self._pt, self.hidden
-        B = x.shape[0]
-        h1 = torch.tanh(torch.addmm(p["b1"], x, pt["W1"]))
-        h1a, h1c = h1[:, :H], h1[:, H:]
-        h2a = torch.tanh(torch.addmm(p["ab2"], h1a, pt["aW2"]))
-        h2c = torch.tanh(torch.addmm(p["cb2"], h1c, pt["cW2"]))
-        mu = torch.addmm(p["ab3"], h2a, pt["aW3"])
-        v = torch.addmm(p["cb3"], h2c, pt["cW3"]).view(B)
-        ls = p["log_std"]
-        inv_std = torch.exp(-ls)
-        u = (act - mu).mul_(inv_std)
-        uu = u * u
-        logratio = uu.sum(1).mul_(-0.5).sub_(ls.sum().add_(self._lp_const)).sub_(old_lp)
-        ratio = logratio.exp()
-        if norm_adv:
-            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-        pg1 = adv * ratio                      # = -(unclipped objective term)
-        pg2 = adv * ratio.clamp(1 - clip_coef, 1 + clip_coef)
-        sel = pg1 <= pg2                        # max(-pg1, -pg2) is the unclipped term
-        # d loss / d lp = d pg / d ratio * ratio = -adv * ratio / B where the unclipped term wins
-        g_lp = torch.where(sel, pg1, self._zero).mul_(-1.0 / B)
-        g_mu = (u * inv_std).mul_(g_lp[:, None])
-        torch.sum((uu - 1.0).mul_(g_lp[:, None]), 0, out=g["log_std"])
-        g["log_std"].sub_(ent_coef)
-        if clip_vloss:
-            dv = v - old_v
-            e1 = v - ret
-            e2 = (old_v - ret).add_(dv.clamp(-clip_coef, clip_coef))
-            l1, l2 = e1 * e1, e2 * e2
-            inr = dv.abs() <= clip_coef
-            g_v = torch.where(l1 >= l2, e1, torch.where(inr, e2, self._zero)).mul_(vf_coef / B)
-        else:
-            e1 = v - ret
-            g_v = e1 * (vf_coef / B)
-        g_v = g_v.view(B, 1)
-        # actor backward
-        torch.mm(g_mu.t(), h2a, out=g["aW3"])
-        torch.sum(g_mu, 0, out=g["ab3"])
-        g_z2a = torch.mm(g_mu, p["aW3"]).mul_(1 - h2a * h2a)
-        torch.mm(g_z2a.t(), h1a, out=g["aW2"])
-        torch.sum(g_z2a, 0, out=g["ab2"])
-        # critic backward
-        torch.mm(g_v.t(), h2c, out=g["cW3"])
-        torch.sum(g_v, 0, out=g["cb3"])
-        g_z2c = torch.mm(g_v, p["cW3"]).mul_(1 - h2c * h2c)
-        torch.mm(g_z2c.t(), h1c, out=g["cW2"])
-        torch.sum(g_z2c, 0, out=g["cb2"])
-        g_z1 = torch.cat([torch.mm(g_z2a, p["aW2"]), torch.mm(g_z2c, p["cW2"])], 1).mul_(1 - h1 * h1)
-        torch.mm(g_z1.t(), x, out=g["W1"])
-        torch.sum(g_z1, 0, out=g["b1"])
-        if not stats:
-            return None, None, ratio, logratio
-        pg_loss = -torch.minimum(pg1, pg2).mean()
-        v_loss = 0.5 * (torch.maximum(l1, l2) if clip_vloss else e1 * e1).mean()
-        return pg_loss, v_loss, ratio, logratio
-
     @staticmethod
     def normalize_minibatch_adv(adv_mb: torch.Tensor) -> torch.Tensor:
         """(n_minibatches, B): each row normalised as CleanRL normalises one mini-batch."""
         return (adv_mb - adv_mb.mean(1, keepdim=True)) / (adv_mb.std(1, keepdim=True) + 1e-8)
 
     def loss_autograd(self, x, act, old_lp, adv, ret, old_v, clip_coef, ent_coef, vf_coef, clip_vloss, norm_adv):
-        """Reference: the same loss through autograd on the nn.Sequential modules (tests only)."""
+        """The PPO loss through autograd on the nn.Sequential modules, backward run: (loss,
+        actor, critic, log_std) with the gradients on the modules' parameters."""
+        loss, _, _, _, _, actor, critic, log_std = self._autograd(x, act, old_lp, adv, ret, old_v, clip_coef, ent_coef,
+                                                                  vf_coef, clip_vloss, norm_adv)
+        return loss, actor, critic, log_std
+
+    def _autograd(self, x, act, old_lp, adv, ret, old_v, clip_coef, ent_coef, vf_coef, clip_vloss, norm_adv):
         actor, critic = self.actor_module(), self.critic_module()
         log_std = nn.Parameter(self.p["log_std"].clone())
         mu = actor(x)
@@ -200,7 +138,23 @@ class Agent:
         ent = dist.entropy().sum(1).mean()
         loss = pg - ent_coef * ent + vf_coef * v_loss
         loss.backward()
-        return loss, actor, critic, log_std
+        return loss, pg.detach(), v_loss.detach(), ratio.detach(), logratio.detach(), actor, critic, log_std
+
+    def grad_autograd(self, x, act, old_lp, adv, ret, old_v, clip_coef, ent_coef, vf_coef, clip_vloss, norm_adv):
+        """d loss / d theta through autograd, written into self.grad in the flat layout;
+        returns (pg_loss, v_loss, ratio, logratio) as tensors (the C kernel's grad_stats)."""
+        _, pg, v_loss, ratio, logratio, actor, critic, log_std = self._autograd(
+            x, act, old_lp, adv, ret, old_v, clip_coef, ent_coef, vf_coef, clip_vloss, norm_adv)
+        H, g = self.hidden, self.g
+        with torch.no_grad():
+            g["W1"][:H], g["b1"][:H] = actor[0].weight.grad, actor[0].bias.grad
+            g["aW2"][:], g["ab2"][:] = actor[2].weight.grad, actor[2].bias.grad
+            g["aW3"][:], g["ab3"][:] = actor[4].weight.grad, actor[4].bias.grad
+            g["W1"][H:], g["b1"][H:] = critic[0].weight.grad, critic[0].bias.grad
+            g["cW2"][:], g["cb2"][:] = critic[2].weight.grad, critic[2].bias.grad
+            g["cW3"][:], g["cb3"][:] = critic[4].weight.grad, critic[4].bias.grad
+            g["log_std"][:] = log_std.grad
+        return pg, v_loss, ratio, logratio
 
     # ---- modules / state ---------------------------------------------------------------
     def actor_module(self) -> nn.Sequential:
@@ -234,7 +188,8 @@ class Agent:
 
 
 class Adam:
-    """torch.optim.Adam's update (eps outside the sqrt, bias-corrected) on one flat tensor."""
+    """torch.optim.Adam's update (eps outside the sqrt, bias-corrected) on one flat tensor: the
+    moments the C kernel updates in place, and `step` for the autograd path."""
 
     def __init__(self, theta: torch.Tensor, lr: float, betas=(0.9, 0.999), eps: float = 1e-5):
         self.theta, self.lr, self.b1, self.b2, self.eps = theta, lr, betas[0], betas[1], eps

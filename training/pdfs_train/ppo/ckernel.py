@@ -12,7 +12,7 @@ order; -march=native only widens the independent lanes, which leaves the bits un
 hash, the flags, the compiler's version and the CPU (`$PDFS_CACHE_DIR`, else
 `$XDG_CACHE_HOME/pdfs`, else `~/.cache/pdfs`), `ppo_step/<key>/ppo_step.so`. `load()` raises
 `CKernelUnavailable` with the reason when there is no compiler or the build fails; the trainer
-then logs one warning and uses the NumPy kernel (`trainer.make_step`).
+then logs one warning and uses autograd (`trainer.make_step`).
 `tests/training/test_ppo_ckernel.py` checks it against autograd + torch.optim.Adam.
 """
 
@@ -184,7 +184,7 @@ class CStep:
         return self.grad_stats(x, act, old_lp, adv, ret, old_v, clip_coef, ent_coef, vf_coef, clip_vloss)[2:]
 
     def grad_stats(self, x, act, old_lp, adv, ret, old_v, clip_coef, ent_coef, vf_coef, clip_vloss):
-        """As grad_only, returning (pg_loss, v_loss, ratio, logratio) as Agent.loss_and_grad does."""
+        """As grad_only, returning (pg_loss, v_loss, ratio, logratio) as Agent.grad_autograd does."""
         B = np.shape(x)[0]
         x = _f32c(x, "x", (B, self.O))
         act = _f32c(act, "act", (B, self.A))
@@ -213,6 +213,6 @@ class CStep:
         o.t += k
 
     def step(self, x, act, old_lp, adv, ret, old_v, clip_coef, ent_coef, vf_coef, clip_vloss, max_grad_norm) -> None:
-        """One mini-batch step (the NumpyStep.step signature)."""
+        """One mini-batch step (epoch with k = 1)."""
         self.epoch(*(np.asarray(t)[None] for t in (x, act, old_lp, adv, ret, old_v)), clip_coef, ent_coef, vf_coef,
                    clip_vloss, max_grad_norm)

@@ -25,26 +25,26 @@ from pdfs_train.config import PPOConfig
 from pdfs_train.ppo.agent import Adam, Agent, clip_grad_norm_
 from pdfs_train.ppo.ckernel import CKernelUnavailable, CStep
 from pdfs_train.ppo.core import ObsNormalizer, RewardScaler, gae
-from pdfs_train.ppo.npkernel import NumpyStep
 
 _log = logging.getLogger(__name__)
 
+KERNELS = ("c", "autograd")
+
 
 def make_step(agent: Agent, opt: Adam, kernel: str):
-    """(kernel name in use, step object or None for torch). `c` falls back to `numpy` with one
+    """(kernel name in use, CStep or None for autograd). `c` falls back to `autograd` with one
     logged warning where the C kernel cannot be built (no compiler, build error)."""
     if kernel == "c":
         try:
             return "c", CStep(agent, opt)
         except CKernelUnavailable as e:
-            _log.warning("PPO: C update kernel unavailable (%s); using the NumPy kernel "
-                        "(same arithmetic, ~2x slower update; set ppo.kernel = \"numpy\" to silence)", e)
-            kernel = "numpy"
-    if kernel == "numpy":
-        return "numpy", NumpyStep(agent, opt)
-    if kernel == "torch":
-        return "torch", None
-    raise ValueError(f"unknown PPO kernel {kernel!r} (c, numpy or torch)")
+            _log.warning("PPO: C update kernel unavailable (%s); using autograd (the same loss, gradient "
+                         "and Adam to float rounding, several times slower; install a C compiler or set CC, "
+                         "or set ppo.kernel = \"autograd\" to silence)", e)
+            kernel = "autograd"
+    if kernel == "autograd":
+        return "autograd", None
+    raise ValueError(f"unknown PPO kernel {kernel!r} (c or autograd)")
 
 
 @dataclass
@@ -144,19 +144,13 @@ class PPO:
                     on[-1], an[-1], ln[-1], adn[-1], rn[-1], vn[-1], cfg.clip_coef, cfg.ent_coef, cfg.vf_coef,
                     cfg.clip_vloss))
             else:
-                if st.kernel == "numpy":
-                    on, an, ln, adn, rn, vn = (t.numpy() for t in (o, a, l, ad, r, v))
-                    for i in range(k):
-                        st.step.step(on[i], an[i], ln[i], adn[i], rn[i], vn[i], cfg.clip_coef, cfg.ent_coef,
-                                     cfg.vf_coef, cfg.clip_vloss, cfg.max_grad_norm)
-                else:
-                    for i in range(k):
-                        ag.loss_and_grad(o[i], a[i], l[i], ad[i], r[i], v[i], cfg.clip_coef, cfg.ent_coef,
-                                         cfg.vf_coef, cfg.clip_vloss, False, stats=False)
-                        clip_grad_norm_(ag.grad, cfg.max_grad_norm)
-                        st.opt.step(ag.grad)
+                for i in range(k):
+                    ag.grad_autograd(o[i], a[i], l[i], ad[i], r[i], v[i], cfg.clip_coef, cfg.ent_coef, cfg.vf_coef,
+                                     cfg.clip_vloss, False)
+                    clip_grad_norm_(ag.grad, cfg.max_grad_norm)
+                    st.opt.step(ag.grad)
                 # statistics of the last mini-batch after the epoch's updates (CleanRL logs these)
-                pg, vl, ratio, logratio = ag.loss_and_grad(o[-1], a[-1], l[-1], ad[-1], r[-1], v[-1], cfg.clip_coef,
+                pg, vl, ratio, logratio = ag.grad_autograd(o[-1], a[-1], l[-1], ad[-1], r[-1], v[-1], cfg.clip_coef,
                                                            cfg.ent_coef, cfg.vf_coef, cfg.clip_vloss, False)
             approx_kl = float(((ratio - 1) - logratio).mean())
             stats = {"pg_loss": float(pg), "v_loss": float(vl), "approx_kl": approx_kl,
