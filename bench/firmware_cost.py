@@ -190,7 +190,7 @@ def measure(elf: Path) -> dict:
     sample = [m.call("bench_sample_frame")[0] for _ in range(200)]
 
     header = (ROOT / "firmware" / "src" / "generated" / "policy_default.h").read_text()
-    untrained = "#define PDFS_DEFAULT_POLICY_UNTRAINED 1" in header
+    untrained = "#define PDFS_POLICY_DEFAULT_UNTRAINED 1" in header
     figures = {
         "inference_instructions": summary(infer_counts)["median"],
         "cpg_servo_instructions": summary(cpg)["median"],

@@ -32,7 +32,7 @@ void bench_hal_reset(void);
 int bench_setup(void)
 {
     bench_hal_reset();
-    g_status = pdfs_policy_load(&g_policy, pdfs_default_policy_blob, pdfs_default_policy_blob_len);
+    g_status = pdfs_policy_load(&g_policy, pdfs_policy_default_blob, pdfs_policy_default_blob_len);
     if (g_status != 0) {
         return g_status;
     }

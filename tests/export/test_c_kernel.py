@@ -61,7 +61,7 @@ def test_c_and_python_validators_agree(tmp_path, repo_root):
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 def test_host_kernel_on_the_compiled_in_policy(tmp_path, repo_root):
-    """policy_check '-' runs pdfs_default_policy_blob: the header compiled into the firmware."""
+    """policy_check '-' runs pdfs_policy_default_blob: the header compiled into the firmware."""
     import json
 
     from pdfs_host.artifacts import int8_reference

@@ -56,8 +56,8 @@ def test_headers_hold_the_blob(repo_root, models):
     for path in (repo_root / "firmware/src/generated/policy_default.h",):
         text = path.read_text()
         assert header_blob(text) == blob, f"{path} is stale: re-run the export in models/manifest.json"
-        assert f'#define PDFS_DEFAULT_POLICY_HASH "{parsed.policy_hash.hex()}"' in text
-        assert f"#define PDFS_DEFAULT_POLICY_CRC32 0x{parsed.crc32:08X}u" in text
+        assert f'#define PDFS_POLICY_DEFAULT_HASH "{parsed.policy_hash.hex()}"' in text
+        assert f"#define PDFS_POLICY_DEFAULT_CRC32 0x{parsed.crc32:08X}u" in text
         assert "__attribute__((aligned(4)))" in text
         assert hashlib.sha256((models / "policy.onnx").read_bytes()).hexdigest() in text
         assert parsed.payload_sha256 in text
@@ -92,5 +92,5 @@ def test_untrained_placeholder_is_marked(repo_root, models, manifest):
     untrained = json.loads(meta["pdfs.untrained"])
     assert manifest["untrained"] is untrained
     header = (repo_root / "firmware/src/generated/policy_default.h").read_text()
-    assert re.search(rf"#define PDFS_DEFAULT_POLICY_UNTRAINED {1 if untrained else 0}\b", header)
+    assert re.search(rf"#define PDFS_POLICY_DEFAULT_UNTRAINED {1 if untrained else 0}\b", header)
     assert ("UNTRAINED POLICY" in header) is untrained

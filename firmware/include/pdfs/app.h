@@ -1,6 +1,6 @@
 /*
  * Portable application entry points. The board's main() (hal/<board>/main_board.c) calls
- * app_init() then app_poll() forever; the simulation HAL (hal/sim) calls them from
+ * pdfs_app_init() then pdfs_app_poll() forever; the simulation HAL (hal/sim) calls them from
  * pdfs_sim_init / pdfs_sim_advance_us. The app never owns main(). The timer interrupt
  * handlers below are called by the HAL (hal/hal.h).
  */
@@ -16,15 +16,15 @@ extern "C" {
 #endif
 
 /* Boot: HAL, control core (sensors, policy), watchdog. */
-void app_init(void);
+void pdfs_app_init(void);
 /* One main-loop iteration: UART bytes -> frames -> commands, queued output -> UART,
  * watchdog reload. Never blocks. */
-void app_poll(void);
+void pdfs_app_poll(void);
 
 /* Interrupt handlers, called by the HAL's timers. */
-void app_isr_tick_1khz(void);
-void app_isr_sample_100hz(void);
-void app_isr_servo_frame(void);
+void pdfs_app_isr_tick_1khz(void);
+void pdfs_app_isr_sample_100hz(void);
+void pdfs_app_isr_servo_frame(void);
 
 /* The application's state (tests and the emulator's white-box checks read it). */
 typedef struct {
@@ -32,7 +32,7 @@ typedef struct {
     pdfs_link_t link;
     pdfs_cmd_state_t cmd;
     uint32_t rx_lost_reported;
-    volatile uint8_t ready; /* app_init finished: the ISRs may run the control core */
+    volatile uint8_t ready; /* pdfs_app_init finished: the ISRs may run the control core */
 } pdfs_app_t;
 extern pdfs_app_t g_pdfs_app;
 

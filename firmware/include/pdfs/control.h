@@ -49,7 +49,7 @@ extern "C" {
 
 typedef struct {
     volatile uint8_t head, tail; /* head: next write, tail: next read */
-} pdfs_ring_idx_t;
+} pdfs_ctl_ring_idx_t;
 
 typedef struct {
     pdfs_mpu6050_t dev;
@@ -57,7 +57,7 @@ typedef struct {
     uint8_t fails;    /* consecutive failed samples */
     bool fault;
     uint16_t retry_in; /* samples until the next re-initialisation attempt */
-} pdfs_sensor_health_t;
+} pdfs_ctl_sensor_health_t;
 
 typedef struct {
     /* configuration */
@@ -91,21 +91,21 @@ typedef struct {
     /* observation */
     pdfs_obs_t obs;
     /* sensors */
-    pdfs_sensor_health_t imu, pwr;
-    pdfs_imu_raw_t imu_last;
-    pdfs_power_raw_t pwr_last;
+    pdfs_ctl_sensor_health_t imu, pwr;
+    pdfs_mpu6050_raw_t imu_last;
+    pdfs_ina219_raw_t pwr_last;
     uint32_t tel_seq;
     /* policy */
     pdfs_policy_store_t policy;
     /* interrupt -> main queues */
     pdfs_msg_event_t events[PDFS_EVENT_QUEUE];
-    pdfs_ring_idx_t ev_idx;
+    pdfs_ctl_ring_idx_t ev_idx;
     uint32_t events_lost;
     pdfs_msg_telemetry_t samples[PDFS_SAMPLE_QUEUE];
-    pdfs_ring_idx_t smp_idx;
+    pdfs_ctl_ring_idx_t smp_idx;
     uint32_t samples_lost;
     pdfs_msg_cycle_t cycles[PDFS_CYCLE_QUEUE];
-    pdfs_ring_idx_t cyc_idx;
+    pdfs_ctl_ring_idx_t cyc_idx;
     uint32_t cycles_lost;
 } pdfs_ctl_t;
 

@@ -37,7 +37,7 @@ typedef struct {
     int16_t current_0p1ma; /* current, 0.1 mA */
     uint16_t power_mw;     /* power, mW (2 mW resolution) */
     uint8_t overflow;      /* OVF: the math overflowed (current/power invalid) */
-} pdfs_power_raw_t;
+} pdfs_ina219_raw_t;
 
 typedef struct {
     uint8_t addr;
@@ -49,7 +49,7 @@ typedef struct {
 PDFS_MUST_CHECK int pdfs_ina219_init(pdfs_ina219_t *dev, uint8_t addr);
 /* Bus voltage, current and power registers. A calibration register that reads 0 (the
  * device was reset behind our back) is PDFS_E_DEVICE: the caller re-initialises. */
-PDFS_MUST_CHECK int pdfs_ina219_read(pdfs_ina219_t *dev, pdfs_power_raw_t *out);
+PDFS_MUST_CHECK int pdfs_ina219_read(pdfs_ina219_t *dev, pdfs_ina219_raw_t *out);
 
 #ifdef __cplusplus
 }

@@ -24,12 +24,12 @@ extern "C" {
 
 /* what a transmitted frame is, for the drop counters */
 typedef enum {
-    PDFS_TX_REPLY = 0, /* ACK, NACK, INFO, PARAM_VALUE */
-    PDFS_TX_EVENT = 1,
-    PDFS_TX_CYCLE = 2,
-    PDFS_TX_TELEMETRY = 3,
-    PDFS_TX_KINDS = 4,
-} pdfs_tx_kind_t;
+    PDFS_LINK_TX_REPLY = 0, /* ACK, NACK, INFO, PARAM_VALUE */
+    PDFS_LINK_TX_EVENT = 1,
+    PDFS_LINK_TX_CYCLE = 2,
+    PDFS_LINK_TX_TELEMETRY = 3,
+    PDFS_LINK_TX_KINDS = 4,
+} pdfs_link_tx_kind_t;
 
 typedef struct {
     uint8_t tx_seq;
@@ -37,7 +37,7 @@ typedef struct {
     /* frames dropped for lack of TX space, or queued by an interrupt and never sent (a
      * full event or CYCLE queue, a telemetry sample the main loop was too late for), per
      * kind; saturating */
-    uint32_t tx_dropped[PDFS_TX_KINDS];
+    uint32_t tx_dropped[PDFS_LINK_TX_KINDS];
     pdfs_frame_decoder_t rx;
     bool rx_seq_valid;
     uint8_t rx_next_seq;
@@ -54,11 +54,11 @@ int pdfs_link_send_delimiter(pdfs_link_t *l);
  * kind), or PDFS_E_ARG (payload too long: an own bug). */
 int pdfs_link_send(pdfs_link_t *l, uint8_t type, const uint8_t *payload, size_t len);
 /* The drop-counter kind of a device-to-host message type. */
-pdfs_tx_kind_t pdfs_link_kind(uint8_t type);
+pdfs_link_tx_kind_t pdfs_link_kind(uint8_t type);
 /* Count a frame of this kind that never reached the TX path as dropped. */
-void pdfs_link_count_drop(pdfs_link_t *l, pdfs_tx_kind_t kind);
+void pdfs_link_count_drop(pdfs_link_t *l, pdfs_link_tx_kind_t kind);
 /* A drop counter saturated to u16 (TELEMETRY.tel_dropped). */
-uint16_t pdfs_link_dropped_u16(const pdfs_link_t *l, pdfs_tx_kind_t kind);
+uint16_t pdfs_link_dropped_u16(const pdfs_link_t *l, pdfs_link_tx_kind_t kind);
 /* Feed one received byte; returns 1 with *out for a valid frame (and accounts its seq). */
 int pdfs_link_feed(pdfs_link_t *l, uint8_t byte, pdfs_frame_t *out);
 

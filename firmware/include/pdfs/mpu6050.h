@@ -42,7 +42,7 @@ typedef struct {
     int16_t accel[3];
     int16_t temp;
     int16_t gyro[3];
-} pdfs_imu_raw_t;
+} pdfs_mpu6050_raw_t;
 
 typedef struct {
     uint8_t addr;
@@ -54,7 +54,7 @@ typedef struct {
  * configuration back. PDFS_E_DEVICE if WHO_AM_I or a read-back is wrong; HAL errors as is. */
 PDFS_MUST_CHECK int pdfs_mpu6050_init(pdfs_mpu6050_t *dev, uint8_t addr);
 /* One 14-byte burst from ACCEL_XOUT_H. */
-PDFS_MUST_CHECK int pdfs_mpu6050_read(pdfs_mpu6050_t *dev, pdfs_imu_raw_t *out);
+PDFS_MUST_CHECK int pdfs_mpu6050_read(pdfs_mpu6050_t *dev, pdfs_mpu6050_raw_t *out);
 
 #ifdef __cplusplus
 }

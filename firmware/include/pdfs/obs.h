@@ -32,7 +32,7 @@ typedef struct {
     float x, y, yaw;  /* tank frame, m, rad */
     uint32_t t_us;    /* board time the pose was valid (receive time - known age) */
     uint32_t id;      /* increments for every fix received */
-} pdfs_fix_t;
+} pdfs_obs_fix_t;
 
 typedef struct {
     float target_x, target_y; /* tank frame, m */
@@ -41,7 +41,7 @@ typedef struct {
     bool started;       /* a decision has been made since the trial started */
     uint32_t t_dec_us;  /* time of the previous decision */
     bool has_fix, has_prev;
-    pdfs_fix_t fix, prev; /* latest fix; fix latest at the previous decision */
+    pdfs_obs_fix_t fix, prev; /* latest fix; fix latest at the previous decision */
     float sum_gz, sum_p;  /* since the previous decision: gyro z (rad/s), power (W) */
     uint32_t n_gz, n_p;
     float a_prev[3];

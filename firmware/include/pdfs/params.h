@@ -35,7 +35,7 @@ typedef struct {
 void pdfs_params_defaults(pdfs_params_t *p);
 
 /* Value of a known id (no check: callers use the enum). */
-static inline float pdfs_param(const pdfs_params_t *p, int id) { return p->value[id]; }
+static inline float pdfs_params_value(const pdfs_params_t *p, int id) { return p->value[id]; }
 
 /* Range of an id: 0, or PDFS_E_UNKNOWN_PARAM. */
 PDFS_MUST_CHECK int pdfs_params_range(int id, float *min, float *max);

@@ -45,7 +45,7 @@ typedef struct {
     int32_t zp_t;          /* hidden layers: its zero point */
     const int8_t *table;   /* hidden layers: [256] tanh table indexed by y + 128; NULL last */
     uint16_t in, out;
-} pdfs_layer_t;
+} pdfs_policy_layer_t;
 
 typedef struct {
     uint16_t n_layers;
@@ -55,7 +55,7 @@ typedef struct {
     float clip;
     float s_in;
     int32_t zp_in;
-    pdfs_layer_t layers[PDFS_POLICY_MAX_LAYERS];
+    pdfs_policy_layer_t layers[PDFS_POLICY_MAX_LAYERS];
     const float *act_offset; /* [dims[L]] */
     const float *act_gain;   /* [dims[L]] */
     uint8_t hash[8];
@@ -77,8 +77,8 @@ int pdfs_policy_infer(const pdfs_policy_t *p, const float *obs, float *action,
                       int8_t *codes_out);
 
 /* The compiled-in policy (firmware/src/generated/policy_default.h). */
-extern const uint8_t pdfs_default_policy_blob[];
-extern const uint32_t pdfs_default_policy_blob_len;
+extern const uint8_t pdfs_policy_default_blob[];
+extern const uint32_t pdfs_policy_default_blob_len;
 
 #ifdef __cplusplus
 }

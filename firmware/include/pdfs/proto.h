@@ -129,22 +129,22 @@ enum {
 #define PDFS_HORIZON_MS_MAX 120000u
 
 /* ---- little-endian byte access ---- */
-static inline uint16_t pdfs_rd_u16(const uint8_t *p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }
-static inline int16_t pdfs_rd_i16(const uint8_t *p) { return (int16_t)pdfs_rd_u16(p); }
-static inline uint32_t pdfs_rd_u32(const uint8_t *p)
+static inline uint16_t pdfs_msg_rd_u16(const uint8_t *p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }
+static inline int16_t pdfs_msg_rd_i16(const uint8_t *p) { return (int16_t)pdfs_msg_rd_u16(p); }
+static inline uint32_t pdfs_msg_rd_u32(const uint8_t *p)
 {
     return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
 }
-static inline int32_t pdfs_rd_i32(const uint8_t *p) { return (int32_t)pdfs_rd_u32(p); }
-float pdfs_rd_f32(const uint8_t *p);
-static inline void pdfs_wr_u16(uint8_t *p, uint16_t v) { p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); }
-static inline void pdfs_wr_i16(uint8_t *p, int16_t v) { pdfs_wr_u16(p, (uint16_t)v); }
-static inline void pdfs_wr_u32(uint8_t *p, uint32_t v)
+static inline int32_t pdfs_msg_rd_i32(const uint8_t *p) { return (int32_t)pdfs_msg_rd_u32(p); }
+float pdfs_msg_rd_f32(const uint8_t *p);
+static inline void pdfs_msg_wr_u16(uint8_t *p, uint16_t v) { p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); }
+static inline void pdfs_msg_wr_i16(uint8_t *p, int16_t v) { pdfs_msg_wr_u16(p, (uint16_t)v); }
+static inline void pdfs_msg_wr_u32(uint8_t *p, uint32_t v)
 {
     p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); p[2] = (uint8_t)(v >> 16); p[3] = (uint8_t)(v >> 24);
 }
-static inline void pdfs_wr_i32(uint8_t *p, int32_t v) { pdfs_wr_u32(p, (uint32_t)v); }
-void pdfs_wr_f32(uint8_t *p, float v);
+static inline void pdfs_msg_wr_i32(uint8_t *p, int32_t v) { pdfs_msg_wr_u32(p, (uint32_t)v); }
+void pdfs_msg_wr_f32(uint8_t *p, float v);
 
 /* ---- host -> device payloads ---- */
 typedef struct { uint16_t freq_mhz; uint16_t amp_cdeg; int16_t bias_cdeg; } pdfs_msg_gait_t;
@@ -182,7 +182,7 @@ typedef struct {
     uint32_t uptime_ms;
     uint16_t max_policy_bytes;
     /* the board's link counters since boot (protocol.md "Counters"), saturating */
-    uint32_t tx_dropped[4];  /* replies, events, CYCLE, TELEMETRY (pdfs_tx_kind_t order) */
+    uint32_t tx_dropped[4];  /* replies, events, CYCLE, TELEMETRY (pdfs_link_tx_kind_t order) */
     uint32_t rx_crc_errors, rx_framing_errors;
     uint32_t rx_seq_gaps, rx_seq_behind, rx_retries;
     uint32_t rx_overflow_bytes; /* bytes the UART receiver lost (RX ring full, overrun) */

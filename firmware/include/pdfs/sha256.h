@@ -29,7 +29,7 @@ typedef struct {
     uint32_t fill;      /* bytes in block */
 } pdfs_sha256_t;
 
-static inline uint32_t pdfs_rotr32_(uint32_t x, unsigned n)
+static inline uint32_t pdfs_sha256_rotr32_(uint32_t x, unsigned n)
 {
     return (x >> n) | (x << (32u - n));
 }
@@ -55,14 +55,16 @@ static inline void pdfs_sha256_compress_(uint32_t h[8], const uint8_t b[64])
     }
     for (unsigned t = 16; t < 64u; t++) {
         const uint32_t w15 = w[t - 15u], w2 = w[t - 2u];
-        const uint32_t s0 = pdfs_rotr32_(w15, 7) ^ pdfs_rotr32_(w15, 18) ^ (w15 >> 3);
-        const uint32_t s1 = pdfs_rotr32_(w2, 17) ^ pdfs_rotr32_(w2, 19) ^ (w2 >> 10);
+        const uint32_t s0 = pdfs_sha256_rotr32_(w15, 7) ^ pdfs_sha256_rotr32_(w15, 18) ^ (w15 >> 3);
+        const uint32_t s1 = pdfs_sha256_rotr32_(w2, 17) ^ pdfs_sha256_rotr32_(w2, 19) ^ (w2 >> 10);
         w[t] = w[t - 16u] + s0 + w[t - 7u] + s1;
     }
     uint32_t a = h[0], bb = h[1], c = h[2], d = h[3], e = h[4], f = h[5], g = h[6], hh = h[7];
     for (unsigned t = 0; t < 64u; t++) {
-        const uint32_t sig1 = pdfs_rotr32_(e, 6) ^ pdfs_rotr32_(e, 11) ^ pdfs_rotr32_(e, 25);
-        const uint32_t sig0 = pdfs_rotr32_(a, 2) ^ pdfs_rotr32_(a, 13) ^ pdfs_rotr32_(a, 22);
+        const uint32_t sig1 =
+            pdfs_sha256_rotr32_(e, 6) ^ pdfs_sha256_rotr32_(e, 11) ^ pdfs_sha256_rotr32_(e, 25);
+        const uint32_t sig0 =
+            pdfs_sha256_rotr32_(a, 2) ^ pdfs_sha256_rotr32_(a, 13) ^ pdfs_sha256_rotr32_(a, 22);
         const uint32_t t1 = hh + sig1 + ((e & f) ^ (~e & g)) + K[t] + w[t];
         const uint32_t t2 = sig0 + ((a & bb) ^ (a & c) ^ (bb & c));
         hh = g;

@@ -14,7 +14,7 @@ static void kick(void)
     hal_watchdog_kick();
 }
 
-void app_init(void)
+void pdfs_app_init(void)
 {
     pdfs_app_t *a = &g_pdfs_app;
     a->ready = 0;
@@ -36,7 +36,7 @@ void app_init(void)
     a->ready = 1;
 }
 
-void app_poll(void)
+void pdfs_app_poll(void)
 {
     pdfs_app_t *a = &g_pdfs_app;
     uint8_t rx[RX_BYTES_PER_POLL];
@@ -68,21 +68,21 @@ void app_poll(void)
     hal_led_set(a->ctl.state == PDFS_STATE_TRIAL);
 }
 
-void app_isr_tick_1khz(void)
+void pdfs_app_isr_tick_1khz(void)
 {
     if (g_pdfs_app.ready) {
         pdfs_ctl_tick_1ms(&g_pdfs_app.ctl, hal_time_us());
     }
 }
 
-void app_isr_sample_100hz(void)
+void pdfs_app_isr_sample_100hz(void)
 {
     if (g_pdfs_app.ready) {
         pdfs_ctl_sample_100hz(&g_pdfs_app.ctl, hal_time_us());
     }
 }
 
-void app_isr_servo_frame(void)
+void pdfs_app_isr_servo_frame(void)
 {
     if (g_pdfs_app.ready) {
         uint16_t us[3];

@@ -64,7 +64,7 @@ static void info(pdfs_cmd_state_t *st, pdfs_ctl_t *ctl, pdfs_link_t *link, const
     pdfs_ctl_fill_info(ctl, &m, now_us);
     m.req_type = f->type;
     m.req_seq = f->seq;
-    for (unsigned k = 0; k < PDFS_TX_KINDS; k++) {
+    for (unsigned k = 0; k < PDFS_LINK_TX_KINDS; k++) {
         m.tx_dropped[k] = link->tx_dropped[k];
     }
     m.rx_crc_errors = link->rx.stats.crc_errors;
@@ -199,7 +199,7 @@ void pdfs_cmd_handle(pdfs_cmd_state_t *st, pdfs_ctl_t *ctl, pdfs_link_t *link,
             nack(st, link, f, now_us, PDFS_E_BAD_LENGTH, 0);
             return;
         }
-        param_value(st, ctl, link, f, now_us, pdfs_rd_u16(f->payload));
+        param_value(st, ctl, link, f, now_us, pdfs_msg_rd_u16(f->payload));
         return;
     case PDFS_MSG_PARAM_SET: {
         pdfs_msg_param_set_t m;
@@ -234,7 +234,7 @@ void pdfs_cmd_handle(pdfs_cmd_state_t *st, pdfs_ctl_t *ctl, pdfs_link_t *link,
             nack(st, link, f, now_us, PDFS_E_BAD_LENGTH, 0);
             return;
         }
-        rc = pdfs_policy_store_chunk(&ctl->policy, pdfs_rd_u32(f->payload), f->payload + 4,
+        rc = pdfs_policy_store_chunk(&ctl->policy, pdfs_msg_rd_u32(f->payload), f->payload + 4,
                                      (size_t)f->len - 4u);
         /* E_OFFSET's detail is the offset the board expects next: an upload resumes there */
         reply(st, link, f, now_us, rc,

@@ -13,8 +13,8 @@
 void ctl_apply_params(pdfs_ctl_t *c)
 {
     pdfs_servo_cal_from_params(&c->cal, &c->params);
-    const float a = pdfs_param(&c->params, PDFS_PARAM_CPG_GAIN);
-    pdfs_cpg_set_gains(&c->cpg, a, 2.0f * a, pdfs_param(&c->params, PDFS_PARAM_CPG_COUPLING));
+    const float a = pdfs_params_value(&c->params, PDFS_PARAM_CPG_GAIN);
+    pdfs_cpg_set_gains(&c->cpg, a, 2.0f * a, pdfs_params_value(&c->params, PDFS_PARAM_CPG_COUPLING));
 }
 
 void pdfs_ctl_init(pdfs_ctl_t *c, uint8_t reset_reason, uint32_t now_us)
@@ -85,7 +85,7 @@ void ctl_decide(pdfs_ctl_t *c, uint32_t now_us, bool at_start)
     float obs[PDFS_OBS_N];
     pdfs_obs_compute(&c->obs, now_us, obs);
     const bool stale = obs[PDFS_OBS_FIX_AGE] * 1000.0f >
-                       pdfs_param(&c->params, PDFS_PARAM_FIX_STALE_MS);
+                       pdfs_params_value(&c->params, PDFS_PARAM_FIX_STALE_MS);
     if (stale != c->stale) {
         pdfs_ctl_event(c, stale ? PDFS_EVT_STALE_FIX : PDFS_EVT_FIX_OK, 0, now_us);
         c->stale = stale;
@@ -159,7 +159,7 @@ void pdfs_ctl_tick_1ms(pdfs_ctl_t *c, uint32_t now_us)
         if ((uint32_t)(now_us - c->t_start_us) >= c->horizon_us) {
             ctl_end_trial(c, PDFS_END_HORIZON, now_us);
         } else if ((uint32_t)(now_us - c->t_host_rx_us) >=
-                   (uint32_t)pdfs_param(&c->params, PDFS_PARAM_HOST_TIMEOUT_MS) * 1000u) {
+                   (uint32_t)pdfs_params_value(&c->params, PDFS_PARAM_HOST_TIMEOUT_MS) * 1000u) {
             c->host_timeout_flag = true;
             pdfs_ctl_event(c, PDFS_EVT_HOST_TIMEOUT, 0, now_us);
             ctl_end_trial(c, PDFS_END_HOST_TIMEOUT, now_us);
@@ -175,7 +175,7 @@ void pdfs_ctl_tick_1ms(pdfs_ctl_t *c, uint32_t now_us)
          * Failsafes) */
         if (gait_commanded(c) &&
             (uint32_t)(now_us - c->t_host_rx_us) >=
-                (uint32_t)pdfs_param(&c->params, PDFS_PARAM_HOST_TIMEOUT_MS) * 1000u) {
+                (uint32_t)pdfs_params_value(&c->params, PDFS_PARAM_HOST_TIMEOUT_MS) * 1000u) {
             c->host_timeout_flag = true;
             pdfs_ctl_event(c, PDFS_EVT_HOST_TIMEOUT, 0, now_us);
             ctl_failsafe_stop(c, PDFS_END_HOST_TIMEOUT, now_us);

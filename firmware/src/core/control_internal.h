@@ -55,7 +55,7 @@ static inline int32_t ctl_round_sat(float x, int32_t lo, int32_t hi)
 
 /* ring helpers: one producer context at a time (interrupt pushes run with interrupts
  * masked at their own priority; main-loop pushes take a critical section) */
-static inline bool ring_push_slot(pdfs_ring_idx_t *r, uint8_t cap, uint8_t *slot)
+static inline bool ctl_ring_push_slot(pdfs_ctl_ring_idx_t *r, uint8_t cap, uint8_t *slot)
 {
     const uint8_t next = (uint8_t)((r->head + 1u) % cap);
     if (next == r->tail) {
@@ -65,12 +65,12 @@ static inline bool ring_push_slot(pdfs_ring_idx_t *r, uint8_t cap, uint8_t *slot
     return true;
 }
 
-static inline void ring_commit(pdfs_ring_idx_t *r, uint8_t cap)
+static inline void ctl_ring_commit(pdfs_ctl_ring_idx_t *r, uint8_t cap)
 {
     r->head = (uint8_t)((r->head + 1u) % cap);
 }
 
-static inline bool ring_pop_slot(const pdfs_ring_idx_t *r, uint8_t *slot)
+static inline bool ctl_ring_pop_slot(const pdfs_ctl_ring_idx_t *r, uint8_t *slot)
 {
     if (r->tail == r->head) {
         return false;
@@ -79,7 +79,7 @@ static inline bool ring_pop_slot(const pdfs_ring_idx_t *r, uint8_t *slot)
     return true;
 }
 
-static inline void ring_release(pdfs_ring_idx_t *r, uint8_t cap)
+static inline void ctl_ring_release(pdfs_ctl_ring_idx_t *r, uint8_t cap)
 {
     r->tail = (uint8_t)((r->tail + 1u) % cap);
 }

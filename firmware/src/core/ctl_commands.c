@@ -54,7 +54,7 @@ int pdfs_ctl_set_action(pdfs_ctl_t *c, const pdfs_msg_set_action_t *m, uint32_t 
     pdfs_gait_t g;
     pdfs_action_to_gait(a, &g);
     const uint32_t window_us =
-        (uint32_t)pdfs_param(&c->params, PDFS_PARAM_HOST_ACTION_WINDOW_MS) * 1000u;
+        (uint32_t)pdfs_params_value(&c->params, PDFS_PARAM_HOST_ACTION_WINDOW_MS) * 1000u;
     const uint32_t irq = hal_irq_save();
     if (!c->host_acted && (uint32_t)(now_us - c->t_wrap_us) <= window_us) {
         c->clamped |= pdfs_cpg_apply(&c->cpg, g);
@@ -161,7 +161,7 @@ int pdfs_ctl_param_set(pdfs_ctl_t *c, uint16_t id, float value)
         return PDFS_E_STATE;
     }
     if (id == PDFS_PARAM_SERVO_RATE_HZ) {
-        if (hal_pwm_set_rate((uint32_t)pdfs_param(&next, id)) != 0) {
+        if (hal_pwm_set_rate((uint32_t)pdfs_params_value(&next, id)) != 0) {
             return PDFS_E_RANGE;
         }
     }

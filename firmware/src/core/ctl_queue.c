@@ -10,11 +10,11 @@ void pdfs_ctl_event(pdfs_ctl_t *c, uint8_t code, int32_t value, uint32_t now_us)
 {
     const uint32_t irq = hal_irq_save();
     uint8_t slot;
-    if (ring_push_slot(&c->ev_idx, PDFS_EVENT_QUEUE, &slot)) {
+    if (ctl_ring_push_slot(&c->ev_idx, PDFS_EVENT_QUEUE, &slot)) {
         c->events[slot].t_us = now_us;
         c->events[slot].code = code;
         c->events[slot].value = value;
-        ring_commit(&c->ev_idx, PDFS_EVENT_QUEUE);
+        ctl_ring_commit(&c->ev_idx, PDFS_EVENT_QUEUE);
     } else {
         c->events_lost++;
     }
@@ -24,7 +24,7 @@ void pdfs_ctl_event(pdfs_ctl_t *c, uint8_t code, int32_t value, uint32_t now_us)
 void ctl_push_cycle(pdfs_ctl_t *c, uint32_t now_us, uint8_t decided_by, const float *obs)
 {
     uint8_t slot;
-    if (!ring_push_slot(&c->cyc_idx, PDFS_CYCLE_QUEUE, &slot)) {
+    if (!ctl_ring_push_slot(&c->cyc_idx, PDFS_CYCLE_QUEUE, &slot)) {
         c->cycles_lost++;
         return;
     }
@@ -39,7 +39,7 @@ void ctl_push_cycle(pdfs_ctl_t *c, uint32_t now_us, uint8_t decided_by, const fl
     m->freq_mhz = (uint16_t)ctl_round_sat(c->cpg.tgt_nu * 1000.0f, 0, 65535);
     m->amp_cdeg = (uint16_t)ctl_round_sat(c->cpg.tgt_r * RAD2DEG * 100.0f, 0, 65535);
     m->bias_cdeg = (int16_t)ctl_round_sat(c->cpg.tgt_b * RAD2DEG * 100.0f, -32768, 32767);
-    ring_commit(&c->cyc_idx, PDFS_CYCLE_QUEUE);
+    ctl_ring_commit(&c->cyc_idx, PDFS_CYCLE_QUEUE);
 }
 
 void pdfs_ctl_flush(pdfs_ctl_t *c, pdfs_link_t *link)
@@ -51,26 +51,26 @@ void pdfs_ctl_flush(pdfs_ctl_t *c, pdfs_link_t *link)
     const uint32_t lost[3] = {c->events_lost, c->cycles_lost, c->samples_lost};
     c->events_lost = c->cycles_lost = c->samples_lost = 0;
     hal_irq_restore(irq);
-    static const pdfs_tx_kind_t kinds[3] = {PDFS_TX_EVENT, PDFS_TX_CYCLE, PDFS_TX_TELEMETRY};
+    static const pdfs_link_tx_kind_t kinds[3] = {PDFS_LINK_TX_EVENT, PDFS_LINK_TX_CYCLE, PDFS_LINK_TX_TELEMETRY};
     for (unsigned k = 0; k < 3u; k++) {
         for (uint32_t i = 0; i < lost[k]; i++) {
             pdfs_link_count_drop(link, kinds[k]);
         }
     }
-    while (ring_pop_slot(&c->ev_idx, &slot)) {
+    while (ctl_ring_pop_slot(&c->ev_idx, &slot)) {
         const size_t n = pdfs_msg_encode_event(buf, &c->events[slot]);
-        ring_release(&c->ev_idx, PDFS_EVENT_QUEUE);
+        ctl_ring_release(&c->ev_idx, PDFS_EVENT_QUEUE);
         (void)pdfs_link_send(link, PDFS_MSG_EVENT, buf, n);
     }
-    while (ring_pop_slot(&c->cyc_idx, &slot)) {
+    while (ctl_ring_pop_slot(&c->cyc_idx, &slot)) {
         const size_t n = pdfs_msg_encode_cycle(buf, &c->cycles[slot]);
-        ring_release(&c->cyc_idx, PDFS_CYCLE_QUEUE);
+        ctl_ring_release(&c->cyc_idx, PDFS_CYCLE_QUEUE);
         (void)pdfs_link_send(link, PDFS_MSG_CYCLE, buf, n);
     }
-    while (ring_pop_slot(&c->smp_idx, &slot)) {
+    while (ctl_ring_pop_slot(&c->smp_idx, &slot)) {
         pdfs_msg_telemetry_t t = c->samples[slot];
-        ring_release(&c->smp_idx, PDFS_SAMPLE_QUEUE);
-        t.tel_dropped = pdfs_link_dropped_u16(link, PDFS_TX_TELEMETRY);
+        ctl_ring_release(&c->smp_idx, PDFS_SAMPLE_QUEUE);
+        t.tel_dropped = pdfs_link_dropped_u16(link, PDFS_LINK_TX_TELEMETRY);
         const size_t n = pdfs_msg_encode_telemetry(buf, &t);
         (void)pdfs_link_send(link, PDFS_MSG_TELEMETRY, buf, n);
     }

@@ -20,7 +20,7 @@ void ctl_sensor_init_pwr(pdfs_ctl_t *c)
 }
 
 /* one sensor's result this sample; returns true on a fault transition into fault */
-static bool health_update(pdfs_sensor_health_t *h, int rc)
+static bool health_update(pdfs_ctl_sensor_health_t *h, int rc)
 {
     if (rc == 0) {
         h->fails = 0;
@@ -38,9 +38,9 @@ static bool health_update(pdfs_sensor_health_t *h, int rc)
     return false;
 }
 
-static int sample_imu(pdfs_ctl_t *c, pdfs_imu_raw_t *raw)
+static int sample_imu(pdfs_ctl_t *c, pdfs_mpu6050_raw_t *raw)
 {
-    pdfs_sensor_health_t *h = &c->imu;
+    pdfs_ctl_sensor_health_t *h = &c->imu;
     if (!h->dev.ready) {
         if (!h->fault || --h->retry_in == 0u) {
             h->retry_in = PDFS_SENSOR_RETRY_SAMPLES;
@@ -59,9 +59,9 @@ static int sample_imu(pdfs_ctl_t *c, pdfs_imu_raw_t *raw)
     return rc;
 }
 
-static int sample_pwr(pdfs_ctl_t *c, pdfs_power_raw_t *raw)
+static int sample_pwr(pdfs_ctl_t *c, pdfs_ina219_raw_t *raw)
 {
-    pdfs_sensor_health_t *h = &c->pwr;
+    pdfs_ctl_sensor_health_t *h = &c->pwr;
     if (!h->pdev.ready) {
         if (!h->fault || --h->retry_in == 0u) {
             h->retry_in = PDFS_SENSOR_RETRY_SAMPLES;
@@ -82,8 +82,8 @@ static int sample_pwr(pdfs_ctl_t *c, pdfs_power_raw_t *raw)
 
 void pdfs_ctl_sample_100hz(pdfs_ctl_t *c, uint32_t now_us)
 {
-    pdfs_imu_raw_t imu = {0};
-    pdfs_power_raw_t pwr = {0};
+    pdfs_mpu6050_raw_t imu = {0};
+    pdfs_ina219_raw_t pwr = {0};
     const int rc_imu = sample_imu(c, &imu);
     const int rc_pwr = sample_pwr(c, &pwr);
     const bool was_faulted = c->imu.fault || c->pwr.fault;
@@ -117,7 +117,7 @@ void pdfs_ctl_sample_100hz(pdfs_ctl_t *c, uint32_t now_us)
     /* the telemetry sample: everything at this instant; tel_dropped is filled when sent */
     const uint32_t seq = c->tel_seq++;
     uint8_t slot;
-    if (!ring_push_slot(&c->smp_idx, PDFS_SAMPLE_QUEUE, &slot)) {
+    if (!ctl_ring_push_slot(&c->smp_idx, PDFS_SAMPLE_QUEUE, &slot)) {
         c->samples_lost++; /* the main loop is late: counted as dropped when it returns */
         return;
     }
@@ -142,5 +142,5 @@ void pdfs_ctl_sample_100hz(pdfs_ctl_t *c, uint32_t now_us)
     c->clamped = false;
     t->tel_dropped = 0;
     t->cycle = c->cycle;
-    ring_commit(&c->smp_idx, PDFS_SAMPLE_QUEUE);
+    ctl_ring_commit(&c->smp_idx, PDFS_SAMPLE_QUEUE);
 }

@@ -47,19 +47,19 @@ size_t pdfs_msg_encode_health(uint8_t *p, const pdfs_msg_health_t *m)
     p[1] = m->req_seq;
     p[2] = m->clock_source;
     p[3] = m->clock_flags;
-    pdfs_wr_u32(p + 4, m->sysclk_hz);
-    pdfs_wr_u32(p + 8, m->hclk_hz);
-    pdfs_wr_u32(p + 12, m->pclk1_hz);
-    pdfs_wr_u32(p + 16, m->pclk2_hz);
+    pdfs_msg_wr_u32(p + 4, m->sysclk_hz);
+    pdfs_msg_wr_u32(p + 8, m->hclk_hz);
+    pdfs_msg_wr_u32(p + 12, m->pclk1_hz);
+    pdfs_msg_wr_u32(p + 16, m->pclk2_hz);
     memcpy(p + 20, m->target, 16);
     memcpy(p + 36, m->mcu, 12);
-    pdfs_wr_u32(p + 48, m->fault_count);
+    pdfs_msg_wr_u32(p + 48, m->fault_count);
     p[52] = m->fault_exception;
     p[53] = p[54] = p[55] = 0;
     const uint32_t words[8] = {m->fault_pc, m->fault_lr, m->fault_psr, m->fault_cfsr,
                                m->fault_hfsr, m->fault_mmfar, m->fault_bfar, m->fault_uptime_ms};
     for (unsigned i = 0; i < 8u; i++) {
-        pdfs_wr_u32(p + 56 + 4 * i, words[i]);
+        pdfs_msg_wr_u32(p + 56 + 4 * i, words[i]);
     }
     return PDFS_LEN_HEALTH;
 }
@@ -74,18 +74,18 @@ int pdfs_msg_decode_health(const uint8_t *p, size_t n, pdfs_msg_health_t *m)
     m->req_seq = p[1];
     m->clock_source = p[2];
     m->clock_flags = p[3];
-    m->sysclk_hz = pdfs_rd_u32(p + 4);
-    m->hclk_hz = pdfs_rd_u32(p + 8);
-    m->pclk1_hz = pdfs_rd_u32(p + 12);
-    m->pclk2_hz = pdfs_rd_u32(p + 16);
+    m->sysclk_hz = pdfs_msg_rd_u32(p + 4);
+    m->hclk_hz = pdfs_msg_rd_u32(p + 8);
+    m->pclk1_hz = pdfs_msg_rd_u32(p + 12);
+    m->pclk2_hz = pdfs_msg_rd_u32(p + 16);
     memcpy(m->target, p + 20, 16);
     memcpy(m->mcu, p + 36, 12);
-    m->fault_count = pdfs_rd_u32(p + 48);
+    m->fault_count = pdfs_msg_rd_u32(p + 48);
     m->fault_exception = p[52];
     uint32_t *words[8] = {&m->fault_pc, &m->fault_lr, &m->fault_psr, &m->fault_cfsr,
                           &m->fault_hfsr, &m->fault_mmfar, &m->fault_bfar, &m->fault_uptime_ms};
     for (unsigned i = 0; i < 8u; i++) {
-        *words[i] = pdfs_rd_u32(p + 56 + 4 * i);
+        *words[i] = pdfs_msg_rd_u32(p + 56 + 4 * i);
     }
     return 0;
 }

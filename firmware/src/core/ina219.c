@@ -54,7 +54,7 @@ int pdfs_ina219_init(pdfs_ina219_t *dev, uint8_t addr)
     return 0;
 }
 
-int pdfs_ina219_read(pdfs_ina219_t *dev, pdfs_power_raw_t *out)
+int pdfs_ina219_read(pdfs_ina219_t *dev, pdfs_ina219_raw_t *out)
 {
     int rc;
     uint16_t bus = 0, cur = 0, pwr = 0;

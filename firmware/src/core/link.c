@@ -20,17 +20,17 @@ int pdfs_link_send_delimiter(pdfs_link_t *l)
     return hal_uart_write(&delimiter, 1u) != 0 ? PDFS_E_NOSPACE : 0;
 }
 
-pdfs_tx_kind_t pdfs_link_kind(uint8_t type)
+pdfs_link_tx_kind_t pdfs_link_kind(uint8_t type)
 {
     switch (type) {
     case PDFS_MSG_EVENT:
-        return PDFS_TX_EVENT;
+        return PDFS_LINK_TX_EVENT;
     case PDFS_MSG_CYCLE:
-        return PDFS_TX_CYCLE;
+        return PDFS_LINK_TX_CYCLE;
     case PDFS_MSG_TELEMETRY:
-        return PDFS_TX_TELEMETRY;
+        return PDFS_LINK_TX_TELEMETRY;
     default:
-        return PDFS_TX_REPLY;
+        return PDFS_LINK_TX_REPLY;
     }
 }
 
@@ -52,16 +52,16 @@ int pdfs_link_send(pdfs_link_t *l, uint8_t type, const uint8_t *payload, size_t 
     return 0;
 }
 
-void pdfs_link_count_drop(pdfs_link_t *l, pdfs_tx_kind_t kind)
+void pdfs_link_count_drop(pdfs_link_t *l, pdfs_link_tx_kind_t kind)
 {
-    if ((unsigned)kind < PDFS_TX_KINDS && l->tx_dropped[kind] != 0xFFFFFFFFu) {
+    if ((unsigned)kind < PDFS_LINK_TX_KINDS && l->tx_dropped[kind] != 0xFFFFFFFFu) {
         l->tx_dropped[kind]++;
     }
 }
 
-uint16_t pdfs_link_dropped_u16(const pdfs_link_t *l, pdfs_tx_kind_t kind)
+uint16_t pdfs_link_dropped_u16(const pdfs_link_t *l, pdfs_link_tx_kind_t kind)
 {
-    if ((unsigned)kind >= PDFS_TX_KINDS) {
+    if ((unsigned)kind >= PDFS_LINK_TX_KINDS) {
         return 0;
     }
     return (uint16_t)(l->tx_dropped[kind] > 0xFFFFu ? 0xFFFFu : l->tx_dropped[kind]);

@@ -74,7 +74,7 @@ static inline int16_t be16(const uint8_t *p)
     return (int16_t)(((uint16_t)p[0] << 8) | p[1]);
 }
 
-int pdfs_mpu6050_read(pdfs_mpu6050_t *dev, pdfs_imu_raw_t *out)
+int pdfs_mpu6050_read(pdfs_mpu6050_t *dev, pdfs_mpu6050_raw_t *out)
 {
     uint8_t b[14];
     const int rc = read_regs(dev, MPU6050_REG_ACCEL_XOUT_H, b, sizeof b);

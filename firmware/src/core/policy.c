@@ -236,7 +236,7 @@ int pdfs_policy_load(pdfs_policy_t *p, const uint8_t *blob, size_t len)
     }
     b += 12;
     for (uint32_t l = 0; l < t.n_layers; l++) {
-        pdfs_layer_t *ly = &t.layers[l];
+        pdfs_policy_layer_t *ly = &t.layers[l];
         ly->in = t.dims[l];
         ly->out = t.dims[l + 1u];
         if (!check_floats(b, 1u, 1)) {
@@ -363,7 +363,7 @@ static inline int32_t wrap_s32(uint32_t u)
     return s;
 }
 
-static float dequant_action(int32_t y, const pdfs_layer_t *ll)
+static float dequant_action(int32_t y, const pdfs_policy_layer_t *ll)
 {
     float a = (float)(y - ll->zp_y) * ll->s_y;
     if (a > 1.0f) {
@@ -377,7 +377,7 @@ static float dequant_action(int32_t y, const pdfs_layer_t *ll)
 
 /* ---- plain C: any shape, every target (the host build runs this) ---------------------- */
 
-static void linear_plain(const pdfs_layer_t *ly, const int8_t *x, int32_t zp_x, int8_t *y)
+static void linear_plain(const pdfs_policy_layer_t *ly, const int8_t *x, int32_t zp_x, int8_t *y)
 {
     int16_t xs[PDFS_POLICY_MAX_WIDTH];
     const uint32_t in = ly->in;
@@ -406,7 +406,7 @@ static void infer_plain(const pdfs_policy_t *p, const float *obs, float *action,
     int32_t zp_x = p->zp_in;
     const uint32_t last = p->n_layers - 1u;
     for (uint32_t l = 0; l <= last; l++) {
-        const pdfs_layer_t *ly = &p->layers[l];
+        const pdfs_policy_layer_t *ly = &p->layers[l];
         linear_plain(ly, x, zp_x, y);
         if (codes_out != NULL) {
             memcpy(codes_out, y, ly->out);
@@ -497,7 +497,7 @@ PDFS_INLINE void dot_rows(const int8_t *w, const int32_t *bias, const int32_t *x
 
 /* One layer of in -> out (compile-time constants). Writes the output codes y[out]; for a
  * hidden layer (table != NULL) also the next layer's packed input xn[out / 2]. */
-PDFS_INLINE void layer_dsp(const pdfs_layer_t *ly, uint32_t in, uint32_t out, const int32_t *xp, int8_t *y,
+PDFS_INLINE void layer_dsp(const pdfs_policy_layer_t *ly, uint32_t in, uint32_t out, const int32_t *xp, int8_t *y,
                            int32_t *xn)
 {
     const int8_t *w = ly->weight;
@@ -568,7 +568,7 @@ static void infer_dsp(const pdfs_policy_t *p, const float *obs, float *action, i
     }
 #pragma GCC unroll 8
     for (uint32_t l = 0; l < PDFS_POLICY_N_LAYERS; l++) {
-        const pdfs_layer_t *ly = &p->layers[l];
+        const pdfs_policy_layer_t *ly = &p->layers[l];
         const int hidden = l + 1u < PDFS_POLICY_N_LAYERS;
         layer_dsp(ly, fw_dims[l], fw_dims[l + 1u], xp[l & 1u], y, hidden ? xp[(l + 1u) & 1u] : NULL);
         if (codes_out != NULL) {
@@ -576,7 +576,7 @@ static void infer_dsp(const pdfs_policy_t *p, const float *obs, float *action, i
             codes_out += fw_dims[l + 1u];
         }
     }
-    const pdfs_layer_t *ll = &p->layers[PDFS_POLICY_N_LAYERS - 1u];
+    const pdfs_policy_layer_t *ll = &p->layers[PDFS_POLICY_N_LAYERS - 1u];
     for (uint32_t o = 0; o < fw_dims[PDFS_POLICY_N_LAYERS]; o++) {
         action[o] = dequant_action(y[o], ll);
     }

@@ -47,7 +47,7 @@ static int load_flash(pdfs_policy_t *p)
 static void use_compiled(pdfs_policy_store_t *s)
 {
     pdfs_policy_t p;
-    if (pdfs_policy_load(&p, pdfs_default_policy_blob, pdfs_default_policy_blob_len) == 0) {
+    if (pdfs_policy_load(&p, pdfs_policy_default_blob, pdfs_policy_default_blob_len) == 0) {
         s->active = p;
         s->has_active = true;
         s->source = PDFS_POLICY_SRC_COMPILED;

@@ -7,12 +7,12 @@
 void pdfs_servo_cal_from_params(pdfs_servo_cal_t *cal, const pdfs_params_t *p)
 {
     for (int j = 0; j < PDFS_SERVO_JOINTS; j++) {
-        cal->center_us[j] = pdfs_param(p, PDFS_PARAM_SERVO_CENTER_US0 + j);
-        cal->us_per_deg[j] = pdfs_param(p, PDFS_PARAM_SERVO_US_PER_DEG0 + j);
-        cal->min_us[j] = pdfs_param(p, PDFS_PARAM_SERVO_MIN_US0 + j);
-        cal->max_us[j] = pdfs_param(p, PDFS_PARAM_SERVO_MAX_US0 + j);
+        cal->center_us[j] = pdfs_params_value(p, PDFS_PARAM_SERVO_CENTER_US0 + j);
+        cal->us_per_deg[j] = pdfs_params_value(p, PDFS_PARAM_SERVO_US_PER_DEG0 + j);
+        cal->min_us[j] = pdfs_params_value(p, PDFS_PARAM_SERVO_MIN_US0 + j);
+        cal->max_us[j] = pdfs_params_value(p, PDFS_PARAM_SERVO_MAX_US0 + j);
     }
-    cal->joint_limit_rad = pdfs_param(p, PDFS_PARAM_JOINT_LIMIT_DEG) * DEG2RAD;
+    cal->joint_limit_rad = pdfs_params_value(p, PDFS_PARAM_JOINT_LIMIT_DEG) * DEG2RAD;
 }
 
 void pdfs_servo_update(const pdfs_servo_cal_t *cal, const float theta[PDFS_SERVO_JOINTS],

@@ -82,15 +82,15 @@
 
 #include <stdint.h>
 
-#define PDFS_DEFAULT_POLICY_HASH "744492ab64ff0e22"
-#define PDFS_DEFAULT_POLICY_HASH_BYTES {0x74, 0x44, 0x92, 0xAB, 0x64, 0xFF, 0x0E, 0x22}
-#define PDFS_DEFAULT_POLICY_CRC32 0x3EDE5116u
-#define PDFS_DEFAULT_POLICY_SIZE 6856u
-#define PDFS_DEFAULT_POLICY_UNTRAINED 0
+#define PDFS_POLICY_DEFAULT_HASH "744492ab64ff0e22"
+#define PDFS_POLICY_DEFAULT_HASH_BYTES {0x74, 0x44, 0x92, 0xAB, 0x64, 0xFF, 0x0E, 0x22}
+#define PDFS_POLICY_DEFAULT_CRC32 0x3EDE5116u
+#define PDFS_POLICY_DEFAULT_SIZE 6856u
+#define PDFS_POLICY_DEFAULT_UNTRAINED 0
 
 #ifdef PDFS_POLICY_DEFAULT_DEFINE_BLOB
 /* defined once, in firmware/src/core/policy.c; declared in pdfs/policy.h */
-const uint8_t pdfs_default_policy_blob[PDFS_DEFAULT_POLICY_SIZE] __attribute__((aligned(4))) = {
+const uint8_t pdfs_policy_default_blob[PDFS_POLICY_DEFAULT_SIZE] __attribute__((aligned(4))) = {
     0x50, 0x44, 0x46, 0x50, 0x01, 0x00, 0x40, 0x00, 0x6F, 0x62, 0x73, 0x5F,
     0x76, 0x31, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
     0x74, 0x44, 0x92, 0xAB, 0x64, 0xFF, 0x0E, 0x22, 0x03, 0x00, 0x0C, 0x00,
@@ -664,7 +664,7 @@ const uint8_t pdfs_default_policy_blob[PDFS_DEFAULT_POLICY_SIZE] __attribute__((
     0x00, 0x00, 0x00, 0x40, 0x00, 0x00, 0x20, 0x41, 0x00, 0x00, 0x20, 0x41,
     0x16, 0x51, 0xDE, 0x3E,
 };
-const uint32_t pdfs_default_policy_blob_len = PDFS_DEFAULT_POLICY_SIZE;
+const uint32_t pdfs_policy_default_blob_len = PDFS_POLICY_DEFAULT_SIZE;
 #endif
 
 #endif /* PDFS_GENERATED_POLICY_DEFAULT_H */

@@ -171,7 +171,7 @@ H_FN void h_expect_ack(uint8_t type, const void *payload, size_t len)
     if (r->type != PDFS_MSG_ACK) {
         print_error("expected ACK for type 0x%02X, got 0x%02X (NACK error %d detail %d)\n",
                     type, r->type, r->len >= 3 ? r->payload[2] : -1,
-                    r->len >= 6 ? pdfs_rd_u16(r->payload + 4) : -1);
+                    r->len >= 6 ? pdfs_msg_rd_u16(r->payload + 4) : -1);
     }
     assert_int_equal(r->type, PDFS_MSG_ACK);
 }
@@ -182,7 +182,7 @@ H_FN uint16_t h_expect_nack(uint8_t type, const void *payload, size_t len, int e
     const pdfs_frame_t *r = h_request(type, payload, len);
     assert_int_equal(r->type, PDFS_MSG_NACK);
     assert_int_equal(r->payload[2], error);
-    return pdfs_rd_u16(r->payload + 4);
+    return pdfs_msg_rd_u16(r->payload + 4);
 }
 
 /* Run ms with the host alive: a PING every 100 ms (an idle gait from SET_GAIT stops when the
@@ -254,9 +254,9 @@ H_FN pdfs_msg_info_t h_hello(void)
 
 H_FN size_t h_gait(uint8_t *p, uint16_t f_mhz, uint16_t a_cdeg, int16_t b_cdeg)
 {
-    pdfs_wr_u16(p, f_mhz);
-    pdfs_wr_u16(p + 2, a_cdeg);
-    pdfs_wr_i16(p + 4, b_cdeg);
+    pdfs_msg_wr_u16(p, f_mhz);
+    pdfs_msg_wr_u16(p + 2, a_cdeg);
+    pdfs_msg_wr_i16(p + 4, b_cdeg);
     return 6;
 }
 
@@ -265,19 +265,19 @@ H_FN size_t h_start(uint8_t *p, uint8_t mode, int32_t tx_mm, int32_t ty_mm, uint
 {
     p[0] = mode;
     p[1] = 0;
-    pdfs_wr_i32(p + 2, tx_mm);
-    pdfs_wr_i32(p + 6, ty_mm);
-    pdfs_wr_u32(p + 10, horizon_ms);
+    pdfs_msg_wr_i32(p + 2, tx_mm);
+    pdfs_msg_wr_i32(p + 6, ty_mm);
+    pdfs_msg_wr_u32(p + 10, horizon_ms);
     h_gait(p + 14, f_mhz, a_cdeg, b_cdeg);
     return 20;
 }
 
 H_FN size_t h_posfix(uint8_t *p, double x_m, double y_m, double yaw, uint16_t age_ms)
 {
-    pdfs_wr_i32(p, (int32_t)(x_m * 1e4));
-    pdfs_wr_i32(p + 4, (int32_t)(y_m * 1e4));
-    pdfs_wr_i16(p + 8, (int16_t)(yaw * 1e4));
-    pdfs_wr_u16(p + 10, age_ms);
+    pdfs_msg_wr_i32(p, (int32_t)(x_m * 1e4));
+    pdfs_msg_wr_i32(p + 4, (int32_t)(y_m * 1e4));
+    pdfs_msg_wr_i16(p + 8, (int16_t)(yaw * 1e4));
+    pdfs_msg_wr_u16(p + 10, age_ms);
     return 12;
 }
 

@@ -26,10 +26,10 @@ static void test_boot_events(void **state)
     (void)state;
     const long boot = h_find(PDFS_MSG_EVENT, PDFS_EVT_BOOT, 0);
     assert_true(boot >= 0);
-    assert_int_equal(pdfs_rd_i32(H.frames[boot].payload + 6), 0); /* power-on */
+    assert_int_equal(pdfs_msg_rd_i32(H.frames[boot].payload + 6), 0); /* power-on */
     const long pol = h_find(PDFS_MSG_EVENT, PDFS_EVT_POLICY_ACTIVE, 0);
     assert_true(pol >= 0);
-    assert_int_equal(pdfs_rd_i32(H.frames[pol].payload + 6), 0); /* compiled-in */
+    assert_int_equal(pdfs_msg_rd_i32(H.frames[pol].payload + 6), 0); /* compiled-in */
 }
 
 static void test_hello_info(void **state)
@@ -57,9 +57,9 @@ static void test_hello_info(void **state)
     assert_int_equal(info.max_policy_bytes, 16384);
     assert_true(info.uptime_ms >= 500 && info.uptime_ms <= 600);
     /* the active policy's identity: the compiled-in blob's own CRC field */
-    const uint32_t n = pdfs_default_policy_blob_len;
-    assert_int_equal(info.policy_crc32, pdfs_rd_u32(pdfs_default_policy_blob + n - 4u));
-    assert_memory_equal(info.policy_hash, pdfs_default_policy_blob + 24, 8);
+    const uint32_t n = pdfs_policy_default_blob_len;
+    assert_int_equal(info.policy_crc32, pdfs_msg_rd_u32(pdfs_policy_default_blob + n - 4u));
+    assert_memory_equal(info.policy_hash, pdfs_policy_default_blob + 24, 8);
 }
 
 static void test_ping_echoes(void **state)
@@ -133,13 +133,13 @@ static void test_generic_nacks(void **state)
         assert_non_null(r);
         assert_int_equal(r->type, PDFS_MSG_NACK);
         assert_int_equal(r->payload[2], 18);
-        assert_int_equal(pdfs_rd_u16(r->payload + 4), PDFS_PROTO_VERSION);
+        assert_int_equal(pdfs_msg_rd_u16(r->payload + 4), PDFS_PROTO_VERSION);
     }
     /* a device-to-host type sent to the device is not a type it takes, whatever its length */
     (void)h_expect_nack(PDFS_MSG_INFO, NULL, 0, 2);
     uint8_t a[6] = {0};
     (void)h_expect_nack(PDFS_MSG_SET_ACTION, a, 6, 5);   /* no host-mode trial */
-    pdfs_wr_i16(a, 10001);
+    pdfs_msg_wr_i16(a, 10001);
     assert_int_equal(h_expect_nack(PDFS_MSG_SET_ACTION, a, 6, 4), 0);
 }
 
@@ -187,12 +187,12 @@ static void test_start_trial_checks(void **state)
     h_gait(g, 3000, 2000, 0);
     (void)h_expect_nack(PDFS_MSG_SET_GAIT, g, 6, 5);     /* onboard trial */
     uint8_t ps[6];
-    pdfs_wr_u16(ps, PDFS_PARAM_JOINT_LIMIT_DEG);
-    pdfs_wr_f32(ps + 2, 30.0f);
+    pdfs_msg_wr_u16(ps, PDFS_PARAM_JOINT_LIMIT_DEG);
+    pdfs_msg_wr_f32(ps + 2, 30.0f);
     (void)h_expect_nack(PDFS_MSG_PARAM_SET, ps, 6, 5);
     uint8_t pb[8];
-    pdfs_wr_u32(pb, 1000);
-    pdfs_wr_u32(pb + 4, 0);
+    pdfs_msg_wr_u32(pb, 1000);
+    pdfs_msg_wr_u32(pb + 4, 0);
     (void)h_expect_nack(PDFS_MSG_POLICY_BEGIN, pb, 8, 5);
     (void)h_expect_nack(PDFS_MSG_POLICY_REVERT, NULL, 0, 5);
     uint8_t stop = 0;
@@ -206,32 +206,32 @@ static void test_params_get_set(void **state)
 {
     (void)state;
     uint8_t p[6];
-    pdfs_wr_u16(p, PDFS_PARAM_SERVO_US_PER_DEG0);
+    pdfs_msg_wr_u16(p, PDFS_PARAM_SERVO_US_PER_DEG0);
     const pdfs_frame_t *r = h_request(PDFS_MSG_PARAM_GET, p, 2);
     assert_int_equal(r->type, PDFS_MSG_PARAM_VALUE);
-    assert_int_equal(pdfs_rd_u16(r->payload + 2), PDFS_PARAM_SERVO_US_PER_DEG0);
-    assert_true(fabsf(pdfs_rd_f32(r->payload + 4) - 10.3f) < 1e-6f);
-    assert_true(pdfs_rd_f32(r->payload + 8) == -20.0f && pdfs_rd_f32(r->payload + 12) == 20.0f);
-    pdfs_wr_u16(p, 0);
+    assert_int_equal(pdfs_msg_rd_u16(r->payload + 2), PDFS_PARAM_SERVO_US_PER_DEG0);
+    assert_true(fabsf(pdfs_msg_rd_f32(r->payload + 4) - 10.3f) < 1e-6f);
+    assert_true(pdfs_msg_rd_f32(r->payload + 8) == -20.0f && pdfs_msg_rd_f32(r->payload + 12) == 20.0f);
+    pdfs_msg_wr_u16(p, 0);
     (void)h_expect_nack(PDFS_MSG_PARAM_GET, p, 2, 6);
-    pdfs_wr_u16(p, 20);
+    pdfs_msg_wr_u16(p, 20);
     (void)h_expect_nack(PDFS_MSG_PARAM_GET, p, 2, 6);
     (void)h_expect_nack(PDFS_MSG_PARAM_GET, p, 3, 3);
 
-    pdfs_wr_u16(p, PDFS_PARAM_HOST_TIMEOUT_MS);
-    pdfs_wr_f32(p + 2, 150.0f);
+    pdfs_msg_wr_u16(p, PDFS_PARAM_HOST_TIMEOUT_MS);
+    pdfs_msg_wr_f32(p + 2, 150.0f);
     (void)h_expect_nack(PDFS_MSG_PARAM_SET, p, 6, 4);
-    pdfs_wr_f32(p + 2, NAN);
+    pdfs_msg_wr_f32(p + 2, NAN);
     (void)h_expect_nack(PDFS_MSG_PARAM_SET, p, 6, 4);
-    pdfs_wr_u16(p, 77);
+    pdfs_msg_wr_u16(p, 77);
     (void)h_expect_nack(PDFS_MSG_PARAM_SET, p, 6, 6);
     /* the value in force comes back (rounded for integer parameters) */
-    pdfs_wr_u16(p, PDFS_PARAM_HOST_TIMEOUT_MS);
-    pdfs_wr_f32(p + 2, 1500.4f);
+    pdfs_msg_wr_u16(p, PDFS_PARAM_HOST_TIMEOUT_MS);
+    pdfs_msg_wr_f32(p + 2, 1500.4f);
     r = h_request(PDFS_MSG_PARAM_SET, p, 6);
     assert_int_equal(r->type, PDFS_MSG_PARAM_VALUE);
-    assert_true(pdfs_rd_f32(r->payload + 4) == 1500.0f);
-    assert_true(pdfs_param(&g_pdfs_app.ctl.params, PDFS_PARAM_HOST_TIMEOUT_MS) == 1500.0f);
+    assert_true(pdfs_msg_rd_f32(r->payload + 4) == 1500.0f);
+    assert_true(pdfs_params_value(&g_pdfs_app.ctl.params, PDFS_PARAM_HOST_TIMEOUT_MS) == 1500.0f);
 }
 
 static void test_servo_rate_param(void **state)
@@ -241,20 +241,20 @@ static void test_servo_rate_param(void **state)
     h_run_ms(1000);
     assert_true(abs((int)(pdfs_sim_servo_frame_count() - f0) - 200) <= 1); /* default 200 Hz */
     uint8_t p[6];
-    pdfs_wr_u16(p, PDFS_PARAM_SERVO_RATE_HZ);
-    pdfs_wr_f32(p + 2, 50.0f);
+    pdfs_msg_wr_u16(p, PDFS_PARAM_SERVO_RATE_HZ);
+    pdfs_msg_wr_f32(p + 2, 50.0f);
     (void)h_request(PDFS_MSG_PARAM_SET, p, 6);
     h_run_ms(100);
     f0 = pdfs_sim_servo_frame_count();
     h_run_ms(1000);
     assert_true(abs((int)(pdfs_sim_servo_frame_count() - f0) - 50) <= 1);
-    pdfs_wr_f32(p + 2, 333.0f);
+    pdfs_msg_wr_f32(p + 2, 333.0f);
     (void)h_request(PDFS_MSG_PARAM_SET, p, 6);
     h_run_ms(100); /* the new period starts at the next frame (timer preload) */
     f0 = pdfs_sim_servo_frame_count();
     h_run_ms(1000);
     assert_true(abs((int)(pdfs_sim_servo_frame_count() - f0) - 333) <= 1);
-    pdfs_wr_f32(p + 2, 334.0f);
+    pdfs_msg_wr_f32(p + 2, 334.0f);
     (void)h_expect_nack(PDFS_MSG_PARAM_SET, p, 6, 4);
 }
 
@@ -387,7 +387,7 @@ static void test_link_counters_in_info(void **state)
     assert_int_equal(after.rx_crc_errors - before.rx_crc_errors, 1);
     assert_int_equal(after.rx_framing_errors - before.rx_framing_errors, 1);
     assert_int_equal(after.rx_seq_gaps - before.rx_seq_gaps, 5);
-    for (unsigned k = 0; k < PDFS_TX_KINDS; k++) {
+    for (unsigned k = 0; k < PDFS_LINK_TX_KINDS; k++) {
         assert_int_equal(after.tx_dropped[k], 0);
     }
 }
@@ -400,22 +400,22 @@ static void test_values_checked_before_state(void **state)
     h_expect_ack(PDFS_MSG_START_TRIAL, p, 20);
     /* in a trial: a bad value is E_RANGE (with its field), a good one E_STATE */
     uint8_t ps[6];
-    pdfs_wr_u16(ps, PDFS_PARAM_HOST_TIMEOUT_MS);
-    pdfs_wr_f32(ps + 2, 10.0f);
+    pdfs_msg_wr_u16(ps, PDFS_PARAM_HOST_TIMEOUT_MS);
+    pdfs_msg_wr_f32(ps + 2, 10.0f);
     assert_int_equal(h_expect_nack(PDFS_MSG_PARAM_SET, ps, 6, 4), 1);
-    pdfs_wr_f32(ps + 2, 800.0f);
+    pdfs_msg_wr_f32(ps + 2, 800.0f);
     (void)h_expect_nack(PDFS_MSG_PARAM_SET, ps, 6, 5);
-    pdfs_wr_u16(ps, 99);
+    pdfs_msg_wr_u16(ps, 99);
     (void)h_expect_nack(PDFS_MSG_PARAM_SET, ps, 6, 6);
     h_start(p, PDFS_MODE_OPEN_LOOP, 1000, 0, 500, 3000, 2000, 0); /* horizon too short */
     assert_int_equal(h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 4), 4);
     h_start(p, PDFS_MODE_OPEN_LOOP, 1000, 0, 60000, 3000, 2000, 0);
     (void)h_expect_nack(PDFS_MSG_START_TRIAL, p, 20, 5);
     uint8_t b[8];
-    pdfs_wr_u32(b, PDFS_POLICY_MAX_BYTES + 1u);
-    pdfs_wr_u32(b + 4, 0);
+    pdfs_msg_wr_u32(b, PDFS_POLICY_MAX_BYTES + 1u);
+    pdfs_msg_wr_u32(b + 4, 0);
     (void)h_expect_nack(PDFS_MSG_POLICY_BEGIN, b, 8, 14);
-    pdfs_wr_u32(b, 1000u);
+    pdfs_msg_wr_u32(b, 1000u);
     (void)h_expect_nack(PDFS_MSG_POLICY_BEGIN, b, 8, 5);
     (void)h_expect_nack(PDFS_MSG_POLICY_REVERT, NULL, 0, 5);
 }
@@ -453,16 +453,16 @@ static void test_vector_exchanges(void **state)
                                : r != NULL && r->type == want_type[st->expect] &&
                                      (st->expect != PV_EX_NACK ||
                                       (r->payload[2] == st->nack_error &&
-                                       pdfs_rd_u16(r->payload + 4) == st->nack_detail)) &&
+                                       pdfs_msg_rd_u16(r->payload + 4) == st->nack_detail)) &&
                                      (st->expect != PV_EX_PARAM_VALUE ||
-                                      pdfs_rd_f32(r->payload + 4) == st->value);
+                                      pdfs_msg_rd_f32(r->payload + 4) == st->value);
             if (!ok) {
                 print_error("exchange %s (%s), step %zu: expected kind %d (error %u detail %u), got "
                             "type 0x%02X error %d detail %d\n",
                             ex->name, ex->section, k, (int)st->expect, st->nack_error,
                             st->nack_detail, r ? r->type : 0,
                             r && r->type == PDFS_MSG_NACK ? r->payload[2] : -1,
-                            r && r->type == PDFS_MSG_NACK ? pdfs_rd_u16(r->payload + 4) : -1);
+                            r && r->type == PDFS_MSG_NACK ? pdfs_msg_rd_u16(r->payload + 4) : -1);
             }
             assert_true(ok);
         }

@@ -59,7 +59,7 @@ static decoded_t decode(const uint8_t *a, size_t na, const uint8_t *b, size_t nb
 static int is_boot_event(const pdfs_frame_t *f, int reason)
 {
     return f->type == PDFS_MSG_EVENT && f->len == PDFS_LEN_EVENT &&
-           f->payload[4] == PDFS_EVT_BOOT && pdfs_rd_i32(f->payload + 6) == reason;
+           f->payload[4] == PDFS_EVT_BOOT && pdfs_msg_rd_i32(f->payload + 6) == reason;
 }
 
 /* Half of a TELEMETRY frame as it would be on the line when the board resets. */

@@ -24,18 +24,18 @@ static void cycle_at(size_t i, pdfs_msg_cycle_t *m)
 {
     const uint8_t *p = H.frames[i].payload;
     assert_int_equal(H.frames[i].len, PDFS_LEN_CYCLE);
-    m->t_us = pdfs_rd_u32(p);
-    m->cycle = pdfs_rd_u16(p + 4);
+    m->t_us = pdfs_msg_rd_u32(p);
+    m->cycle = pdfs_msg_rd_u16(p + 4);
     m->decided_by = p[6];
     for (int k = 0; k < 12; k++) {
-        m->obs[k] = pdfs_rd_f32(p + 8 + 4 * k);
+        m->obs[k] = pdfs_msg_rd_f32(p + 8 + 4 * k);
     }
     for (int k = 0; k < 3; k++) {
-        m->action[k] = pdfs_rd_i16(p + 56 + 2 * k);
+        m->action[k] = pdfs_msg_rd_i16(p + 56 + 2 * k);
     }
-    m->freq_mhz = pdfs_rd_u16(p + 62);
-    m->amp_cdeg = pdfs_rd_u16(p + 64);
-    m->bias_cdeg = pdfs_rd_i16(p + 66);
+    m->freq_mhz = pdfs_msg_rd_u16(p + 62);
+    m->amp_cdeg = pdfs_msg_rd_u16(p + 64);
+    m->bias_cdeg = pdfs_msg_rd_i16(p + 66);
 }
 
 /* swim an onboard trial with 20 Hz fixes along a line; returns the index after START */
@@ -62,7 +62,7 @@ static void test_onboard_policy_each_cycle(void **state)
     (void)state;
     const size_t mark = run_onboard(6);
     pdfs_policy_t pol;
-    assert_int_equal(pdfs_policy_load(&pol, pdfs_default_policy_blob, pdfs_default_policy_blob_len), 0);
+    assert_int_equal(pdfs_policy_load(&pol, pdfs_policy_default_blob, pdfs_policy_default_blob_len), 0);
     size_t n = 0;
     uint32_t prev_t = 0;
     float prev_a[3] = {0, 0, 0};
@@ -158,8 +158,8 @@ static void test_host_mode_window(void **state)
     /* one fix, and a stale limit longer than this test: every decision is the host's
      * (a stale fix holds the action: test_failsafe) */
     uint8_t ps[6];
-    pdfs_wr_u16(ps, PDFS_PARAM_FIX_STALE_MS);
-    pdfs_wr_f32(ps + 2, 5000.0f);
+    pdfs_msg_wr_u16(ps, PDFS_PARAM_FIX_STALE_MS);
+    pdfs_msg_wr_f32(ps + 2, 5000.0f);
     (void)h_request(PDFS_MSG_PARAM_SET, ps, 6);
     h_send_posfix(0.0, 0.0, 0.0);
     h_start(p, PDFS_MODE_HOST, 1000, 0, 60000, 0, 0, 0);
@@ -171,9 +171,9 @@ static void test_host_mode_window(void **state)
     assert_int_equal(H.frames[c].payload[6], PDFS_DECIDED_HOST);
     /* answer inside the window: applied at once */
     uint8_t a[6];
-    pdfs_wr_i16(a, 5000);   /* 4 Hz */
-    pdfs_wr_i16(a + 2, 0);  /* 20 deg */
-    pdfs_wr_i16(a + 4, -5000); /* -5 deg */
+    pdfs_msg_wr_i16(a, 5000);   /* 4 Hz */
+    pdfs_msg_wr_i16(a + 2, 0);  /* 20 deg */
+    pdfs_msg_wr_i16(a + 4, -5000); /* -5 deg */
     h_expect_ack(PDFS_MSG_SET_ACTION, a, 6);
     assert_true(fabsf(g_pdfs_app.ctl.cpg.tgt_nu - 4.0f) < 1e-5f);
     /* keep answering each CYCLE at once for 2 s: every decision is the host's */
@@ -198,7 +198,7 @@ static void test_host_mode_window(void **state)
     }
     assert_true(ci >= 0);
     h_run_ms(150);
-    pdfs_wr_i16(a, -5000); /* 2 Hz */
+    pdfs_msg_wr_i16(a, -5000); /* 2 Hz */
     h_expect_ack(PDFS_MSG_SET_ACTION, a, 6);
     assert_true(fabsf(g_pdfs_app.ctl.cpg.tgt_nu - 4.0f) < 1e-5f); /* not yet */
     mark = H.n;
@@ -210,7 +210,7 @@ static void test_host_mode_window(void **state)
     assert_true(ci >= 0);
     assert_int_equal(H.frames[ci].payload[6], PDFS_DECIDED_HELD_LATE);
     assert_true(fabsf(g_pdfs_app.ctl.cpg.tgt_nu - 2.0f) < 1e-5f); /* applied at the wrap */
-    assert_int_equal(pdfs_rd_i16(H.frames[ci].payload + 56), -5000);
+    assert_int_equal(pdfs_msg_rd_i16(H.frames[ci].payload + 56), -5000);
     assert_true(h_last_telemetry().flags & PDFS_FLAG_MODE_HOST);
 }
 

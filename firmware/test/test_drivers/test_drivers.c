@@ -50,7 +50,7 @@ static void test_mpu_burst_read_scaling(void **state)
     const float w[3] = {0.1f, -0.2f, 0.5f};
     pdfs_sim_set_imu(f, w, 36.53f + 10.0f);
     const uint32_t before = g_sim_mpu.bus.transfers;
-    pdfs_imu_raw_t raw;
+    pdfs_mpu6050_raw_t raw;
     assert_int_equal(pdfs_mpu6050_read(&dev, &raw), 0);
     assert_int_equal(g_sim_mpu.bus.transfers - before, 1); /* one 14-byte burst */
     assert_int_equal(raw.accel[2], 8192);
@@ -94,7 +94,7 @@ static void test_mpu_nack_and_hang_bounded(void **state)
     pdfs_sim_fault_device(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_NONE);
     assert_int_equal(pdfs_mpu6050_init(&dev, PDFS_MPU6050_ADDR), 0);
     pdfs_sim_fault_device(PDFS_SIM_DEV_IMU, PDFS_SIM_FAULT_HANG);
-    pdfs_imu_raw_t raw;
+    pdfs_mpu6050_raw_t raw;
     t0 = sim_clock_now_ns();
     assert_int_equal(pdfs_mpu6050_read(&dev, &raw), PDFS_E_TIMEOUT);
     assert_true(sim_clock_now_ns() - t0 <= (uint64_t)HAL_I2C_TIMEOUT_US * 1000u);
@@ -107,7 +107,7 @@ static void test_mpu_register_nack(void **state)
     pdfs_mpu6050_t dev;
     assert_int_equal(pdfs_mpu6050_init(&dev, PDFS_MPU6050_ADDR), 0);
     pdfs_sim_imu_nack_register(MPU6050_REG_ACCEL_XOUT_H, true);
-    pdfs_imu_raw_t raw;
+    pdfs_mpu6050_raw_t raw;
     assert_int_equal(pdfs_mpu6050_read(&dev, &raw), PDFS_E_NACK);
     pdfs_sim_imu_nack_register(MPU6050_REG_ACCEL_XOUT_H, false);
     assert_int_equal(pdfs_mpu6050_read(&dev, &raw), 0);
@@ -120,7 +120,7 @@ static void test_mpu_asleep_holds_data(void **state)
     assert_int_equal(pdfs_mpu6050_init(&dev, PDFS_MPU6050_ADDR), 0);
     const float f[3] = {0.0f, 0.0f, 9.80665f}, w[3] = {0.0f, 0.0f, 0.0f};
     pdfs_sim_set_imu(f, w, 25.0f);
-    pdfs_imu_raw_t raw;
+    pdfs_mpu6050_raw_t raw;
     assert_int_equal(pdfs_mpu6050_read(&dev, &raw), 0);
     /* the device resets (power glitch): asleep, data frozen; the driver's init wakes it */
     g_sim_mpu.bus.reset(&g_sim_mpu.bus);
@@ -142,7 +142,7 @@ static void test_ina_init_and_values(void **state)
     assert_int_equal(g_sim_ina.regs[INA219_REG_CONFIG], PDFS_INA219_CONFIG);
     assert_int_equal(g_sim_ina.regs[INA219_REG_CALIBRATION], PDFS_INA219_CALIBRATION);
     pdfs_sim_set_power(7.4f, 1.25f);
-    pdfs_power_raw_t p;
+    pdfs_ina219_raw_t p;
     assert_int_equal(pdfs_ina219_read(&dev, &p), 0);
     assert_int_equal(p.bus_mv, 7400);
     assert_int_equal(p.current_0p1ma, 12500);
@@ -166,7 +166,7 @@ static void test_ina_failures(void **state)
     pdfs_sim_set_power(7.4f, 1.0f);
     /* reset behind our back: calibration 0 -> current and power read 0 -> detected */
     g_sim_ina.bus.reset(&g_sim_ina.bus);
-    pdfs_power_raw_t p;
+    pdfs_ina219_raw_t p;
     assert_int_equal(pdfs_ina219_read(&dev, &p), PDFS_E_DEVICE);
     assert_false(dev.ready);
     assert_int_equal(pdfs_ina219_init(&dev, PDFS_INA219_ADDR), 0);

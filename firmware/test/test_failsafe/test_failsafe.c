@@ -29,12 +29,12 @@ static void start_open_loop(uint32_t horizon_ms)
 
 static int32_t event_value(long i)
 {
-    return pdfs_rd_i32(H.frames[i].payload + 6);
+    return pdfs_msg_rd_i32(H.frames[i].payload + 6);
 }
 
 static uint32_t event_t_us(long i)
 {
-    return pdfs_rd_u32(H.frames[i].payload);
+    return pdfs_msg_rd_u32(H.frames[i].payload);
 }
 
 static void test_host_timeout_ramps_to_rest(void **state)
@@ -171,7 +171,7 @@ static void test_stale_fix_holds_action(void **state)
     for (long i = stale_ev; i-- > 0;) {
         if (H.frames[i].type == PDFS_MSG_CYCLE && H.frames[i].payload[6] == PDFS_DECIDED_ONBOARD) {
             for (int k = 0; k < 3; k++) {
-                held[k] = pdfs_rd_i16(H.frames[i].payload + 56 + 2 * k);
+                held[k] = pdfs_msg_rd_i16(H.frames[i].payload + 56 + 2 * k);
             }
             break;
         }
@@ -181,10 +181,10 @@ static void test_stale_fix_holds_action(void **state)
         if (H.frames[i].type == PDFS_MSG_CYCLE) {
             assert_int_equal(H.frames[i].payload[6], PDFS_DECIDED_HELD_STALE);
             for (int k = 0; k < 3; k++) {
-                assert_int_equal(pdfs_rd_i16(H.frames[i].payload + 56 + 2 * k), held[k]);
+                assert_int_equal(pdfs_msg_rd_i16(H.frames[i].payload + 56 + 2 * k), held[k]);
             }
             /* the observation is still computed and reported: fix_age > 0.5 s */
-            assert_true(pdfs_rd_f32(H.frames[i].payload + 8 + 4 * 11) > 0.5f);
+            assert_true(pdfs_msg_rd_f32(H.frames[i].payload + 8 + 4 * 11) > 0.5f);
             n_held++;
         }
     }
@@ -309,7 +309,7 @@ static void test_stale_fix_holds_host_action(void **state)
     h_start(p, PDFS_MODE_HOST, 2000, 0, 60000, 0, 0, 0);
     h_expect_ack(PDFS_MSG_START_TRIAL, p, 20);
     uint8_t a[6] = {0};
-    pdfs_wr_i16(a, 5000); /* 4 Hz, 20 deg */
+    pdfs_msg_wr_i16(a, 5000); /* 4 Hz, 20 deg */
     h_expect_ack(PDFS_MSG_SET_ACTION, a, 6);
     for (int i = 0; i < 20; i++) { /* 1 s of fixes: swimming at 4 Hz */
         h_send_posfix(0.0, 0.0, 0.0);
@@ -329,12 +329,12 @@ static void test_stale_fix_holds_host_action(void **state)
     for (size_t i = (size_t)stale_ev; i < H.n; i++) {
         if (H.frames[i].type == PDFS_MSG_CYCLE) {
             assert_int_equal(H.frames[i].payload[6], PDFS_DECIDED_HELD_STALE);
-            assert_int_equal(pdfs_rd_i16(H.frames[i].payload + 56), 5000);
+            assert_int_equal(pdfs_msg_rd_i16(H.frames[i].payload + 56), 5000);
             n_held++;
         }
     }
     assert_true(n_held >= 2);
-    pdfs_wr_i16(a, -5000); /* 2 Hz */
+    pdfs_msg_wr_i16(a, -5000); /* 2 Hz */
     assert_int_equal(h_expect_nack(PDFS_MSG_SET_ACTION, a, 6, 20), 0);
     assert_true(fabsf(g_pdfs_app.ctl.cpg.tgt_nu - 4.0f) < 1e-5f); /* held */
     assert_true(h_last_telemetry().flags & PDFS_FLAG_STALE_FIX);

@@ -136,7 +136,7 @@ static void test_default_policy_is_the_vectors_policy(void **state)
     (void)state;
     pdfs_policy_t p;
     unsigned first_bad;
-    assert_int_equal(pdfs_policy_load(&p, pdfs_default_policy_blob, pdfs_default_policy_blob_len), PDFS_OK);
+    assert_int_equal(pdfs_policy_load(&p, pdfs_policy_default_blob, pdfs_policy_default_blob_len), PDFS_OK);
     if (p.crc32 != PDFS_VECTORS_POLICY_CRC32 || memcmp(p.hash, pdfs_vectors_policy_hash, 8) != 0) {
         fail_msg("the compiled-in policy (crc 0x%08X) is not the one the vectors were made from (crc 0x%08X): "
                  "re-run `pdfs export` with --header and --vectors-header",

@@ -40,14 +40,14 @@ static int teardown(void **state)
 /* a copy of the compiled-in blob, returns its length */
 static size_t copy_default(void)
 {
-    memcpy(blob, pdfs_default_policy_blob, pdfs_default_policy_blob_len);
-    return pdfs_default_policy_blob_len;
+    memcpy(blob, pdfs_policy_default_blob, pdfs_policy_default_blob_len);
+    return pdfs_policy_default_blob_len;
 }
 
 /* recompute the blob's own CRC field after an edit */
 static void reseal(size_t len)
 {
-    pdfs_wr_u32(blob + len - 4u, pdfs_crc32(blob, len - 4u));
+    pdfs_msg_wr_u32(blob + len - 4u, pdfs_crc32(blob, len - 4u));
 }
 
 /* after a payload edit: the policy hash (first 8 bytes of the payload's SHA-256) and the
@@ -94,11 +94,11 @@ static size_t make_shape_12_32_32_3(void)
     const uint16_t dims[4] = {12, 32, 32, 3};
     const uint32_t psize = payload_size(dims, 3);
     for (int i = 0; i < 4; i++) {
-        pdfs_wr_u16(blob + 34 + 2 * i, dims[i]);
+        pdfs_msg_wr_u16(blob + 34 + 2 * i, dims[i]);
     }
-    pdfs_wr_u32(blob + 48, psize);
+    pdfs_msg_wr_u32(blob + 48, psize);
     for (uint32_t off = 64; off < 64u + psize; off += 4u) {
-        pdfs_wr_f32(blob + off, 1.0f);
+        pdfs_msg_wr_f32(blob + off, 1.0f);
     }
     const size_t len = 64u + psize + 4u;
     reseal(len);
@@ -108,8 +108,8 @@ static size_t make_shape_12_32_32_3(void)
 static int begin(uint32_t size, uint32_t crc)
 {
     uint8_t p[8];
-    pdfs_wr_u32(p, size);
-    pdfs_wr_u32(p + 4, crc);
+    pdfs_msg_wr_u32(p, size);
+    pdfs_msg_wr_u32(p + 4, crc);
     const pdfs_frame_t *r = h_request(PDFS_MSG_POLICY_BEGIN, p, 8);
     return r->type == PDFS_MSG_ACK ? 0 : -(int)r->payload[2];
 }
@@ -117,7 +117,7 @@ static int begin(uint32_t size, uint32_t crc)
 static int chunk(uint32_t offset, const uint8_t *data, size_t n)
 {
     uint8_t p[204];
-    pdfs_wr_u32(p, offset);
+    pdfs_msg_wr_u32(p, offset);
     memcpy(p + 4, data, n);
     const pdfs_frame_t *r = h_request(PDFS_MSG_POLICY_CHUNK, p, 4u + n);
     return r->type == PDFS_MSG_ACK ? 0 : -(int)r->payload[2];
@@ -164,13 +164,13 @@ static void test_upload_persists_and_reverts(void **state)
     const size_t len = make_other_policy();
     uint8_t hash[8];
     memcpy(hash, blob + 24, 8);
-    expect_active(0, pdfs_default_policy_blob + 24);
+    expect_active(0, pdfs_policy_default_blob + 24);
     const size_t mark = H.n;
     assert_int_equal(upload(blob, len), 0);
     expect_active(1, hash);
     const long ev = h_find(PDFS_MSG_EVENT, PDFS_EVT_POLICY_ACTIVE, mark);
     assert_true(ev >= 0);
-    assert_int_equal(pdfs_rd_i32(H.frames[ev].payload + 6), 1);
+    assert_int_equal(pdfs_msg_rd_i32(H.frames[ev].payload + 6), 1);
     h_run_ms(20);
     assert_true(h_last_telemetry().flags & PDFS_FLAG_POLICY_FLASH);
     /* survives a reset and a power cycle of the emulator (the flash file) */
@@ -180,13 +180,13 @@ static void test_upload_persists_and_reverts(void **state)
     h_boot_with(flash_path);
     expect_active(1, hash);
     /* the INFO CRC is the stored blob's own CRC field */
-    assert_int_equal(h_hello().policy_crc32, pdfs_rd_u32(blob + len - 4u));
+    assert_int_equal(h_hello().policy_crc32, pdfs_msg_rd_u32(blob + len - 4u));
     /* revert: the compiled-in policy, also after a reset */
     h_expect_ack(PDFS_MSG_POLICY_REVERT, NULL, 0);
-    expect_active(0, pdfs_default_policy_blob + 24);
+    expect_active(0, pdfs_policy_default_blob + 24);
     pdfs_sim_reset(3);
     h_run_ms(20);
-    expect_active(0, pdfs_default_policy_blob + 24);
+    expect_active(0, pdfs_policy_default_blob + 24);
 }
 
 static void test_begin_crc_forms(void **state)
@@ -194,7 +194,7 @@ static void test_begin_crc_forms(void **state)
     (void)state;
     const size_t len = make_other_policy();
     /* the blob's own CRC field is accepted in POLICY_BEGIN as well */
-    assert_int_equal(upload_n(blob, len, len, pdfs_rd_u32(blob + len - 4u)), 0);
+    assert_int_equal(upload_n(blob, len, len, pdfs_msg_rd_u32(blob + len - 4u)), 0);
     expect_active(1, blob + 24);
 }
 
@@ -224,7 +224,7 @@ static void test_validation_failures_keep_old_policy(void **state)
     check_refused(PDFS_E_POLICY_MAGIC, blob, len);
 
     len = copy_default();
-    pdfs_wr_u16(blob + 4, 2); /* format version */
+    pdfs_msg_wr_u16(blob + 4, 2); /* format version */
     reseal(len);
     check_refused(PDFS_E_POLICY_VERSION, blob, len);
 
@@ -241,7 +241,7 @@ static void test_validation_failures_keep_old_policy(void **state)
     /* dims edited without the payload (the byte count unchanged): another shape is
      * E_POLICY_SHAPE, whatever its size */
     len = copy_default();
-    pdfs_wr_u16(blob + 36, 32);
+    pdfs_msg_wr_u16(blob + 36, 32);
     reseal(len);
     check_refused(PDFS_E_POLICY_SHAPE, blob, len);
 
@@ -257,7 +257,7 @@ static void test_validation_failures_keep_old_policy(void **state)
     check_refused(PDFS_E_POLICY_HASH, blob, len);
 
     len = copy_default();
-    pdfs_wr_f32(blob + 64, NAN); /* mean[0] */
+    pdfs_msg_wr_f32(blob + 64, NAN); /* mean[0] */
     reseal(len);
     check_refused(PDFS_E_POLICY_VALUE, blob, len);
 
@@ -272,7 +272,7 @@ static void test_validation_failures_keep_old_policy(void **state)
 
     /* payload size inconsistent with the dims */
     len = copy_default();
-    pdfs_wr_u32(blob + 48, pdfs_rd_u32(blob + 48) - 4u);
+    pdfs_msg_wr_u32(blob + 48, pdfs_msg_rd_u32(blob + 48) - 4u);
     reseal(len);
     check_refused(PDFS_E_POLICY_TRUNCATED, blob, len);
 
@@ -302,7 +302,7 @@ static void test_upload_protocol_errors(void **state)
     {
         /* E_OFFSET's detail is the offset the board expects next: the upload resumes there */
         uint8_t q[14];
-        pdfs_wr_u32(q, 600);
+        pdfs_msg_wr_u32(q, 600);
         memcpy(q + 4, blob + 600, 10);
         assert_int_equal(h_expect_nack(PDFS_MSG_POLICY_CHUNK, q, 14, 15), 200);
     }
@@ -318,7 +318,7 @@ static void test_upload_protocol_errors(void **state)
     assert_int_equal(chunk(200, blob + 200, 200), PDFS_E_STATE);
     /* a blob shorter than its header */
     assert_int_equal(upload(blob, 40), PDFS_E_POLICY_TRUNCATED);
-    expect_active(0, pdfs_default_policy_blob + 24);
+    expect_active(0, pdfs_policy_default_blob + 24);
 }
 
 static void test_flash_failure(void **state)
@@ -332,14 +332,14 @@ static void test_flash_failure(void **state)
     rehash_reseal(len);
     pdfs_sim_flash_fail_next(1, 0);
     assert_int_equal(upload(blob, len), PDFS_E_FLASH);
-    expect_active(0, pdfs_default_policy_blob + 24);
+    expect_active(0, pdfs_policy_default_blob + 24);
     pdfs_sim_reset(3);
     h_run_ms(20);
-    expect_active(0, pdfs_default_policy_blob + 24);
+    expect_active(0, pdfs_policy_default_blob + 24);
     /* an erase failure */
     pdfs_sim_flash_fail_next(0, 1);
     assert_int_equal(upload(blob, len), PDFS_E_FLASH);
-    expect_active(0, pdfs_default_policy_blob + 24);
+    expect_active(0, pdfs_policy_default_blob + 24);
 }
 
 static void test_corrupted_record_falls_back(void **state)
@@ -356,7 +356,7 @@ static void test_corrupted_record_falls_back(void **state)
     fputc(c ^ 0x40, f);
     fclose(f);
     h_boot_with(flash_path);
-    expect_active(0, pdfs_default_policy_blob + 24);
+    expect_active(0, pdfs_policy_default_blob + 24);
 }
 
 static void test_upload_refused_during_trial(void **state)

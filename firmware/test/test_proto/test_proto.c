@@ -159,7 +159,7 @@ static void test_host_messages_decode(void **state)
         }
         case PV_PARAM_GET:
             assert_int_equal(n, PDFS_LEN_PARAM_GET);
-            assert_int_equal(pdfs_rd_u16(p), v->u.param_id);
+            assert_int_equal(pdfs_msg_rd_u16(p), v->u.param_id);
             break;
         case PV_PARAM_SET: {
             pdfs_msg_param_set_t m;
@@ -177,7 +177,7 @@ static void test_host_messages_decode(void **state)
         }
         case PV_POLICY_CHUNK:
             assert_int_equal(n, 4u + v->u.chunk.data_len);
-            assert_int_equal(pdfs_rd_u32(p), v->u.chunk.offset);
+            assert_int_equal(pdfs_msg_rd_u32(p), v->u.chunk.offset);
             assert_memory_equal(p + 4, pv_chunk_data(i), v->u.chunk.data_len);
             break;
         case PV_EMPTY:
@@ -195,12 +195,12 @@ static void test_float_fields_little_endian(void **state)
 {
     (void)state;
     uint8_t p[4];
-    pdfs_wr_f32(p, 1.0f);
+    pdfs_msg_wr_f32(p, 1.0f);
     assert_int_equal(p[0], 0x00);
     assert_int_equal(p[3], 0x3F);
-    assert_true(pdfs_rd_f32(p) == 1.0f);
-    pdfs_wr_i32(p, -2);
-    assert_int_equal(pdfs_rd_i32(p), -2);
+    assert_true(pdfs_msg_rd_f32(p) == 1.0f);
+    pdfs_msg_wr_i32(p, -2);
+    assert_int_equal(pdfs_msg_rd_i32(p), -2);
     assert_int_equal(p[0], 0xFE);
 }
 

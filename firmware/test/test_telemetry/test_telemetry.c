@@ -185,10 +185,10 @@ static void test_tx_drops_whole_frames(void **state)
     assert_int_equal(tel_gaps, (size_t)(t.tel_dropped - d0));
     const size_t end = H.n;
     const pdfs_msg_info_t after = h_hello();
-    assert_int_equal(200u - infos, after.tx_dropped[PDFS_TX_REPLY] - before.tx_dropped[PDFS_TX_REPLY]);
-    assert_true(after.tx_dropped[PDFS_TX_TELEMETRY] >= t.tel_dropped);
-    assert_int_equal(after.tx_dropped[PDFS_TX_EVENT], 0);
-    assert_int_equal(after.tx_dropped[PDFS_TX_CYCLE], 0);
+    assert_int_equal(200u - infos, after.tx_dropped[PDFS_LINK_TX_REPLY] - before.tx_dropped[PDFS_LINK_TX_REPLY]);
+    assert_true(after.tx_dropped[PDFS_LINK_TX_TELEMETRY] >= t.tel_dropped);
+    assert_int_equal(after.tx_dropped[PDFS_LINK_TX_EVENT], 0);
+    assert_int_equal(after.tx_dropped[PDFS_LINK_TX_CYCLE], 0);
     /* device frame numbering has no gaps: drops never consume a seq */
     for (size_t i = mark + 1; i < end; i++) {
         assert_int_equal(H.frames[i].seq, (uint8_t)(H.frames[i - 1].seq + 1u));

@@ -19,7 +19,7 @@ pdfs_policy_t arm_policy;
 int arm_load(uint32_t len)
 {
     if (len == 0u) {
-        return pdfs_policy_load(&arm_policy, pdfs_default_policy_blob, pdfs_default_policy_blob_len);
+        return pdfs_policy_load(&arm_policy, pdfs_policy_default_blob, pdfs_policy_default_blob_len);
     }
     return pdfs_policy_load(&arm_policy, (const uint8_t *)arm_blob, len);
 }

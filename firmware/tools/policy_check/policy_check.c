@@ -4,7 +4,7 @@
  *
  *   policy_check BLOB OBS OUT
  *     BLOB  a pdfs-policy v1 file (models/policy.bin), or "-" for the compiled-in
- *           pdfs_default_policy_blob (the generated header policy.c was built with)
+ *           pdfs_policy_default_blob (the generated header policy.c was built with)
  *     OBS   N x dims[0] little-endian float32 (raw obs_v1 features), N >= 0
  *     OUT   written: per observation, float32 action[dims[L]] then int8 codes[sum of outs]
  *
@@ -33,8 +33,8 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: policy_check BLOB OBS OUT\n");
         return 2;
     }
-    const uint8_t *blob = pdfs_default_policy_blob;
-    size_t len = pdfs_default_policy_blob_len;
+    const uint8_t *blob = pdfs_policy_default_blob;
+    size_t len = pdfs_policy_default_blob_len;
     if (strcmp(argv[1], "-") != 0) {
         FILE *f = fopen(argv[1], "rb");
         if (f == NULL) {

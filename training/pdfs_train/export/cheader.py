@@ -1,10 +1,10 @@
 """The C header of the compiled-in policy (`firmware/src/generated/policy_default.h`).
 
 It starts with the provenance comment contracts.md 6 asks for, defines
-`PDFS_DEFAULT_POLICY_HASH` (and the CRC, size, and whether the policy is untrained) for any
+`PDFS_POLICY_DEFAULT_HASH` (and the CRC, size, and whether the policy is untrained) for any
 file that includes it, and, only where `PDFS_POLICY_DEFAULT_DEFINE_BLOB` is defined (in
 firmware/src/core/policy.c, exactly once), the blob bytes as the aligned const array
-`pdfs_default_policy_blob` with the external linkage policy.h declares.
+`pdfs_policy_default_blob` with the external linkage policy.h declares.
 """
 
 from __future__ import annotations
@@ -80,18 +80,18 @@ def policy_header(parsed: ParsedBlob, blob: bytes, prov: dict) -> str:
         "",
         "#include <stdint.h>",
         "",
-        f'#define PDFS_DEFAULT_POLICY_HASH "{hash_hex}"',
-        "#define PDFS_DEFAULT_POLICY_HASH_BYTES {" + ", ".join(f"0x{b:02X}" for b in parsed.policy_hash) + "}",
-        f"#define PDFS_DEFAULT_POLICY_CRC32 0x{parsed.crc32:08X}u",
-        f"#define PDFS_DEFAULT_POLICY_SIZE {len(blob)}u",
-        f"#define PDFS_DEFAULT_POLICY_UNTRAINED {1 if prov['untrained'] else 0}",
+        f'#define PDFS_POLICY_DEFAULT_HASH "{hash_hex}"',
+        "#define PDFS_POLICY_DEFAULT_HASH_BYTES {" + ", ".join(f"0x{b:02X}" for b in parsed.policy_hash) + "}",
+        f"#define PDFS_POLICY_DEFAULT_CRC32 0x{parsed.crc32:08X}u",
+        f"#define PDFS_POLICY_DEFAULT_SIZE {len(blob)}u",
+        f"#define PDFS_POLICY_DEFAULT_UNTRAINED {1 if prov['untrained'] else 0}",
         "",
         "#ifdef PDFS_POLICY_DEFAULT_DEFINE_BLOB",
         "/* defined once, in firmware/src/core/policy.c; declared in pdfs/policy.h */",
-        "const uint8_t pdfs_default_policy_blob[PDFS_DEFAULT_POLICY_SIZE] __attribute__((aligned(4))) = {",
+        "const uint8_t pdfs_policy_default_blob[PDFS_POLICY_DEFAULT_SIZE] __attribute__((aligned(4))) = {",
         c_bytes(blob),
         "};",
-        "const uint32_t pdfs_default_policy_blob_len = PDFS_DEFAULT_POLICY_SIZE;",
+        "const uint32_t pdfs_policy_default_blob_len = PDFS_POLICY_DEFAULT_SIZE;",
         "#endif",
         "",
         "#endif /* PDFS_GENERATED_POLICY_DEFAULT_H */",
@@ -102,7 +102,7 @@ def policy_header(parsed: ParsedBlob, blob: bytes, prov: dict) -> str:
 
 def header_blob(text: str) -> bytes:
     """The blob bytes embedded in a generated policy header (for 'is it up to date?')."""
-    start = text.index("pdfs_default_policy_blob[")
+    start = text.index("pdfs_policy_default_blob[")
     start = text.index("{", start) + 1
     end = text.index("};", start)
     return bytes(int(tok, 16) for tok in text[start:end].replace("\n", " ").split(",") if tok.strip())

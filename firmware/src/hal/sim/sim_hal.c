@@ -166,7 +166,7 @@ void hal_init(uint32_t servo_rate_hz)
     S.next_loop_ns = sim_clock_now_ns();
 }
 
-/* Power-on / reset of the board: RAM state is rebuilt by app_init(); the flash file, the
+/* Power-on / reset of the board: RAM state is rebuilt by pdfs_app_init(); the flash file, the
  * device models' physical inputs and the host side of the line are kept. */
 static void board_boot(hal_reset_reason_t why)
 {
@@ -186,7 +186,7 @@ static void board_boot(hal_reset_reason_t why)
         g_sim_ina.bus.reset(&g_sim_ina.bus);
     }
     S.in_app = true;
-    app_init();
+    pdfs_app_init();
     S.in_app = false;
 }
 
@@ -267,19 +267,19 @@ void pdfs_sim_advance_us(uint32_t us)
                 board_boot(HAL_RESET_WATCHDOG);
                 continue;
             }
-            app_isr_tick_1khz();
+            pdfs_app_isr_tick_1khz();
         } else if (S.next_servo_ns <= now) {
             S.next_servo_ns += S.servo_period_ns;
             memcpy(S.pwm_out, S.pwm_pending, sizeof S.pwm_out); /* latched at frame start */
             S.servo_frames++;
-            app_isr_servo_frame();
+            pdfs_app_isr_servo_frame();
         } else if (S.next_sample_ns <= now) {
             S.next_sample_ns += SAMPLE_NS;
-            app_isr_sample_100hz();
+            pdfs_app_isr_sample_100hz();
         } else if (loop_at <= now) {
             S.next_loop_ns = now + S.loop_period_ns;
             S.in_app = true;
-            app_poll();
+            pdfs_app_poll();
             S.in_app = false;
             if (S.pending_reset >= 0) {
                 const int why = S.pending_reset;

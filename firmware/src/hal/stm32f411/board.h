@@ -29,8 +29,8 @@ uint32_t board_tim_apb1_hz(void);
 /* The tree from register values (pure: tests and board_clock_init share it). */
 void board_clock_tree(uint32_t cfgr, uint32_t pllcfgr, hal_clock_info_t *out);
 
-void hal_board_uart_init(void);
-void hal_board_i2c_init(void);
+void board_uart_init(void);
+void board_i2c_init(void);
 /* Takes the fault record left by the previous boot's handler (if its checksum holds) as
  * hal_fault_last's answer, clears the pending mark, and enables the configurable fault
  * handlers (MemManage, BusFault, UsageFault) so they are not escalated to HardFault. */

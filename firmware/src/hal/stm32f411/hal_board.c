@@ -10,9 +10,9 @@
  *        is computed from the tree read back from RCC (board.h), never assumed.
  * Timers (all counting 1 MHz from the APB1 timer clock, 100 MHz when the PLL runs):
  *        TIM5 32-bit free running: hal_time_us()
- *        TIM2 update 1 kHz        -> app_isr_tick_1khz()    priority 1
- *        TIM3 PWM frame 50-333 Hz -> app_isr_servo_frame()  priority 2 (update interrupt)
- *        TIM4 update 100 Hz       -> app_isr_sample_100hz() priority 3 (does I2C)
+ *        TIM2 update 1 kHz        -> pdfs_app_isr_tick_1khz()    priority 1
+ *        TIM3 PWM frame 50-333 Hz -> pdfs_app_isr_servo_frame()  priority 2 (update interrupt)
+ *        TIM4 update 100 Hz       -> pdfs_app_isr_sample_100hz() priority 3 (does I2C)
  *        USART1                                              priority 0
  */
 #include <stdbool.h>
@@ -189,19 +189,19 @@ void TIM2_IRQHandler(void)
 {
     TIM_SR(TIM2_BASE) = ~TIM_SR_UIF;
     g_ms++;
-    app_isr_tick_1khz();
+    pdfs_app_isr_tick_1khz();
 }
 
 void TIM3_IRQHandler(void)
 {
     TIM_SR(TIM3_BASE) = ~TIM_SR_UIF;
-    app_isr_servo_frame();
+    pdfs_app_isr_servo_frame();
 }
 
 void TIM4_IRQHandler(void)
 {
     TIM_SR(TIM4_BASE) = ~TIM_SR_UIF;
-    app_isr_sample_100hz();
+    pdfs_app_isr_sample_100hz();
 }
 
 /* ---- watchdog and reset -------------------------------------------------------------- */
@@ -285,8 +285,8 @@ void hal_init(uint32_t servo_rate_hz)
     board_clock_init();
     gpio_init();
     timers_init(servo_rate_hz);
-    hal_board_uart_init();
-    hal_board_i2c_init();
+    board_uart_init();
+    board_i2c_init();
     nvic_enable(IRQN_USART1, 0);
     nvic_enable(IRQN_TIM2, 1);
     nvic_enable(IRQN_TIM3, 2);
@@ -294,5 +294,5 @@ void hal_init(uint32_t servo_rate_hz)
     TIM_CR1(TIM2_BASE) |= TIM_CR1_CEN;
     TIM_CR1(TIM3_BASE) |= TIM_CR1_CEN;
     TIM_CR1(TIM4_BASE) |= TIM_CR1_CEN;
-    hal_irq_restore(0); /* interrupts on: the handlers wait for app_init (ready flag) */
+    hal_irq_restore(0); /* interrupts on: the handlers wait for pdfs_app_init (ready flag) */
 }

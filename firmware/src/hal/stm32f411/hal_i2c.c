@@ -35,7 +35,7 @@ static void i2c_configure(void)
     I2C_CR1 = I2C_CR1_PE;
 }
 
-void hal_board_i2c_init(void)
+void board_i2c_init(void)
 {
     RCC_APB1ENR |= RCC_APB1ENR_I2C1;
     RCC_APB1RSTR |= RCC_APB1RSTR_I2C1;

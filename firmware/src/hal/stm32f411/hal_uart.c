@@ -27,7 +27,7 @@ static volatile uint32_t g_rx_head, g_rx_tail; /* head: ISR writes, tail: main r
 static volatile uint32_t g_tx_head, g_tx_tail; /* head: main writes, tail: ISR reads */
 static volatile uint32_t g_rx_lost;
 
-void hal_board_uart_init(void)
+void board_uart_init(void)
 {
     RCC_APB2ENR |= RCC_APB2ENR_USART1;
     USART_CR1 = 0;

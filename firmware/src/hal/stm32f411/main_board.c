@@ -7,8 +7,8 @@
 
 int main(void)
 {
-    app_init();
+    pdfs_app_init();
     for (;;) {
-        app_poll();
+        pdfs_app_poll();
     }
 }
