@@ -33,7 +33,7 @@ OWNED = {
     "include/pdfs/version.h": (),
     "src/hal/hal.h": ("hal",),
     "src/core/control_internal.h": ("ctl",),
-    "src/hal/sim/sim_clock.h": ("sim_clock",),
+    "src/hal/sim/sim_clock.h": ("sim_clock", "g_sim_clock"),
     "src/hal/sim/sim_internal.h": ("sim_i2c", "sim_uart", "sim_flash", "emul_mpu6050", "emul_ina219", "g_sim",
                                    "pdfs_sim"),  # pdfs_sim_*: the seam's test-only hooks
     "src/hal/stm32f411/board.h": ("board",),

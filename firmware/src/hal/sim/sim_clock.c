@@ -8,45 +8,27 @@
 #define NS_PER_US 1000ull
 #define NS_PER_MS 1000000ull
 
-static uint64_t g_now_ns;
-static uint64_t g_boot_ns;
-
-uint64_t sim_clock_now_ns(void)
-{
-    return g_now_ns;
-}
-
-void sim_clock_consume_ns(uint64_t ns)
-{
-    g_now_ns += ns;
-}
-
-void sim_clock_advance_to_ns(uint64_t t_ns)
-{
-    if (t_ns > g_now_ns) {
-        g_now_ns = t_ns;
-    }
-}
+sim_clock_t g_sim_clock;
 
 void sim_clock_restart(void)
 {
-    g_now_ns = 0;
-    g_boot_ns = 0;
+    g_sim_clock.now_ns = 0;
+    g_sim_clock.boot_ns = 0;
 }
 
 void sim_clock_mark_boot(void)
 {
-    g_boot_ns = g_now_ns;
+    g_sim_clock.boot_ns = g_sim_clock.now_ns;
 }
 
 /* ---- hal.h --------------------------------------------------------------------------- */
 
 uint32_t hal_time_us(void)
 {
-    return (uint32_t)((g_now_ns - g_boot_ns) / NS_PER_US);
+    return (uint32_t)((g_sim_clock.now_ns - g_sim_clock.boot_ns) / NS_PER_US);
 }
 
 uint32_t hal_time_ms(void)
 {
-    return (uint32_t)((g_now_ns - g_boot_ns) / NS_PER_MS);
+    return (uint32_t)((g_sim_clock.now_ns - g_sim_clock.boot_ns) / NS_PER_MS);
 }
