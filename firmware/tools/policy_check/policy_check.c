@@ -4,12 +4,12 @@
  *
  *   policy_check BLOB OBS OUT
  *     BLOB  a pdfs-policy v1 file (models/policy.bin), or "-" for the compiled-in
- *           pdfs_default_policy_blob (the generated header policy.c was built with)
+ *           pdfs_policy_default_blob (the generated header policy.c was built with)
  *     OBS   N x dims[0] little-endian float32 (raw obs_v1 features), N >= 0
  *     OUT   written: per observation, float32 action[dims[L]] then int8 codes[sum of outs]
  *
  * Exit status: 0 done; 2 usage or I/O error; 3 the blob was refused (the error code,
- * negative as pdfs_policy_err_t, is printed on stdout as "load: <code>").
+ * negative as pdfs_err_t, is printed on stdout as "load: <code>").
  * Built with the firmware sources, never linked into the firmware.
  */
 #include <stdint.h>
@@ -33,8 +33,8 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: policy_check BLOB OBS OUT\n");
         return 2;
     }
-    const uint8_t *blob = pdfs_default_policy_blob;
-    size_t len = pdfs_default_policy_blob_len;
+    const uint8_t *blob = pdfs_policy_default_blob;
+    size_t len = pdfs_policy_default_blob_len;
     if (strcmp(argv[1], "-") != 0) {
         FILE *f = fopen(argv[1], "rb");
         if (f == NULL) {
@@ -47,7 +47,7 @@ int main(int argc, char **argv)
 
     pdfs_policy_t pol;
     int rc = pdfs_policy_load(&pol, blob, len);
-    if (rc != PDFS_POLICY_OK) {
+    if (rc != PDFS_OK) {
         printf("load: %d\n", rc);
         return 3;
     }
@@ -71,7 +71,7 @@ int main(int argc, char **argv)
     int8_t codes[PDFS_POLICY_MAX_WIDTH * PDFS_POLICY_MAX_LAYERS];
     unsigned long count = 0;
     while (fread(obs, sizeof(float), d0, in) == d0) {
-        if (pdfs_policy_infer(&pol, obs, action, codes) != PDFS_POLICY_OK) {
+        if (pdfs_policy_infer(&pol, obs, action, codes) != PDFS_OK) {
             fclose(in);
             fclose(out);
             return fail("pdfs_policy_infer failed on row of", argv[2]);
