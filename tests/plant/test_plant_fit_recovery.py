@@ -1,9 +1,8 @@
 """Recovery: trial logs from `pdfs emulate --plant hidden.toml` (five constants changed by 25-33 %
 at once, and the IMU biases) give the hidden constants back through `pdfs plant fit`: within
-10 % in still water; under a current (inflow 0.05 m/s) the servo, added-mass and electronics
-constants within 10 % but drag_scale and thrust_factor only within 25 % (measured 1-11 % and
-5-18 % over runs: the fish drifts at the start, docs/plant.md "Fitting the plant to a fish",
-"Limits"). The logs come from real `pdfs trial` runs against `pdfs emulate` in fast mode, whose
+10 % for the servo, added-mass and electronics constants, 15 % for drag_scale and thrust_factor
+(measured within 12 % over 7 runs, within 5 % in 6: docs/plant.md "Fitting the plant to a fish"),
+in still water and under a current (inflow 0.05 m/s). The logs come from real `pdfs trial` runs against `pdfs emulate` in fast mode, whose
 virtual timing depends on the host's, so a run's logs are not bitwise repeatable; the seeds are
 fixed. bench/plant_fit_recovery.py is the longer version."""
 
@@ -44,12 +43,10 @@ def test_hidden_constants_come_back(flow, tmp_path, capsys):
     assert doc["not_informed"] == {} and doc["weak"] == []
     for name, want in HIDDEN.items():
         got = doc["values"][name]
-        # drag_scale and thrust_factor carry the start transients of the plant's wake memory
-        # (docs/plant.md, "Fitting the plant to a fish": a start from rest is chaotic there, and
-        # the emulator's fast mode puts the start at a host-timed instant): in still water 4 runs
-        # gave 1-5 % and one CI run under load 12 %, under the inflow up to 18 %; the others
-        # stayed within 2 %. Those two are held to 20 % / 25 %, the rest to the issue's 10 %.
-        tol = (0.25 if flow else 0.20) if name in ("drag_scale", "thrust_factor") else 0.10
+        # drag_scale and thrust_factor: over 7 runs of the protocol (docs/plant.md, "How good the
+        # fit is"; the logs differ from run to run in fast mode) within 5 % in 6, 11.7 % at worst,
+        # from the onboard turn's replay; the others within 3.2 % in every run
+        tol = 0.15 if name in ("drag_scale", "thrust_factor") else 0.10
         assert abs(got / want - 1) < tol, (name, got, want)
         assert 0 < doc["sigma"][name] < 0.1 * want
     for key, want in HIDDEN_IMU.items():

@@ -112,3 +112,43 @@ def test_scalar_and_vector_tail_force_agree():
         assert fa[0][0] == pytest.approx(fb[0], rel=1e-12, abs=1e-15)
         assert fa[1][0] == pytest.approx(fb[1], rel=1e-12, abs=1e-15)
     assert a.f_tail[0] == pytest.approx(3.0, rel=0.02)  # the measured tail-beat frequency
+
+
+def _swim_after_rest(rest_s, backend, jitter_rad=0.0):
+    """Rest `rest_s` (zero setpoints, plus a tiny jitter if given), then 3 s of a 2 Hz tail beat.
+    Returns the displacement from the pose at the end of the rest (every 5 ms) and the wake's eta."""
+    p = FishPlant(PlantParams(), seed=0, backend=backend)
+    p.reset(seed=0)
+    n_rest = int(round(rest_s / 0.005))
+    for k in range(n_rest):
+        j = jitter_rad * math.sin(0.37 * k)
+        p.step((j, -j, j), 5)
+    rest_state = p.wake_state()
+    x0 = p.pose().copy()
+    out, eta = [], []
+    for k in range(600):
+        ph = 2 * math.pi * 2.0 * k * 0.005
+        p.step(tuple(math.radians(20.0) * math.sin(ph - i * math.pi / 3) for i in range(3)), 5)
+        out.append(p.pose() - x0)
+        eta.append(p.wake_state()["eta"])
+    return rest_state, np.array(out), np.array(eta)
+
+
+@pytest.mark.parametrize("backend", ["python", "c"])
+def test_a_start_from_rest_does_not_depend_on_how_long_the_fish_rested(backend):
+    # the wake is reset to, and kept at, the state of a fish at rest; the first crossing after
+    # rest only starts the clock, so a replay from a reset meets a long-resting fish's state
+    short = _swim_after_rest(0.2, backend)
+    long = _swim_after_rest(4.3, backend)
+    f_rest = 0.5 / PlantParams().wake_max_half_period_s
+    for state in (short[0], long[0]):
+        assert state == {"f_tail": 0.0, "f_wake": f_rest, "eta": 1.0}
+    np.testing.assert_allclose(short[2], long[2], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(short[1], long[1], rtol=0, atol=1e-6)
+    assert short[1][-1, 0] > 0.3  # it swam
+
+
+def test_jitter_of_a_resting_tail_is_not_a_tail_beat():
+    # crossings of a tiny w (a 1e-6 rad jitter of the setpoints) do not count: no "wake" at rest
+    state, _, _ = _swim_after_rest(3.0, "python", jitter_rad=1e-6)
+    assert state["f_wake"] == 0.5 / PlantParams().wake_max_half_period_s and state["eta"] == 1.0

@@ -36,7 +36,7 @@ from pdfs_train import cbuild
 __all__ = ["PlantBackendUnavailable", "CLink", "load", "build", "library_path"]
 
 SOURCE = Path(__file__).resolve().parent / "csrc" / "plant_step.c"
-ABI = 2
+ABI = 3
 FLAGS = ["-O2", "-fno-fast-math", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared", "-pthread"]
 ERRORS = {-1: "a gust table is shorter than the times stepped (FlowField._extend_gusts was not called)"}
 
@@ -93,11 +93,11 @@ class _Ctx(ctypes.Structure):
                                      "pw_inv_eta_bec", "pw_p_idle", "pw_p_max")]
                 + [("ma", _d * 4), ("mtot", _d * 4), ("body", _i * 4)]
                 + [(k, _d) for k in ("lever", "k_wave", "inv_u_hump", "tf_m", "tf_inv_b", "tf_vmin", "alpha_up",
-                                     "alpha_dn", "loss_up", "loss_dn", "min_half", "max_half")]
+                                     "alpha_dn", "loss_up", "loss_dn", "min_half", "max_half", "f_rest", "arm_w")]
                 + [("wagner", _i), ("memory", _i), ("models", _fp), ("datas", _fp)]
                 + [(k, _fp) for k in ("state", "sens", "energy", "p_last", "acc_sum", "cum", "xfrc", "wind", "ctrl",
                                       "steps", "z1", "z2", "w_prev", "t_prev", "t_cross", "f_tail", "f_wake", "eta",
-                                      "flow")])
+                                      "armed", "has_ref", "flow")])
 
 
 def open_library(path: Path) -> ctypes.CDLL:
@@ -192,7 +192,7 @@ class CLink:
         c.lever, c.k_wave, c.inv_u_hump = eng.lever, eng.k_wave, eng.inv_u_hump
         c.tf_m, c.tf_inv_b, c.tf_vmin = tf.m, tf.inv_b, tf.v_min
         c.alpha_up, c.alpha_dn, c.loss_up, c.loss_dn = tf.alpha_up, tf.alpha_dn, tf.loss_up, tf.loss_dn
-        c.min_half, c.max_half = tf.min_half, tf.max_half
+        c.min_half, c.max_half, c.f_rest, c.arm_w = tf.min_half, tf.max_half, tf.f_rest, tf.arm_w
         c.wagner, c.memory = int(tf.wagner), int(tf.memory)
         self._models = (ctypes.c_void_p * eng.n)(*[m._address for m in eng.models])
         self._datas = (ctypes.c_void_p * eng.n)(*[d._address for d in eng.datas])
@@ -200,7 +200,7 @@ class CLink:
         c.datas = ctypes.addressof(self._datas)
         for k in ("state", "sens", "energy", "p_last", "acc_sum", "cum", "xfrc", "wind", "ctrl", "steps"):
             setattr(c, k, _ptr(getattr(eng, k)))
-        for k in ("z1", "z2", "w_prev", "t_prev", "t_cross", "f_tail", "f_wake", "eta"):
+        for k in ("z1", "z2", "w_prev", "t_prev", "t_cross", "f_tail", "f_wake", "eta", "armed", "has_ref"):
             setattr(c, k, _ptr(getattr(tf, k)))
         self._flows = (_Flow * eng.n)()
         c.flow = ctypes.addressof(self._flows)

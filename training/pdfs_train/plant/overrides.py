@@ -69,6 +69,7 @@ FIELD_RANGES: dict[str, tuple[float, float]] = {
     "wake_loss_down": (0.0, 2.0),
     "wake_min_half_period_s": (1e-3, 1.0),
     "wake_max_half_period_s": (0.05, 10.0),
+    "wake_arm_w_m_s": (0.0, 0.2),
     "electronics_idle_w": (0.0, 20.0),
     "bec_efficiency": (0.3, 1.0),
     "battery_ocv_v": (3.0, 30.0),

@@ -109,6 +109,10 @@ class PlantParams:
     #   "reduced coherence"); the paper gives no numbers: modelling choice, docs/plant.md
     wake_min_half_period_s: float = 0.03  # tail-beat half cycles shorter than this are noise
     wake_max_half_period_s: float = 1.0  # no zero crossing for this long: the tail is still
+    #   (the wake's frequency is then read as 0.5 / this, the state of a fish at rest)
+    wake_arm_w_m_s: float = 0.01  # a zero crossing of the fin's lateral velocity w counts only
+    #   after |w| has exceeded this since the last counted one: a tail beat, not the jitter of a
+    #   still or drifting tail (the swimming tail reaches 0.2-0.6 m/s)
 
     # ---- electrical power (what the inline INA219-class sensor reads) -----------------
     electronics_idle_w: float = 1.5  # MCU board ~0.15 W, IMU and power sensor ~0.02 W, IR

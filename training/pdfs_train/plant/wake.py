@@ -46,6 +46,16 @@ steps and held in between.
    three regimes (constant / increasing / decreasing frequency) see three different responses.
    Amplitude changes at a constant frequency do not trigger it (vortex spacing, the quantity
    E.4 is about, depends on the frequency).
+
+   What counts as a half cycle. A zero crossing of w counts only after |w| has exceeded
+   `wake_arm_w_m_s` since the last counted one (a tail beat, not the jitter of a still or
+   drifting tail), and a half period is timed only between two counted crossings: the first
+   crossing after a reset or after the tail was still only starts the clock. No crossing for
+   `wake_max_half_period_s` means the tail is still, read as the frequency f_rest = 0.5 / that
+   period; a reset puts the wake at that state of a fish at rest (f_w = f_rest, eta = 1). So a
+   fish that has rested for any time starts swimming from the same wake state, whether it was
+   reset a moment ago or has waited for minutes (a replay of a trial log, `pdfs plant fit`,
+   meets the state the emulator's fish had at the trial's start).
 """
 
 from __future__ import annotations
@@ -78,18 +88,23 @@ class TailForce:
         self.loss_dn = p.wake_loss_down
         self.min_half = p.wake_min_half_period_s
         self.max_half = p.wake_max_half_period_s
+        self.f_rest = 0.5 / p.wake_max_half_period_s
+        self.arm_w = p.wake_arm_w_m_s
         self.z1 = np.zeros((n, 2))  # Jones lag states of the force (thrust, lateral)
         self.z2 = np.zeros((n, 2))
         self.w_prev = np.zeros(n)
         self.t_prev = np.zeros(n)
         self.t_cross = np.zeros(n)
         self.f_tail = np.zeros(n)  # last measured tail-beat frequency, Hz
-        self.f_wake = np.zeros(n)  # wake memory state, Hz
+        self.f_wake = np.full(n, self.f_rest)  # wake memory state, Hz
         self.eta = np.ones(n)  # thrust efficiency from the wake memory
+        self.armed = np.zeros(n)  # 1: |w| has exceeded arm_w since the last counted crossing
+        self.has_ref = np.zeros(n)  # 1: t_cross is a counted crossing (a half period can be timed)
 
     def reset(self, idx: np.ndarray) -> None:
-        for a in (self.z1, self.z2, self.w_prev, self.t_prev, self.t_cross, self.f_tail, self.f_wake):
+        for a in (self.z1, self.z2, self.w_prev, self.t_prev, self.t_cross, self.f_tail, self.armed, self.has_ref):
             a[idx] = 0.0
+        self.f_wake[idx] = self.f_rest
         self.eta[idx] = 1.0
 
     def update(self, idx: np.ndarray, t: np.ndarray, vx: np.ndarray, vy: np.ndarray):
@@ -133,18 +148,24 @@ class TailForce:
         dt = t - float(self.t_prev[i])
         if self.memory:
             wp = float(self.w_prev[i])
-            crossed = wp * w < 0.0 or (wp != 0.0 and w == 0.0)
+            crossed = (wp * w < 0.0 or (wp != 0.0 and w == 0.0)) and self.armed[i] != 0.0
             tcross = float(self.t_cross[i])
             event = False
             if crossed:
                 tc = float(self.t_prev[i]) + (wp / (wp - w)) * dt
-                half = tc - tcross
-                event = half >= self.min_half
-                ok = event
+                if self.has_ref[i] == 0.0:  # the first after rest: starts the clock
+                    self.has_ref[i], self.armed[i], self.t_cross[i] = 1.0, 0.0, tc
+                    tcross = tc
+                else:
+                    half = tc - tcross
+                    event = ok = half >= self.min_half
             if not event and (t - tcross > self.max_half):
-                event, ok, half, tc = True, False, t - tcross, t
+                event, ok, tc = True, False, t
+                self.has_ref[i] = 0.0
             if event:
-                f = 0.5 / half
+                f = 0.5 / half if ok else self.f_rest
+                if ok:
+                    self.armed[i] = 0.0
                 fw = float(self.f_wake[i])
                 fw = fw + (self.alpha_up if f > fw else self.alpha_dn) * (f - fw)
                 mu = (fw - f) / (fw + f)
@@ -152,6 +173,8 @@ class TailForce:
                 self.f_wake[i] = fw
                 self.f_tail[i] = f if ok else 0.0
                 self.t_cross[i] = tc
+            if abs(w) > self.arm_w:
+                self.armed[i] = 1.0
             scale = self.m * float(self.eta[i])
         else:
             scale = self.m
@@ -178,25 +201,33 @@ class TailForce:
 
     def _wake(self, idx: np.ndarray, t: np.ndarray, dt: np.ndarray, w: np.ndarray) -> None:
         wp = self.w_prev[idx]
-        crossed = (wp * w < 0.0) | ((wp != 0.0) & (w == 0.0))
+        crossed = ((wp * w < 0.0) | ((wp != 0.0) & (w == 0.0))) & (self.armed[idx] != 0.0)
         # the crossing time, interpolated inside the last update interval
         lam = np.where(crossed, wp / np.where(crossed, wp - w, 1.0), 0.0)
         tc = self.t_prev[idx] + lam * dt
-        half = tc - self.t_cross[idx]
-        ok = crossed & (half >= self.min_half)
-        still = ~crossed & (t - self.t_cross[idx] > self.max_half)
+        ref = self.has_ref[idx] != 0.0
+        start = crossed & ~ref  # the first counted crossing after rest starts the clock
+        if start.any():
+            js = idx[start]
+            self.has_ref[js], self.armed[js], self.t_cross[js] = 1.0, 0.0, tc[start]
+        tcross = self.t_cross[idx]
+        half = tc - tcross
+        ok = crossed & ref & (half >= self.min_half)
+        still = ~ok & (t - tcross > self.max_half)
         event = ok | still
-        if not event.any():
-            return
-        half = np.where(ok, half, t - self.t_cross[idx])
-        tc = np.where(ok, tc, t)
-        e = np.flatnonzero(event)
-        ie = idx[e]
-        f = 0.5 / half[e]
-        fw = self.f_wake[ie]
-        fw = fw + np.where(f > fw, self.alpha_up, self.alpha_dn) * (f - fw)
-        mu = (fw - f) / (fw + f)
-        self.eta[ie] = 1.0 - self.loss_dn * np.maximum(mu, 0.0) - self.loss_up * np.maximum(-mu, 0.0)
-        self.f_wake[ie] = fw
-        self.f_tail[ie] = np.where(ok[e], f, 0.0)
-        self.t_cross[ie] = tc[e]
+        if event.any():
+            tc = np.where(ok, tc, t)
+            e = np.flatnonzero(event)
+            ie = idx[e]
+            f = np.where(ok[e], 0.5 / np.where(ok[e], half[e], 1.0), self.f_rest)
+            fw = self.f_wake[ie]
+            fw = fw + np.where(f > fw, self.alpha_up, self.alpha_dn) * (f - fw)
+            mu = (fw - f) / (fw + f)
+            self.eta[ie] = 1.0 - self.loss_dn * np.maximum(mu, 0.0) - self.loss_up * np.maximum(-mu, 0.0)
+            self.f_wake[ie] = fw
+            self.f_tail[ie] = np.where(ok[e], f, 0.0)
+            self.t_cross[ie] = tc[e]
+            self.armed[idx[ok]] = 0.0
+            self.has_ref[idx[still]] = 0.0
+        big = np.abs(w) > self.arm_w
+        self.armed[idx[big]] = 1.0

@@ -33,7 +33,7 @@
 
 #include <mujoco/mujoco.h>
 
-#define PLANT_ABI 2
+#define PLANT_ABI 3
 #define PLANT_EGUST (-1)
 #define PLANT_MAX_THREADS 64
 
@@ -70,7 +70,7 @@ typedef struct {
     int32_t body[4];
     double lever, k_wave, inv_u_hump;
     /* wake.py */
-    double tf_m, tf_inv_b, tf_vmin, alpha_up, alpha_dn, loss_up, loss_dn, min_half, max_half;
+    double tf_m, tf_inv_b, tf_vmin, alpha_up, alpha_dn, loss_up, loss_dn, min_half, max_half, f_rest, arm_w;
     int32_t wagner, memory;
     /* MuJoCo, one per fish */
     mjModel **models;
@@ -78,7 +78,7 @@ typedef struct {
     /* the engine's per-fish arrays (rows of n) */
     double *state, *sens, *energy, *p_last, *acc_sum, *cum, *xfrc, *wind, *ctrl;
     int64_t *steps;
-    double *z1, *z2, *w_prev, *t_prev, *t_cross, *f_tail, *f_wake, *eta;
+    double *z1, *z2, *w_prev, *t_prev, *t_cross, *f_tail, *f_wake, *eta, *armed, *has_ref;
     const plant_flow *flow;
 } plant_ctx;
 
@@ -148,24 +148,32 @@ static void tail_update(const plant_ctx *c, int i, double t, double vx, double v
     double scale;
     if (c->memory) {
         double wp = c->w_prev[i];
-        int crossed = wp * w < 0.0 || (wp != 0.0 && w == 0.0);
+        int crossed = (wp * w < 0.0 || (wp != 0.0 && w == 0.0)) && c->armed[i] != 0.0;
         double tcross = c->t_cross[i];
         int event = 0, ok = 0;
         double half = 0.0, tc = 0.0;
         if (crossed) {
             tc = c->t_prev[i] + (wp / (wp - w)) * dt;
-            half = tc - tcross;
-            event = half >= c->min_half;
-            ok = event;
+            if (c->has_ref[i] == 0.0) { /* the first after rest: starts the clock */
+                c->has_ref[i] = 1.0;
+                c->armed[i] = 0.0;
+                c->t_cross[i] = tc;
+                tcross = tc;
+            } else {
+                half = tc - tcross;
+                event = half >= c->min_half;
+                ok = event;
+            }
         }
         if (!event && (t - tcross > c->max_half)) {
             event = 1;
             ok = 0;
-            half = t - tcross;
             tc = t;
+            c->has_ref[i] = 0.0;
         }
         if (event) {
-            double f = 0.5 / half;
+            double f = ok ? 0.5 / half : c->f_rest;
+            if (ok) c->armed[i] = 0.0;
             double fw = c->f_wake[i];
             fw = fw + (f > fw ? c->alpha_up : c->alpha_dn) * (f - fw);
             double mu = (fw - f) / (fw + f);
@@ -175,6 +183,7 @@ static void tail_update(const plant_ctx *c, int i, double t, double vx, double v
             c->f_tail[i] = ok ? f : 0.0;
             c->t_cross[i] = tc;
         }
+        if (fabs(w) > c->arm_w) c->armed[i] = 1.0;
         scale = c->tf_m * c->eta[i];
     } else {
         scale = c->tf_m;
