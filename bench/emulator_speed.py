@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-for sub in ("host", "training"):
+for sub in ("core", "plant", "host", "training"):
     if str(ROOT / sub) not in sys.path:
         sys.path.insert(0, str(ROOT / sub))
 
@@ -57,7 +57,7 @@ CHUNK_US = 5000
 
 
 def plant_alone(seconds: float) -> float:
-    from pdfs_train.plant import FishPlant
+    from pdfs_plant import FishPlant
 
     p = FishPlant(seed=0)
     p.reset(pose=(1.0, 0.5, 0.3))
@@ -172,7 +172,7 @@ def _status(path: Path) -> dict:
 
 def end_to_end(lib: Path, horizon: float, tmp: Path) -> dict:
     env = dict(os.environ, PDFS_FW_LIB=str(lib), OMP_NUM_THREADS="1")
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "host"), str(ROOT / "training"), env.get("PYTHONPATH", "")])
+    env["PYTHONPATH"] = os.pathsep.join([*(str(ROOT / d) for d in ("core", "plant", "host", "training")), env.get("PYTHONPATH", "")])
     port_file, status = tmp / "port", tmp / "status.json"
     emu = subprocess.Popen([sys.executable, "-m", "pdfs_host", "emulate", "--port-file", str(port_file),
                             "--status", str(status), "--volatile-flash", "--quiet"],

@@ -30,10 +30,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "training"))
-sys.path.insert(0, str(ROOT / "host"))
+for _sub in ("core", "plant", "training", "host"):
+    sys.path.insert(0, str(ROOT / _sub))
 
-from pdfs_host.cpu_features import cpu_model  # noqa: E402
+from pdfs_core.cpu_features import cpu_model  # noqa: E402
 
 
 def busy_loop(n: int) -> float:

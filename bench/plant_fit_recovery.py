@@ -19,9 +19,9 @@ from pathlib import Path
 
 from pdfs_host.fit_trials import PROTOCOL, Trial, run_trial
 from pdfs_host.log_series import series_from_log
-from pdfs_train.plant import FlowSpec
-from pdfs_train.plant.fit import FIT_DEFAULT, fit
-from pdfs_train.plant.params import PlantParams
+from pdfs_plant import FlowSpec
+from pdfs_plant.fit import FIT_DEFAULT, fit
+from pdfs_plant.params import PlantParams
 
 HIDDEN = {"drag_scale": 0.6, "thrust_factor": 0.75, "added_mass_factor": 1.3, "servo_kp_nm_rad": 16.0,
           "electronics_idle_w": 2.0}

@@ -32,13 +32,13 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "training"))
-sys.path.insert(0, str(ROOT / "host"))
+for _sub in ("core", "plant", "training", "host"):
+    sys.path.insert(0, str(ROOT / _sub))
 
 import mujoco  # noqa: E402
 
-from pdfs_host.cpu_features import cpu_model  # noqa: E402
-from pdfs_train.plant import FishPlant, PlantBatch, PlantParams, load_model  # noqa: E402
+from pdfs_core.cpu_features import cpu_model  # noqa: E402
+from pdfs_plant import FishPlant, PlantBatch, PlantParams, load_model  # noqa: E402
 
 EULER = PlantParams(integrator="euler")
 

@@ -78,7 +78,7 @@ def main(argv=None) -> int:
     if not elf.is_file():
         elf = qemu_board.build_elf(quiet=False)
     res = measure(elf, args.runs)
-    from pdfs_host.cpu_features import cpu_model
+    from pdfs_core.cpu_features import cpu_model
 
     res.update(elf=str(elf), cpu=cpu_model(), cpus=os.cpu_count(), loadavg=list(os.getloadavg()))
     print(json.dumps(res, indent=1) if args.json else

@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "training"))
-sys.path.insert(0, str(ROOT / "host"))
+for _sub in ("core", "plant", "training", "host"):
+    sys.path.insert(0, str(ROOT / _sub))
 
 import torch  # noqa: E402
 

@@ -2,7 +2,7 @@
 # onnxruntime's int8 answer on arm64, checked from an x86-64 machine: the aarch64 wheels of
 # numpy and onnxruntime run under Debian's qemu-user (`qemu-aarch64`) with two CPU models,
 # cortex-a53 (no dot product: MLAS's SMULL + SMLAL int16-pair kernel) and max (SDOT/UDOT and
-# i8mm), against the int8 reference of the same blob (pdfs_host.artifacts.ort_check).
+# i8mm), against the int8 reference of the same blob (pdfs_core.artifacts.ort_check).
 #
 #   scripts/check_int8_arm64.sh [INT8_ONNX BLOB] [-n N]     (default: the shipped model, 2000 inputs)
 #
@@ -62,8 +62,8 @@ for cpu in cortex-a53 max; do
     printf 'processor\t: 0\nBogoMIPS\t: 50.00\nFeatures\t: %s\nCPU implementer\t: 0x41\nCPU architecture: 8\nCPU variant\t: 0x0\nCPU part\t: %s\nCPU revision\t: 4\n\n' \
         "$feats" "$part" > "$ROOT/proc/cpuinfo"
     echo "== qemu-aarch64 -cpu $cpu"
-    if ! PYTHONPATH="$SITE:$PWD/host" qemu-aarch64 -L "$ROOT" -cpu "$cpu" "$ROOT/usr/bin/python3.11" \
-            -m pdfs_host.artifacts.ort_check "$MODEL" "$BLOB" -n "$N"; then
+    if ! PYTHONPATH="$SITE:$PWD/core" qemu-aarch64 -L "$ROOT" -cpu "$cpu" "$ROOT/usr/bin/python3.11" \
+            -m pdfs_core.artifacts.ort_check "$MODEL" "$BLOB" -n "$N"; then
         status=1
     fi
 done

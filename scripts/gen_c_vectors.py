@@ -26,7 +26,7 @@ from pathlib import Path
 
 GENERATOR = "scripts/gen_c_vectors.py"
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "host"))
+sys.path[:0] = [str(ROOT / "core"), str(ROOT / "host")]
 
 from pdfs_host.protocol.codes import ErrorCode  # noqa: E402  (the one list of NACK codes)
 
@@ -372,7 +372,7 @@ def _gait_value(v, where: str) -> str:
 
 
 def cpg_header(src: Path, rel: Path) -> str:
-    """The layout of scripts/gen_cpg_vectors.py (training/pdfs_train/plant/cpg.py:
+    """The layout of scripts/gen_cpg_vectors.py (plant/pdfs_plant/cpg.py:
     reference_vectors): per scenario, events issued after `step` steps, samples of the state
     after `step` steps (after that step's events), and the step counts at which a step wrapped."""
     raw = src.read_bytes()

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Writes spec/vectors/cpg_v1.json: the shared cpg_v1 test vectors (docs/contracts.md section 3)
-from the NumPy reference `training/pdfs_train/plant/cpg.py`. The firmware's CPG tests replay
+from the NumPy reference `plant/pdfs_plant/cpg.py`. The firmware's CPG tests replay
 the events and compare every sample (tolerance 1e-4 rad; C runs float32).
 
     python scripts/gen_cpg_vectors.py            # write
@@ -16,9 +16,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "training"))
+sys.path[:0] = [str(ROOT / "core"), str(ROOT / "plant")]
 
-from pdfs_train.plant import cpg as cpg_mod  # noqa: E402
+from pdfs_plant import cpg as cpg_mod  # noqa: E402
 
 OUT = ROOT / "spec" / "vectors" / "cpg_v1.json"
 
@@ -28,7 +28,7 @@ def build() -> str:
     doc = {
         "spec": "cpg_v1",
         "generator": "scripts/gen_cpg_vectors.py",
-        "source": "training/pdfs_train/plant/cpg.py",
+        "source": "plant/pdfs_plant/cpg.py",
         "source_sha256": hashlib.sha256(src).hexdigest(),
         "contract": "docs/contracts.md section 3",
         "dt": cpg_mod.CPG_DT,

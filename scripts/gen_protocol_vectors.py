@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "host"))
+sys.path[:0] = [str(ROOT / "core"), str(ROOT / "host")]
 
 from pdfs_host.protocol import cobs  # noqa: E402
 from pdfs_host.protocol import messages as m  # noqa: E402

@@ -1,7 +1,7 @@
 """Shared pytest set-up for the pdfs tests.
 
 * The packages are normally installed editable (scripts/setup.sh); if pytest runs from a
-  Python where they are not, host/ and training/ are put on sys.path so imports still work.
+  Python where they are not, core/, plant/, host/ and training/ are put on sys.path so imports still work.
 * `REPO_ROOT` / the `repo_root` fixture: the checkout's root, for tests that need files
   outside the packages (platformio.ini, firmware/, models/).
 * `summary_line` fixture: a test hands it a line (a figure it measured, the CPU it ran on)
@@ -21,7 +21,8 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
-for _pkg, _parent in (("pdfs_host", REPO_ROOT / "host"), ("pdfs_train", REPO_ROOT / "training")):
+for _pkg, _parent in (("pdfs_core", REPO_ROOT / "core"), ("pdfs_plant", REPO_ROOT / "plant"),
+                      ("pdfs_host", REPO_ROOT / "host"), ("pdfs_train", REPO_ROOT / "training")):
     if importlib.util.find_spec(_pkg) is None and str(_parent) not in sys.path:
         sys.path.insert(0, str(_parent))
 

@@ -3,7 +3,7 @@
 MLAS picks its int8 kernel by CPUID (x86-64) or HWCAP (arm64) at start-up; whether it adds
 products in a saturating int16 (AVX2, AVX-512BW without VNNI; arm64 without dot product) or
 straight into int32 (VNNI, AVX-VNNI, AMX, arm64 SDOT/i8mm) is what made the int8 answers
-depend on the machine (pdfs_host.artifacts.int8_bounds). `pdfs doctor` and the exactness
+depend on the machine (pdfs_core.artifacts.int8_bounds). `pdfs doctor` and the exactness
 tests report these features.
 
 On x86-64 the features come from the CPUID instruction itself (a 30-byte routine run through

@@ -1,8 +1,8 @@
 """The one error type of the pdfs tools.
 
-Code anywhere in pdfs_host raises `PdfsError(message, hint=...)` for a problem the user
-can act on (bad input, missing tool, unreachable port). It is rendered once, at the edge
-(`pdfs_host.cli.main`), as one line on stderr:
+Code anywhere in pdfs (core, plant, host, training) raises `PdfsError(message, hint=...)`
+for a problem the user can act on (bad input, missing tool, unreachable port). It is rendered
+once, at the edge (`pdfs_host.cli.main`), as one line on stderr:
 
     pdfs: error: <message> (<hint>)
 

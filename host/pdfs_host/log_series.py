@@ -1,4 +1,4 @@
-"""A trial log as the time series a plant fit replays (`pdfs plant fit`, pdfs_train.plant.fit).
+"""A trial log as the time series a plant fit replays (`pdfs plant fit`, pdfs_plant.fit).
 
 From the rows of `trial_log.read_log`: the telemetry (board time; joint setpoints, IMU and
 bus power in SI units, from the INFO scales the log's metadata holds) and the tracker fixes
@@ -16,7 +16,7 @@ import numpy as np
 from pdfs_host.errors import PdfsError
 from pdfs_host.trial_log import read_log
 
-G = 9.80665  # the MPU-6050's g (pdfs_train.plant.sensors.G)
+G = 9.80665  # the MPU-6050's g (pdfs_plant.sensors.G)
 MIN_SECONDS = 2.0
 MIN_FIXES = 50
 
@@ -27,9 +27,9 @@ def _refuse(path: Path, why: str) -> PdfsError:
 
 
 def series_from_log(path: str | Path):
-    """A `pdfs_train.plant.fit.LogSeries` of the log at `path`; PdfsError when the file is not a
+    """A `pdfs_plant.fit.LogSeries` of the log at `path`; PdfsError when the file is not a
     trial log or holds too little to fit (under 2 s of telemetry or 50 fixes)."""
-    from pdfs_train.plant.fit import LogSeries
+    from pdfs_plant.fit import LogSeries
 
     p = Path(path)
     log = read_log(p)

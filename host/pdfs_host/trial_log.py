@@ -38,10 +38,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
+from pdfs_core.spec import obs_v1
 from pdfs_host.errors import PdfsError
 
-OBS_NAMES = ("tgt_fwd", "tgt_lat", "u_cyc", "v_cyc", "r_cyc", "t_left", "p_cyc", "a_prev0",
-             "a_prev1", "a_prev2", "t_cyc", "fix_age")
+OBS_NAMES = obs_v1.NAMES
 
 # (column, type) in CSV order; type is int, float or str.
 COLUMNS: tuple[tuple[str, type], ...] = (

@@ -35,6 +35,7 @@ import sys
 import time
 from dataclasses import dataclass
 
+from pdfs_core.spec import act_v1
 from pdfs_host import __version__, emulator_registry
 from pdfs_host.errors import PdfsError
 from pdfs_host.protocol import codes
@@ -43,7 +44,7 @@ from pdfs_host.protocol.codes import EndReason, ErrorCode, EventCode, Flag, Mode
 from pdfs_host.protocol.units import action_to_i16, gait_to_wire, pos_to_0p1mm, yaw_to_1e4rad
 
 MODES = {"onboard": Mode.ONBOARD, "host": Mode.HOST, "open-loop": Mode.OPEN_LOOP}
-DEFAULT_GAIT = (3.0, 20.0)         # the centre of act_v1: a = (0, 0)
+DEFAULT_GAIT = act_v1.OFFSET[:2]   # the centre of act_v1: a = (0, 0)
 FIRST_FIX_TIMEOUT_S = 5.0
 SILENCE_TIMEOUT_S = 3.0            # no frame at all from the board for this long: it is gone
 KEEPALIVE_S = 0.2                  # host traffic at least this often (board time and host time)
@@ -82,9 +83,10 @@ def parse_gait(text: str) -> tuple[float, float]:
     except ValueError:
         raise PdfsError(f"--gait {text!r} is not F,A", hint="frequency Hz and amplitude deg, e.g. --gait 2.5,25",
                         exit_code=2) from None
-    if not (1.0 <= f <= 5.0 and 10.0 <= a <= 30.0):
-        raise PdfsError(f"--gait {text!r} is outside the act_v1 ranges", hint="frequency 1..5 Hz, amplitude 10..30 deg",
-                        exit_code=2)
+    if not (act_v1.F_MIN <= f <= act_v1.F_MAX and act_v1.A_MIN_DEG <= a <= act_v1.A_MAX_DEG):
+        raise PdfsError(f"--gait {text!r} is outside the act_v1 ranges",
+                        hint=f"frequency {act_v1.F_MIN:g}..{act_v1.F_MAX:g} Hz, "
+                             f"amplitude {act_v1.A_MIN_DEG:g}..{act_v1.A_MAX_DEG:g} deg", exit_code=2)
     return f, a
 
 

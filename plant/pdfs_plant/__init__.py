@@ -1,6 +1,6 @@
 """The reference plant (issue #4): the paper's 3-joint fish in MuJoCo, numpy + mujoco only.
 
-    from pdfs_train.plant import PlantParams, FishPlant, PlantBatch, FlowSpec, Cpg
+    from pdfs_plant import PlantParams, FishPlant, PlantBatch, FlowSpec, Cpg
 """
 from .cpg import Cpg, action_to_gait, clamp_gait
 from .flow import FlowSpec, FlowSpecError

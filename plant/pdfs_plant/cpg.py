@@ -1,5 +1,6 @@
 """cpg_v1 in NumPy (float64), vectorised over a leading fish axis: the port of
-`firmware/src/core/cpg.c` (docs/contracts.md section 3). The shared vectors in
+`firmware/src/core/cpg.c` (docs/contracts.md section 3; its constants in pdfs_core.spec.cpg_v1,
+the act_v1 mapping and clamp in pdfs_core.spec.act_v1). The shared vectors in
 `spec/vectors/cpg_v1.json` (scripts/gen_cpg_vectors.py) are produced by this file and checked
 against the C implementation (tolerance 1e-4 rad: C runs float32).
 
@@ -26,38 +27,12 @@ import math
 
 import numpy as np
 
+from pdfs_core.spec.act_v1 import action_to_gait, clamp_gait
+from pdfs_core.spec.cpg_v1 import CPG_A, CPG_A_STOP, CPG_DT, CPG_W, LAG, REST_EPS
+
 __all__ = ["Cpg", "action_to_gait", "clamp_gait", "CPG_DT", "CPG_A", "CPG_A_STOP", "CPG_W", "LAG"]
 
-CPG_DT = 0.001
-CPG_A = 20.0
-CPG_A_STOP = 40.0
-CPG_W = 4.0
-LAG = math.pi / 3.0
 TWO_PI = 2.0 * math.pi
-REST_EPS = 1e-3
-F_MIN, F_MAX = 1.0, 5.0
-A_MIN, A_MAX = math.radians(10.0), math.radians(30.0)
-B_MAX = math.radians(10.0)
-
-
-def action_to_gait(a) -> np.ndarray:
-    """act_v1: a (..., 3) in [-1, 1] (clipped first) -> (F Hz, A rad, B rad)."""
-    a = np.clip(np.asarray(a, dtype=float), -1.0, 1.0)
-    out = np.empty(a.shape)
-    out[..., 0] = 3.0 + 2.0 * a[..., 0]
-    out[..., 1] = np.deg2rad(20.0 + 10.0 * a[..., 1])
-    out[..., 2] = np.deg2rad(10.0 * a[..., 2])
-    return out
-
-
-def clamp_gait(g) -> np.ndarray:
-    """The firmware's pdfs_gait_clamp: act_v1 ranges, NaN -> lower bound (bias: 0)."""
-    g = np.array(g, dtype=float)
-    f, amp, b = g[..., 0], g[..., 1], g[..., 2]
-    f = np.where(np.isnan(f), F_MIN, np.clip(f, F_MIN, F_MAX))
-    amp = np.where(np.isnan(amp), A_MIN, np.clip(amp, A_MIN, A_MAX))
-    b = np.where(np.isnan(b), 0.0, np.clip(b, -B_MAX, B_MAX))
-    return np.stack([f, amp, b], axis=-1)
 
 
 class Cpg:

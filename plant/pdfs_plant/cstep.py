@@ -31,7 +31,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from pdfs_train import cbuild
+from pdfs_core import cbuild
 
 __all__ = ["PlantBackendUnavailable", "CLink", "load", "build", "library_path"]
 

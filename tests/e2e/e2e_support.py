@@ -27,7 +27,7 @@ def _env() -> dict:
     env = dict(os.environ)
     if _FW_LIB is not None:
         env["PDFS_FW_LIB"] = str(_FW_LIB)
-    extra = [str(REPO / "host"), str(REPO / "training")]
+    extra = [str(REPO / d) for d in ("core", "plant", "host", "training")]
     env["PYTHONPATH"] = os.pathsep.join(extra + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     env.setdefault("OMP_NUM_THREADS", "1")
     return env

@@ -1,4 +1,4 @@
-"""The pdfs-policy v1 blob in Python (host/pdfs_host/artifacts/blob.py), torch-free: round
+"""The pdfs-policy v1 blob in Python (core/pdfs_core/artifacts/blob.py), torch-free: round
 trip, and every corruption refused with the firmware's error code and a message naming it.
 Runs on the shipped models/policy.bin."""
 
@@ -11,8 +11,8 @@ import zlib
 import numpy as np
 import pytest
 
-from pdfs_host.artifacts import blob as B
-from pdfs_host.artifacts.blob import BlobError, BlobErrorCode, load_blob_file, pack_blob, parse_blob, seal
+from pdfs_core.artifacts import blob as B
+from pdfs_core.artifacts.blob import BlobError, BlobErrorCode, load_blob_file, pack_blob, parse_blob, seal
 from pdfs_host.errors import PdfsError
 
 

@@ -11,7 +11,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from pdfs_host.artifacts.blob import BlobError, parse_blob, seal
+from pdfs_core.artifacts.blob import BlobError, parse_blob, seal
 from pdfs_train.export import arm_check, c_check
 
 
@@ -64,7 +64,7 @@ def test_host_kernel_on_the_compiled_in_policy(tmp_path, repo_root):
     """policy_check '-' runs pdfs_default_policy_blob: the header compiled into the firmware."""
     import json
 
-    from pdfs_host.artifacts import int8_reference
+    from pdfs_core.artifacts import int8_reference
 
     exe = c_check.build_harness(tmp_path)
     parsed = parse_blob((repo_root / "models/policy.bin").read_bytes())

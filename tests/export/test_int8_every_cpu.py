@@ -3,7 +3,7 @@
 Without VNNI, onnxruntime's MLAS adds two u8 x s8 products in a saturating int16
 (VPMADDUBSW on AVX2 / AVX-512BW; SMULL + SMLAL on arm64 without dot product), so 8-bit
 weights give CPU-dependent answers; the exporter quantizes weights to 7 bits and refuses a
-model over the bound (pdfs_host.artifacts.int8_bounds). The checks run natively and under
+model over the bound (pdfs_core.artifacts.int8_bounds). The checks run natively and under
 qemu-user with CPU models that lack VNNI and AVX-512 (Haswell: AVX2, the saturating kernel;
 Nehalem: SSE4.2, the widening kernel), so a VNNI machine cannot hide a saturation. Each such
 test reports the CPU features it ran with (in the assertion message and in the terminal
@@ -24,7 +24,7 @@ import sys
 import numpy as np
 import pytest
 
-from pdfs_host.artifacts import int8_bounds, load_blob_file, ort_check
+from pdfs_core.artifacts import int8_bounds, load_blob_file, ort_check
 from pdfs_host.errors import PdfsError
 
 X86 = platform.machine().lower() in ("x86_64", "amd64")
@@ -39,7 +39,7 @@ def _qemu() -> str:
 
 
 def _under_qemu(cpu: str, int8_onnx, blob, n: int = QEMU_INPUTS) -> dict:
-    cmd = [_qemu(), "-cpu", cpu, sys.executable, "-m", "pdfs_host.artifacts.ort_check", str(int8_onnx), str(blob),
+    cmd = [_qemu(), "-cpu", cpu, sys.executable, "-m", "pdfs_core.artifacts.ort_check", str(int8_onnx), str(blob),
            "-n", str(n), "--json"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
@@ -57,7 +57,7 @@ def stress_8bit(tmp_path_factory, stress_ckpt):
     """(policy_int8.onnx, policy.bin) of the stress checkpoint quantized with 8-bit weights
     (what the exporter now refuses), written for the negative control."""
     pytest.importorskip("torch")
-    from pdfs_host.artifacts import pack_blob
+    from pdfs_core.artifacts import pack_blob
     from pdfs_train.export import calibration, onnx_export, quantize
     from pdfs_train.export.checkpoint import load_checkpoint
     from pdfs_train.seeding import np_rng

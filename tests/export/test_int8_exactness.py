@@ -10,7 +10,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from pdfs_host.artifacts import int8_reference, pack_blob, parse_blob  # noqa: E402
+from pdfs_core.artifacts import int8_reference, pack_blob, parse_blob  # noqa: E402
 from pdfs_train.export import calibration, onnx_export, quantize  # noqa: E402
 from pdfs_train.export.checkpoint import load_checkpoint  # noqa: E402
 

@@ -12,7 +12,7 @@ import numpy as np
 import onnx
 import pytest
 
-from pdfs_host.artifacts import int8_reference, parse_blob
+from pdfs_core.artifacts import int8_reference, parse_blob
 from pdfs_train.export.cheader import header_blob
 
 

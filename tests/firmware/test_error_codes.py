@@ -6,7 +6,7 @@ docs/protocol.md are the same set of (name, value) pairs."""
 import re
 from pathlib import Path
 
-from pdfs_host.artifacts.blob import BlobErrorCode
+from pdfs_core.artifacts.blob import BlobErrorCode
 from pdfs_host.protocol.codes import ErrorCode
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -11,7 +11,7 @@ import numpy as np
 
 def make_blob(seed: int = 0, dims=(12, 64, 64, 3)) -> bytes:
     """A valid pdfs-policy v1 blob with deterministic pseudo-random parameters."""
-    from pdfs_host.artifacts.blob import LayerParams, PolicyParams, pack_blob
+    from pdfs_core.artifacts.blob import LayerParams, PolicyParams, pack_blob
 
     rng = np.random.default_rng(seed)
     layers = []

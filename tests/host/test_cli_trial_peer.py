@@ -224,7 +224,7 @@ def test_silent_board_is_detected(capsys, make_peer, tmp_path):
 
 
 def _spawn_trial(peer, log, horizon="30"):
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "host"))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "core"), str(ROOT / "host")]))
     return subprocess.Popen([sys.executable, "-m", "pdfs_host", "trial", "--port", peer.port, "--log", str(log),
                              "--target", "1", "--horizon", horizon, "--json"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)

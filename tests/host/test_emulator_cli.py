@@ -27,7 +27,7 @@ def emulator(tmp_path_factory):
     d = tmp_path_factory.mktemp("emu")
     xdg = d / "xdg"
     xdg.mkdir()
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "host"), str(ROOT / "training")]),
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / d) for d in ("core", "plant", "host", "training")]),
                XDG_RUNTIME_DIR=str(xdg), OMP_NUM_THREADS="1")
     port_file = d / "emu.port"
     err = open(d / "emu.stderr", "w")
@@ -100,7 +100,7 @@ def test_trial_then_metrics_agree(capsys, emu, tmp_path, mode):
 
 def test_ctrl_c_stops_the_fish_on_the_emulator(emu, tmp_path):
     log = tmp_path / "int.mcap"
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "host"), str(ROOT / "training")]))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / d) for d in ("core", "plant", "host", "training")]))
     p = subprocess.Popen([sys.executable, "-m", "pdfs_host", "trial", "--port", emu["port"], "--log", str(log),
                           "--target", "1", "--horizon", "60", "--json"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)

@@ -93,7 +93,7 @@ while True:
 @pytest.mark.parametrize("ext", ["csv", "mcap"])
 def test_killed_writer_leaves_a_readable_log(tmp_path, ext):
     path = tmp_path / f"k.{ext}"
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "host"))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "core"), str(ROOT / "host")]))
     p = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE, env=env)
     try:
         assert p.stdout.readline().strip() == b"ready"

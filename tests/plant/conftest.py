@@ -1,11 +1,11 @@
-"""Helpers for the reference-plant tests (training/pdfs_train/plant, docs/plant.md)."""
+"""Helpers for the reference-plant tests (plant/pdfs_plant, docs/plant.md)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pdfs_train.plant import Cpg, FishPlant, PlantBatch, PlantParams
+from pdfs_plant import Cpg, FishPlant, PlantBatch, PlantParams
 
 
 def drive(plant, f_hz, amp_deg, seconds, bias_deg=0.0, frame=5, steady=True, record=None):

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pdfs_train.plant.sweep import sweep
+from pdfs_plant.sweep import sweep
 
 F = [1.0, 2.0, 3.0, 4.0, 5.0]
 A = [10.0, 20.0, 30.0]

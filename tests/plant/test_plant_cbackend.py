@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pdfs_train.plant import FishPlant, PlantBatch, cstep
-from pdfs_train.plant import engine as plant_engine
+from pdfs_plant import FishPlant, PlantBatch, cstep
+from pdfs_plant import engine as plant_engine
 
 pytestmark = pytest.mark.skipif(plant_engine.resolve_backend(None) != "c", reason="the C plant kernel does not build here")
 
@@ -185,7 +185,7 @@ def test_a_closed_batch_refuses_to_step_and_a_forked_child_gets_its_own_threads(
 
 
 def test_the_constants_the_c_file_keeps_are_checked_against_their_python_sources(monkeypatch):
-    from pdfs_train.plant import wake
+    from pdfs_plant import wake
 
     lib = cstep.load()
     cstep._check_constants(lib, cstep.library_path())  # as loaded: equal

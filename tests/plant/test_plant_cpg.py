@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from pdfs_train.plant import Cpg, action_to_gait
+from pdfs_plant import Cpg, action_to_gait
 
 VECTORS = "spec/vectors/cpg_v1.json"
 

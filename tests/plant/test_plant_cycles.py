@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from pdfs_train.plant import CycleRunner, FishPlant, PlantBatch
+from pdfs_plant import CycleRunner, FishPlant, PlantBatch
 
 
 def test_each_fish_runs_exactly_one_of_its_own_cycles():

@@ -1,4 +1,4 @@
-"""`pdfs plant fit` (pdfs_train.plant.fit, pdfs_host.log_series): files that are not trial logs
+"""`pdfs plant fit` (pdfs_plant.fit, pdfs_host.log_series): files that are not trial logs
 are refused, logs that cannot inform a constant say so, and the clocks are aligned, on
 synthetic series from a FishPlant. The recovery of a hidden fish's constants is
 tests/plant/test_plant_fit_recovery.py (end to end, against `pdfs emulate --plant`)."""
@@ -14,8 +14,8 @@ from pdfs_host import cli
 from pdfs_host.errors import PdfsError
 from pdfs_host.log_series import series_from_log
 from pdfs_host.trial_log import write_rows
-from pdfs_train.plant import FishPlant, PlantParams
-from pdfs_train.plant.fit import FIT_DEFAULT, LogSeries, clock_offset, fit
+from pdfs_plant import FishPlant, PlantParams
+from pdfs_plant.fit import FIT_DEFAULT, LogSeries, clock_offset, fit
 
 META = {"format": "pdfs-trial-log-1", "accel_lsb_per_g": 8192, "gyro_lsb_per_dps_x10": 655, "mode": "open-loop"}
 
@@ -115,8 +115,8 @@ def test_a_fish_at_rest_informs_only_the_electronics():
 def test_the_command_prints_and_writes_a_resting_fish(tmp_path, capsys):
     """A synthetic log file (as `pdfs trial` writes it) of a fish at rest: the table names the
     uninformed constants, the electronics and IMU biases are fitted, the TOML holds them."""
-    from pdfs_train.plant.overrides import load_overrides
-    from pdfs_train.plant.sensors import G
+    from pdfs_plant.overrides import load_overrides
+    from pdfs_plant.sensors import G
 
     s = synthetic(PlantParams(electronics_idle_w=1.8), 0.0, 0.0, 3.0, seed=5, emulator=True)
     rows = []

@@ -15,7 +15,7 @@ import pytest
 
 from pdfs_host import cli
 from pdfs_host.fit_trials import PROTOCOL, run_trial
-from pdfs_train.plant.overrides import load_overrides
+from pdfs_plant.overrides import load_overrides
 
 HIDDEN = {"drag_scale": 0.6, "thrust_factor": 0.75, "added_mass_factor": 1.3, "servo_kp_nm_rad": 16.0,
           "electronics_idle_w": 2.0}

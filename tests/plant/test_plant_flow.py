@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from pdfs_train.plant import FishPlant, FlowSpec, FlowSpecError
-from pdfs_train.plant.flow import FlowField
+from pdfs_plant import FishPlant, FlowSpec, FlowSpecError
+from pdfs_plant.flow import FlowField
 
 
 def test_parse_the_example_and_round_trip():
@@ -145,7 +145,7 @@ def test_jet_plume_acts_only_where_the_fish_is(still):
 
 
 def test_jet_plume_same_in_the_batch_and_the_inline_plant():
-    from pdfs_train.plant import PlantBatch
+    from pdfs_plant import PlantBatch
 
     flow = "jet=0.5:2:0.2:0.3:0.3"
     p = FishPlant(flow=flow, seed=4)
@@ -161,7 +161,7 @@ def test_jet_plume_same_in_the_batch_and_the_inline_plant():
 
 
 def _batch_run(flow, n=4, seed=7, frames=500):
-    from pdfs_train.plant import PlantBatch
+    from pdfs_plant import PlantBatch
 
     b = PlantBatch(n, flow=flow, seed=seed, nthread=1)
     a = math.radians(20)
@@ -188,7 +188,7 @@ def test_per_fish_flows_give_each_fish_what_it_would_get_alone():
 
 
 def test_per_fish_flow_lists_are_checked_and_dealt_round_robin():
-    from pdfs_train.plant import PlantBatch
+    from pdfs_plant import PlantBatch
 
     b = PlantBatch(5, flow=["", "lateral=0.2"], seed=0, nthread=1)
     assert [s.is_still for s in b.flows] == [True, False, True, False, True]

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pdfs_train.plant import PlantParams, load_model
-from pdfs_train.plant.sweep import sweep
+from pdfs_plant import PlantParams, load_model
+from pdfs_plant.sweep import sweep
 
 
 def test_an_unknown_integrator_is_refused_by_name():

@@ -11,8 +11,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from pdfs_train.plant import FishPlant, PlantBatch, load_model
-from pdfs_train.plant.params import MJCF_PATH
+from pdfs_plant import FishPlant, PlantBatch, load_model
+from pdfs_plant.params import MJCF_PATH
 
 
 def test_model_constants_come_from_params(params):
@@ -213,7 +213,7 @@ def test_batch_fish_are_independent_and_subsets_step_alone():
 
 
 def test_no_torch_in_the_plant():
-    code = ("import sys; import pdfs_train.plant, pdfs_train.plant.sweep; "
+    code = ("import sys; import pdfs_plant, pdfs_plant.sweep; "
             "assert 'torch' not in sys.modules, 'torch imported'")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        env={"PYTHONPATH": ":".join(sys.path)})

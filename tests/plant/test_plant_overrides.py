@@ -1,4 +1,4 @@
-"""PlantParams overrides TOML (pdfs_train.plant.overrides): parsing, refusals, the round trip,
+"""PlantParams overrides TOML (pdfs_plant.overrides): parsing, refusals, the round trip,
 and the commands and config that take one (`pdfs plant sweep --plant`, `pdfs emulate --plant`,
 `task.plant_file`)."""
 
@@ -9,8 +9,8 @@ import json
 import pytest
 
 from pdfs_host import cli
-from pdfs_train.plant import PlantParams
-from pdfs_train.plant.overrides import (FIELD_RANGES, OverridesError, format_overrides, load_overrides,
+from pdfs_plant import PlantParams
+from pdfs_plant.overrides import (FIELD_RANGES, OverridesError, format_overrides, load_overrides,
                                         parse_overrides)
 
 

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from pdfs_train.plant import FishPlant, PlantParams
-from pdfs_train.plant.power import PowerModel
+from pdfs_plant import FishPlant, PlantParams
+from pdfs_plant.power import PowerModel
 
 
 def test_pose_wraps_yaw_as_the_array_path_does():

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from pdfs_train.plant import ImuModel, PlantParams, Tracker
-from pdfs_train.plant.power import PowerModel
-from pdfs_train.plant.sensors import G
+from pdfs_plant import ImuModel, PlantParams, Tracker
+from pdfs_plant.power import PowerModel
+from pdfs_plant.sensors import G
 
 
 def test_power_model_physics():

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from pdfs_train.plant import CycleRunner, FishPlant, PlantParams
-from pdfs_train.plant.wake import JONES_A, JONES_B, TailForce
+from pdfs_plant import CycleRunner, FishPlant, PlantParams
+from pdfs_plant.wake import JONES_A, JONES_B, TailForce
 
 A20 = math.radians(20.0)
 U_CRUISE = {2.0: 0.29, 4.0: 0.56}  # steady speeds at 20 deg (docs/plant.md table)

@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from pdfs_train.envs.plant_runner import CycleSim
-from pdfs_train.plant import Cpg
+from pdfs_plant import Cpg
 
 
 def test_cpg_phase_lags_convergence_and_masked_steps():

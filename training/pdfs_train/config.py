@@ -190,7 +190,7 @@ class TaskConfig:
         """The PlantParams of `plant_file` (None: the shipped plant)."""
         if not self.plant_file:
             return None
-        from pdfs_train.plant.overrides import load_overrides
+        from pdfs_plant.overrides import load_overrides
 
         return load_overrides(self.plant_file).params()
 
@@ -399,7 +399,7 @@ def _check(c: TrainConfig) -> None:
     need(1 <= c.refine.plant_shards <= c.ppo_refine.num_envs,
          f"refine.plant_shards must be in [1, ppo_refine.num_envs = {c.ppo_refine.num_envs}]")
     need(c.torch_threads >= 1, "torch_threads must be >= 1")
-    from pdfs_train.plant.flow import FlowSpec, FlowSpecError
+    from pdfs_plant.flow import FlowSpec, FlowSpecError
 
     need(1 <= len(c.refine.flows) <= c.ppo_refine.num_envs,
          f"refine.flows must hold 1 to ppo_refine.num_envs = {c.ppo_refine.num_envs} specs, "
@@ -411,7 +411,7 @@ def _check(c: TrainConfig) -> None:
                 FlowSpec.parse(spec)
             except FlowSpecError as exc:
                 raise ConfigError(f"{where}: {exc}") from None
-    from pdfs_train.plant.overrides import OverridesError
+    from pdfs_plant.overrides import OverridesError
 
     try:
         c.task.plant_params()

@@ -9,7 +9,7 @@ otherwise jumps to a uniform new frequency; amplitude and steering are redrawn w
 probabilities (steering half the time near zero, the policy's common case). A fraction
 `flow_fraction` of the episode groups runs under a flow perturbation (`flow_specs`).
 
-State s at a decision (`STATE_FIELDS`, all from the plant's ground truth):
+State s at a decision (`STATE_FIELDS`, pdfs_core.spec.state, all from the plant's ground truth):
   u_mean, v_mean, r_mean   body-frame mean velocities over the cycle just ended (m/s, rad/s)
   p_mean                   mean electrical power over that cycle (W)
   t_cyc                    its duration (s)
@@ -35,13 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
+from pdfs_core.spec.state import OUTPUT_FIELDS, STATE_FIELDS
 from pdfs_train.config import DatasetConfig, TrainConfig
 from pdfs_train.seeding import derive_seed, np_rng
 from pdfs_train.surrogate.modes import classify
 
 SCHEMA = "pdfs-dataset-1"
-STATE_FIELDS = ("u_mean", "v_mean", "r_mean", "p_mean", "t_cyc", "u_end", "v_end", "r_end")
-OUTPUT_FIELDS = tuple(f"d_{f}" for f in STATE_FIELDS) + ("dx", "dy", "dyaw")
 SPLIT_NAMES = ("train", "val", "test")
 
 

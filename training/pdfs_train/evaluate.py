@@ -39,12 +39,12 @@ class PolicyController:
 
 
 class Int8BoardController:
-    """The exported blob (`policy.bin`) through `pdfs_host.artifacts.int8_reference`: the
+    """The exported blob (`policy.bin`) through `pdfs_core.artifacts.int8_reference`: the
     board's integer arithmetic (contracts.md 6), equal to `firmware/src/core/policy.c` by the
     export's C checks, and the same on every CPU (NumPy int64 matmul and float32 steps)."""
 
     def __init__(self, blob_path, name: str = "policy_int8"):
-        from pdfs_host.artifacts import load_blob_file
+        from pdfs_core.artifacts import load_blob_file
 
         self.params = load_blob_file(blob_path).params
         self.name = name
@@ -53,7 +53,7 @@ class Int8BoardController:
         pass
 
     def __call__(self, obs: np.ndarray, new: np.ndarray) -> np.ndarray:
-        from pdfs_host.artifacts import int8_reference
+        from pdfs_core.artifacts import int8_reference
 
         return int8_reference.infer(self.params, np.asarray(obs, dtype=np.float32)).astype(np.float64)
 
@@ -149,7 +149,7 @@ def main(argv=None) -> int:
     import json
     import sys
 
-    from pdfs_host.errors import PdfsError
+    from pdfs_core.errors import PdfsError
     from pdfs_train.config import load_config
 
     parser = argparse.ArgumentParser(prog="python -m pdfs_train.evaluate", description=main.__doc__)

@@ -1,4 +1,5 @@
-"""Policy artifacts on the host side, torch-free (NumPy only).
+"""Policy artifacts, torch-free (NumPy only): shared by the host (`pdfs flash`, `pdfs doctor`)
+and the exporter (pdfs_train.export).
 
 - `blob`: the `pdfs-policy v1` binary blob (docs/contracts.md section 6): build, parse,
   validate. `pdfs flash` validates with it before writing anything to the board; the
@@ -8,7 +9,7 @@
   a blob holds (the same numbers the C kernel reads).
 """
 
-from pdfs_host.artifacts.blob import (  # noqa: F401
+from pdfs_core.artifacts.blob import (  # noqa: F401
     BlobError,
     BlobErrorCode,
     LayerParams,

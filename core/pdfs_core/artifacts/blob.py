@@ -37,13 +37,14 @@ from typing import Sequence
 
 import numpy as np
 
-from pdfs_host.errors import PdfsError
+from pdfs_core.errors import PdfsError
+from pdfs_core.spec import act_v1, obs_v1
 
 MAGIC = b"PDFP"
 FORMAT_VERSION = 1
 HEADER_SIZE = 64
 CRC_SIZE = 4
-SPEC_ID = "obs_v1"
+SPEC_ID = obs_v1.SPEC_ID
 SPEC_ID_FIELD = 16
 MAX_BYTES = 16384  # PDFS_POLICY_MAX_BYTES
 MAX_LAYERS = 6  # PDFS_POLICY_MAX_LAYERS
@@ -52,10 +53,6 @@ FIRMWARE_DIMS = (12, 64, 64, 3)  # PDFS_POLICY_DIMS
 FLAG_PER_CHANNEL = 0x1
 KNOWN_FLAGS = FLAG_PER_CHANNEL
 TABLE_SIZE = 256
-
-# act_v1 (contracts.md 2): physical gait = offset + gain * a (Hz, deg, deg)
-ACT_V1_OFFSET = (3.0, 20.0, 0.0)
-ACT_V1_GAIN = (2.0, 10.0, 10.0)
 
 _HEADER = struct.Struct("<4sHH16s8sH7HIIII")
 assert _HEADER.size == HEADER_SIZE
@@ -136,8 +133,9 @@ class PolicyParams:
     s_in: np.float32
     zp_in: int
     layers: list[LayerParams]
-    act_offset: np.ndarray = field(default_factory=lambda: np.array(ACT_V1_OFFSET, np.float32))
-    act_gain: np.ndarray = field(default_factory=lambda: np.array(ACT_V1_GAIN, np.float32))
+    # act_v1 (contracts.md 2): physical gait = offset + gain * a (Hz, deg, deg), the default map
+    act_offset: np.ndarray = field(default_factory=lambda: np.array(act_v1.OFFSET, np.float32))
+    act_gain: np.ndarray = field(default_factory=lambda: np.array(act_v1.GAIN, np.float32))
     per_channel: bool = False
     spec_id: str = SPEC_ID
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pdfs_host.errors import PdfsError
+from pdfs_core.errors import PdfsError
 
 ACT_MAX = 255
 """the largest activation magnitude any MLAS int16-pair kernel multiplies (u8 codes)"""

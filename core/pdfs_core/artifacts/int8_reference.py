@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pdfs_host.artifacts.blob import PolicyParams
+from pdfs_core.artifacts.blob import PolicyParams
 
 
 def requantize(values: np.ndarray, zero_point: int) -> np.ndarray:

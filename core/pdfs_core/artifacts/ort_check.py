@@ -5,7 +5,7 @@ on seeded random observations, with the CPU's int8 features beside the answer.
 `pdfs doctor` runs it on the shipped model; tests/export runs it natively and under
 `qemu-x86_64 -cpu Haswell` (a CPU without VNNI or AVX-512, whatever CPU the tests run on):
 
-    python -m pdfs_host.artifacts.ort_check models/policy_int8.onnx models/policy.bin -n 3000 --json
+    python -m pdfs_core.artifacts.ort_check models/policy_int8.onnx models/policy.bin -n 3000 --json
 
 The sessions are the exporter's: `ORT_ENABLE_ALL` (DQ -> Gemm -> Q fused into QGemm, the
 arithmetic of contracts.md 6) and one thread. onnxruntime is a host dependency.
@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pdfs_host import cpu_features
-from pdfs_host.artifacts import int8_reference
-from pdfs_host.artifacts.blob import load_blob_file
-from pdfs_host.errors import PdfsError
+from pdfs_core import cpu_features
+from pdfs_core.artifacts import int8_reference
+from pdfs_core.artifacts.blob import load_blob_file
+from pdfs_core.errors import PdfsError
 
 ORT_OPT_LEVEL_NAME = "ORT_ENABLE_ALL"
 INPUT_NAME = "obs"
@@ -56,7 +56,7 @@ def compare(int8_onnx, blob, n: int = 20_000, seed: int = 0) -> dict:
     "onnxruntime"} for the int8 model against the reference of the blob (a path or bytes)."""
     import onnxruntime as ort
 
-    from pdfs_host.artifacts.blob import parse_blob
+    from pdfs_core.artifacts.blob import parse_blob
 
     parsed = parse_blob(blob) if isinstance(blob, bytes) else load_blob_file(blob)
     rng = np.random.default_rng(seed)
@@ -83,7 +83,7 @@ def compare(int8_onnx, blob, n: int = 20_000, seed: int = 0) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m pdfs_host.artifacts.ort_check", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m pdfs_core.artifacts.ort_check", description=__doc__.split("\n\n")[0])
     parser.add_argument("int8_onnx", type=Path)
     parser.add_argument("blob", type=Path)
     parser.add_argument("-n", type=int, default=20_000, help="random observations (default 20000)")

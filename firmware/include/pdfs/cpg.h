@@ -10,6 +10,8 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "pdfs/act_v1.h"
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -22,12 +24,12 @@ extern "C" {
 #define PDFS_CPG_LAG 1.04719755f        /* pi/3: each joint lags the one ahead by this */
 #define PDFS_CPG_REST_EPS 1e-3f
 
-/* Enforced on every gait, whatever its source (act_v1 ranges). */
-#define PDFS_GAIT_F_MIN 1.0f
-#define PDFS_GAIT_F_MAX 5.0f
-#define PDFS_GAIT_A_MIN_DEG 10.0f
-#define PDFS_GAIT_A_MAX_DEG 30.0f
-#define PDFS_GAIT_B_MAX_DEG 10.0f
+/* Enforced on every gait, whatever its source (act_v1 ranges, pdfs/act_v1.h). */
+#define PDFS_GAIT_F_MIN PDFS_ACT_V1_F_MIN
+#define PDFS_GAIT_F_MAX PDFS_ACT_V1_F_MAX
+#define PDFS_GAIT_A_MIN_DEG PDFS_ACT_V1_A_MIN_DEG
+#define PDFS_GAIT_A_MAX_DEG PDFS_ACT_V1_A_MAX_DEG
+#define PDFS_GAIT_B_MAX_DEG PDFS_ACT_V1_B_MAX_DEG
 
 typedef struct {
     float freq_hz; /* F */

@@ -10,6 +10,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "pdfs/act_v1.h"
 #include "pdfs/err.h"
 
 #ifdef __cplusplus
@@ -118,13 +119,13 @@ enum {
     PDFS_DECIDED_HELD_LATE = 4,
 };
 
-/* gait ranges on the wire (act_v1 / protocol.md SET_GAIT) */
-#define PDFS_FREQ_MHZ_MIN 1000
-#define PDFS_FREQ_MHZ_MAX 5000
-#define PDFS_AMP_CDEG_MIN 1000
-#define PDFS_AMP_CDEG_MAX 3000
-#define PDFS_BIAS_CDEG_MIN (-1000)
-#define PDFS_BIAS_CDEG_MAX 1000
+/* gait ranges on the wire (act_v1 / protocol.md SET_GAIT; pdfs/act_v1.h) */
+#define PDFS_FREQ_MHZ_MIN PDFS_ACT_V1_FREQ_MHZ_MIN
+#define PDFS_FREQ_MHZ_MAX PDFS_ACT_V1_FREQ_MHZ_MAX
+#define PDFS_AMP_CDEG_MIN PDFS_ACT_V1_AMP_CDEG_MIN
+#define PDFS_AMP_CDEG_MAX PDFS_ACT_V1_AMP_CDEG_MAX
+#define PDFS_BIAS_CDEG_MIN PDFS_ACT_V1_BIAS_CDEG_MIN
+#define PDFS_BIAS_CDEG_MAX PDFS_ACT_V1_BIAS_CDEG_MAX
 #define PDFS_HORIZON_MS_MIN 1000u
 #define PDFS_HORIZON_MS_MAX 120000u
 

@@ -2,19 +2,21 @@
 #include <math.h>
 
 #include "control_internal.h"
+#include "pdfs/act_v1.h"
 
+/* the act_v1 map, generated from core/pdfs_core/spec/act_v1.py (pdfs/act_v1.h) */
 void pdfs_action_to_gait(const float a[3], pdfs_gait_t *g)
 {
-    g->freq_hz = 3.0f + 2.0f * a[0];
-    g->amp_rad = (20.0f + 10.0f * a[1]) * DEG2RAD;
-    g->bias_rad = (10.0f * a[2]) * DEG2RAD;
+    g->freq_hz = PDFS_ACT_V1_OFFSET_F + PDFS_ACT_V1_GAIN_F * a[0];
+    g->amp_rad = (PDFS_ACT_V1_OFFSET_A + PDFS_ACT_V1_GAIN_A * a[1]) * DEG2RAD;
+    g->bias_rad = (PDFS_ACT_V1_OFFSET_B + PDFS_ACT_V1_GAIN_B * a[2]) * DEG2RAD;
 }
 
 void pdfs_gait_to_action(const pdfs_gait_t *g, float a[3])
 {
-    a[0] = (g->freq_hz - 3.0f) * 0.5f;
-    a[1] = (g->amp_rad * RAD2DEG - 20.0f) * 0.1f;
-    a[2] = (g->bias_rad * RAD2DEG) * 0.1f;
+    a[0] = (g->freq_hz - PDFS_ACT_V1_OFFSET_F) * PDFS_ACT_V1_INV_GAIN_F;
+    a[1] = (g->amp_rad * RAD2DEG - PDFS_ACT_V1_OFFSET_A) * PDFS_ACT_V1_INV_GAIN_A;
+    a[2] = (g->bias_rad * RAD2DEG - PDFS_ACT_V1_OFFSET_B) * PDFS_ACT_V1_INV_GAIN_B;
 }
 
 /* the active policy's own action map (act_offset + act_gain * a), act_v1 without one */

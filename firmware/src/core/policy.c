@@ -1,8 +1,8 @@
 /*
  * On-board int8 policy: blob validation and the int8 kernel (pdfs/policy.h).
  * Format and arithmetic: docs/contracts.md section 6 ("pdfs-policy v1"); the Python twins
- * are host/pdfs_host/artifacts/blob.py (same checks, same order, same error codes) and
- * host/pdfs_host/artifacts/int8_reference.py (same arithmetic, bit for bit).
+ * are core/pdfs_core/artifacts/blob.py (same checks, same order, same error codes) and
+ * core/pdfs_core/artifacts/int8_reference.py (same arithmetic, bit for bit).
  *
  * Arithmetic (each step float32 or int32, as onnxruntime's QGemm/MLAS computes it):
  *   z  = clamp((x - mean) * inv_std, -clip, clip)

@@ -44,13 +44,15 @@ class Check:
 PYTHON_PACKAGES = [
     ("numpy", True, "host maths"),
     ("pyserial", True, "serial link to the board"),
-    ("onnx", True, "policy artifacts"),
     ("onnxruntime", True, "policy reference inference"),
-    ("mujoco", True, "reference plant / emulator"),
     ("mcap", True, "trial logs"),
     ("matplotlib", True, "plots"),
-    ("gymnasium", True, "environment API"),
+    ("click", True, "command line"),
     ("platformio", True, "firmware builds"),
+    ("mujoco", False, "reference plant / emulator (extra: plant)"),
+    ("scipy", False, "plant fit (extra: plant)"),
+    ("onnx", False, "policy export (extra: train)"),
+    ("gymnasium", False, "environment API (extra: train)"),
     ("torch", False, "training (extra: train)"),
     ("stable-baselines3", False, "training (extra: train)"),
     ("pytest", False, "tests (extra: dev)"),
@@ -187,7 +189,7 @@ ORT_CHECK_INPUTS = 5000
 
 def check_cpu_int8() -> list[Check]:
     """The CPU's int8 features, and onnxruntime vs the int8 reference on the shipped model."""
-    from pdfs_host import cpu_features
+    from pdfs_core import cpu_features
 
     feats = cpu_features.int8_features()
     checks = [Check("cpu int8", True, cpu_features.describe(feats), False, "")]
@@ -198,7 +200,7 @@ def check_cpu_int8() -> list[Check]:
                             "run from a checkout that has models/"))
         return checks
     try:
-        from pdfs_host.artifacts import ort_check
+        from pdfs_core.artifacts import ort_check
 
         res = ort_check.compare(int8_onnx, blob, n=ORT_CHECK_INPUTS, seed=0)
     except (ImportError, PdfsError) as exc:
@@ -243,7 +245,7 @@ def run(args) -> int:
     checks = run_checks()
     missing = [c for c in checks if c.required and not c.ok]
     if args.json:
-        from pdfs_host import cpu_features
+        from pdfs_core import cpu_features
 
         print(json.dumps({"version": __version__, "deploy_complete": not missing,
                           "cpu_int8": cpu_features.int8_features(),

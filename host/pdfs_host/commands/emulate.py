@@ -26,7 +26,7 @@ file across runs (--flash).
 
 EPILOG_TAIL = """
 
-FLOW: the plant's flow perturbations (pdfs_train.plant.FlowSpec; docs/plant.md), a comma
+FLOW: the plant's flow perturbations (pdfs_plant.FlowSpec; docs/plant.md), a comma
 list of: inflow=U (mean current, m/s, towards -x), lateral=F[:AMP] (wave-maker, Hz, m/s),
 gust=FRAC[:PERIOD] (random gusts of +-FRAC of the inflow), jet=T0:DUR[:SPEED[:X0:WIDTH]] (a
 cross-flow jet; T0 in seconds of the emulator's virtual time since it started; with X0:WIDTH a
@@ -197,7 +197,7 @@ def run(args) -> int:
 
     faults = FaultSpec.parse(args.faults)
     if args.flow:
-        from pdfs_train.plant import FlowSpec, FlowSpecError
+        from pdfs_plant import FlowSpec, FlowSpecError
         try:
             FlowSpec.parse(args.flow)
         except (FlowSpecError, ValueError) as exc:

@@ -84,7 +84,7 @@ def run(args) -> int:
 
 def check_blob_for_board(data: bytes, info: m.Info, source: str | None = None):
     """Parse and validate the blob against the board's compiled shape, spec and size limit."""
-    from pdfs_host.artifacts.blob import parse_blob
+    from pdfs_core.artifacts.blob import parse_blob
 
     dims = tuple(info.dims[: info.n_layers + 1])
     return parse_blob(data, expected_dims=dims, spec_id=info.spec_id, max_bytes=info.max_policy_bytes,

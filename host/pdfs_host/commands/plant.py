@@ -1,4 +1,4 @@
-"""`pdfs plant`: the reference plant (training/pdfs_train/plant, docs/plant.md).
+"""`pdfs plant`: the reference plant (plant/pdfs_plant, docs/plant.md).
 
     pdfs plant sweep [--json] [--f LIST] [--amp LIST] [--duration S] [--seed N] [--flow SPEC] [--plant FILE]
     pdfs plant fit LOG... --out FILE [--json] [--flow SPEC] [--params LIST] [--plant FILE] [--seed N]
@@ -8,7 +8,7 @@ and prints speed, electrical power, cost of transport and Strouhal number: a tab
 or with --json a JSON list of rows (f_hz, amp_deg, speed_m_s, speed_bl_s, power_w, cot,
 strouhal, tail_pp_m, head_yaw_pp_deg, joint_amp_deg, settled). Progress goes to stderr.
 
-`fit` identifies the plant's uncertain constants from trial logs (pdfs_train.plant.fit): each
+`fit` identifies the plant's uncertain constants from trial logs (pdfs_plant.fit): each
 log's joint setpoints are replayed through the plant and the mismatch in tracked motion, IMU
 and power is minimised; it prints each value with its uncertainty, the residuals before and
 after, and writes a PlantParams overrides TOML (`--json`: the same as one JSON document).
@@ -96,9 +96,9 @@ def run_sweep(args) -> int:
                         hint="give at least 2 s of steady swimming (default 8)", exit_code=2)
     if args.seed < 0:
         raise PdfsError(f"--seed {args.seed} is negative", hint="give a non-negative integer", exit_code=2)
-    from pdfs_train.plant import FlowSpec
-    from pdfs_train.plant.flow import FlowSpecError
-    from pdfs_train.plant.sweep import format_table, sweep
+    from pdfs_plant import FlowSpec
+    from pdfs_plant.flow import FlowSpecError
+    from pdfs_plant.sweep import format_table, sweep
 
     try:
         flow = FlowSpec.parse(args.flow)
@@ -121,7 +121,7 @@ def _plant_params(path):
     """PlantParams from an overrides file (None: the shipped plant); one error line if bad."""
     if path is None:
         return None
-    from pdfs_train.plant.overrides import OverridesError, load_overrides
+    from pdfs_plant.overrides import OverridesError, load_overrides
 
     try:
         return load_overrides(path).params()
@@ -140,10 +140,10 @@ def run_fit(args) -> int:
     except ImportError:
         raise PdfsError("`pdfs plant fit` needs scipy", hint="run `bash scripts/setup.sh` (installs the train extra)") from None
     from pdfs_host.log_series import series_from_log
-    from pdfs_train.plant import FlowSpec
-    from pdfs_train.plant.fit import BIAS_NAMES, FIT_DEFAULT, FITTABLE, UNITS, fit
-    from pdfs_train.plant.flow import FlowSpecError
-    from pdfs_train.plant.overrides import format_overrides
+    from pdfs_plant import FlowSpec
+    from pdfs_plant.fit import BIAS_NAMES, FIT_DEFAULT, FITTABLE, UNITS, fit
+    from pdfs_plant.flow import FlowSpecError
+    from pdfs_plant.overrides import format_overrides
 
     names = list(FIT_DEFAULT) if args.params is None else [n.strip() for n in args.params.split(",") if n.strip()]
     bad = [n for n in names if n not in FITTABLE]

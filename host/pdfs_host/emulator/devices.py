@@ -13,7 +13,7 @@
   (sensor <- body) applied to the plant's body-frame specific force and angular rate.
 
 The battery (open-circuit voltage, internal resistance: the bus voltage sags under load) is
-part of the plant's electrical model (pdfs_train.plant.power.PowerModel.bus); the emulator
+part of the plant's electrical model (pdfs_plant.power.PowerModel.bus); the emulator
 uses it as it is.
 """
 

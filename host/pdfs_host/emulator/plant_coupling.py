@@ -1,4 +1,4 @@
-"""The emulated fish's body: the reference plant (pdfs_train.plant) with the devices the
+"""The emulated fish's body: the reference plant (pdfs_plant) with the devices the
 firmware touches. Servo pulses in, sensor values out.
 
 - servo pulse widths -> `devices.ServoBank` (the servos' own mapping) -> plant setpoints;
@@ -25,8 +25,8 @@ START_POSE = (1.0, 0.5, 0.3)
 
 
 def derive_seed(seed: int, purpose: str) -> int:
-    """The project's one seeding path (pdfs_train.seeding), for the emulator's streams."""
-    from pdfs_train.seeding import derive_seed as _derive
+    """The project's one seeding path (pdfs_core.seeding), for the emulator's streams."""
+    from pdfs_core.seeding import derive_seed as _derive
 
     return _derive(int(seed), f"emulator.{purpose}")
 
@@ -39,10 +39,10 @@ class PlantCoupling:
         biases ({"accel_bias_m_s2": 3 floats, "gyro_bias_rad_s": 3 floats}, either optional: an
         overrides file's [imu] table) in place of the ones the IMU model draws from the seed."""
         try:
-            from pdfs_train.plant import FishPlant, FlowSpec, ImuModel, PlantParams, Tracker
-            from pdfs_train.plant.power import PowerModel
+            from pdfs_plant import FishPlant, FlowSpec, ImuModel, PlantParams, Tracker
+            from pdfs_plant.power import PowerModel
         except ImportError as exc:
-            raise PdfsError(f"the reference plant (pdfs_train.plant) cannot be loaded: {exc}",
+            raise PdfsError(f"the reference plant (pdfs_plant) cannot be loaded: {exc}",
                             hint="run `bash scripts/setup.sh` (installs mujoco and the training package)") from exc
 
         flow_spec = FlowSpec.parse(flow) if flow else None

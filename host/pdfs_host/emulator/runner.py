@@ -99,7 +99,7 @@ class EmulatorOptions:
     tx_capture: Path | None = None
     start_pose: tuple[float, float, float] = START_POSE
     library: Path | None = None             # None: located/built by firmware_lib
-    plant: Path | None = None               # PlantParams overrides TOML (pdfs_train.plant.overrides)
+    plant: Path | None = None               # PlantParams overrides TOML (pdfs_plant.overrides)
 
 
 class _Output:
@@ -530,7 +530,7 @@ def _plant_overrides(path: Path | None):
     """The overrides file's content (PlantParams values, [imu] biases), or None."""
     if path is None:
         return None
-    from pdfs_train.plant.overrides import OverridesError, load_overrides
+    from pdfs_plant.overrides import OverridesError, load_overrides
 
     try:
         ov = load_overrides(path)

@@ -1,6 +1,6 @@
 /* plant_step.c: the reference plant's stepping loop and explicit force model in C.
  *
- * The same model as the Python engine of training/pdfs_train/plant/ (model.py
+ * The same model as the Python engine of plant/pdfs_plant/ (model.py
  * `_Engine.step_one` and `_update_force_one`, wake.py `TailForce.update_one`, power.py
  * `PowerModel.total_power_rows`, flow.py `FlowField.velocity`), written formula by formula
  * in the same operation order, so that the two agree to float rounding: with

@@ -1,4 +1,5 @@
-"""Observation spec `obs_v1` (docs/contracts.md section 5), the formulas the firmware's
+"""Observation spec `obs_v1` (docs/contracts.md section 5; names and ranges in
+pdfs_core.spec.obs_v1), the formulas the firmware's
 `firmware/src/core/obs.c` computes, for NumPy arrays (plant environment) and torch tensors
 (surrogate environment) alike. Every function is elementwise over a leading batch axis.
 
@@ -12,12 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-OBS_DIM = 12
-OBS_NAMES = ("tgt_fwd", "tgt_lat", "u_cyc", "v_cyc", "r_cyc", "t_left", "p_cyc",
-             "a_prev0", "a_prev1", "a_prev2", "t_cyc", "fix_age")
-SPEC_ID = "obs_v1"
-FIX_AGE_MAX = 2.0
-"""fix_age saturates here (s), and is this when there is no fix yet"""
+from pdfs_core.spec.obs_v1 import FIX_AGE_MAX, OBS_DIM, SPEC_ID  # noqa: F401
+from pdfs_core.spec.obs_v1 import NAMES as OBS_NAMES  # noqa: F401
 
 
 def _xp(x):

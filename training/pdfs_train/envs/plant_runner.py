@@ -1,9 +1,9 @@
-"""CycleSim: N fish on the reference plant (`pdfs_train.plant.PlantBatch`), one CPG cycle per
+"""CycleSim: N fish on the reference plant (`pdfs_plant.PlantBatch`), one CPG cycle per
 call, with the board's timing: CPG cpg_v1 at 1 kHz, servo setpoints refreshed at 200 Hz (the
 firmware's servo_rate_hz default) and held in between, IMU and power sampled at 100 Hz, the
 tracker at 50 Hz with latency, noise and dropouts.
 
-The CPG is the plant's `pdfs_train.plant.Cpg` (cpg_v1 in NumPy, float64, checked against the
+The CPG is the plant's `pdfs_plant.Cpg` (cpg_v1 in NumPy, float64, checked against the
 firmware's cpg.c by spec/vectors/cpg_v1.json), stepped with a per-fish mask: fish end their
 cycles at different steps, so each fish's oscillator stops exactly at its own wrap. Decisions
 are applied at the wrap step itself (contracts.md 4, `Cpg.apply_action`), so training never
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pdfs_train.dataset import STATE_FIELDS
+from pdfs_core.spec.state import STATE_FIELDS
 
 SERVO_MS = 5          # 200 Hz servo refresh
 SAMPLE_MS = 10        # 100 Hz IMU / power
@@ -46,7 +46,7 @@ class CycleSim:
                  settle_s: float = 0.5, tracker_noise_m: float = 0.002, tracker_noise_yaw: float = 0.01,
                  tracker_latency_s: float = 0.03, tracker_dropout: float = 0.02, gyro_noise: float = 0.005,
                  gyro_bias_std: float = 0.005, max_cycle_s: float = 3.0):
-        from pdfs_train.plant import Cpg, PlantBatch, PlantParams
+        from pdfs_plant import Cpg, PlantBatch, PlantParams
 
         self.n = int(n)
         self.params = params or PlantParams()

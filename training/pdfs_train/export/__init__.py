@@ -11,7 +11,7 @@ Modules (torch is imported only where a checkpoint or the torch policy is touche
 - `c_check`: the C kernel built for the host, run on the vectors.
 - `pipeline`: all of it, as `pdfs export` runs it.
 
-The NumPy int8 reference and the blob format live in `pdfs_host.artifacts` (torch-free, so
+The NumPy int8 reference and the blob format live in `pdfs_core.artifacts` (torch-free, so
 the host uses the same code).
 """
 

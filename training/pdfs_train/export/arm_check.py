@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pdfs_host.errors import PdfsError
+from pdfs_core.errors import PdfsError
 from pdfs_train.export.c_check import repo_root
 
 CC = "arm-none-eabi-gcc"

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pdfs_host.errors import PdfsError
+from pdfs_core.errors import PdfsError
 
 SOURCES = ("firmware/tools/policy_check/policy_check.c", "firmware/src/core/policy.c", "firmware/src/core/crc.c")
 CFLAGS = ("-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", "-DPDFS_TARGET_HOST=1")

@@ -27,27 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pdfs_host.errors import PdfsError
+from pdfs_core.errors import PdfsError
+from pdfs_core.spec.obs_v1 import CYCLE_FEATURES, OBS_DIM, RANGES as OBS_V1_RANGES  # noqa: F401 (checkpoint.py reads them here)
 
-OBS_DIM = 12
-
-# (name, low, high, unit, where the range comes from) -- obs_v1, contracts.md 5
-OBS_V1_RANGES = (
-    ("tgt_fwd", -0.5, 2.5, "m", "targets 0.5-2.0 m ahead (TaskConfig), approach and overshoot"),
-    ("tgt_lat", -0.6, 0.6, "m", "lateral target offset up to 0.3 m, plus drift"),
-    ("u_cyc", -0.1, 0.5, "m/s", "0.5-1.5 body lengths/s forward (0.13-0.38 m/s), noise, backing"),
-    ("v_cyc", -0.15, 0.15, "m/s", "body-frame lateral slip"),
-    ("r_cyc", -1.5, 1.5, "rad/s", "turning with a +-10 deg steering bias"),
-    ("t_left", 0.0, 20.0, "s", "horizons 5-20 s"),
-    ("p_cyc", 0.0, 6.0, "W", "three servos, mean electrical power"),
-    ("a_prev0", -1.0, 1.0, "1", "previous action, freq"),
-    ("a_prev1", -1.0, 1.0, "1", "previous action, amp"),
-    ("a_prev2", -1.0, 1.0, "1", "previous action, steer"),
-    ("t_cyc", 0.2, 1.0, "s", "cycle of a 1-5 Hz gait"),
-    ("fix_age", 0.0, 0.2, "s", "50 Hz tracker with 30 ms latency (2 s before the first fix)"),
-)
 TRIAL_START_FRACTION = 0.05
-_CYCLE_FEATURES = (2, 3, 4, 6, 7, 8, 9, 10)  # 0 at trial start (contracts.md 5)
 WIDE_FRACTION = 0.1
 WIDE_SIGMAS = 8.0
 
@@ -68,7 +51,7 @@ def sample_obs_v1(n: int, rng: np.random.Generator) -> np.ndarray:
     k = int(start.sum())
     if k:
         rows = obs[start]
-        rows[:, list(_CYCLE_FEATURES)] = 0.0
+        rows[:, list(CYCLE_FEATURES)] = 0.0
         rows[:, 5] = rng.uniform(5.0, 20.0, size=k)  # t_left = the horizon
         rows[:, 11] = np.where(rng.random(k) < 0.5, 2.0, rows[:, 11])  # no fix yet: 2 s
         obs[start] = rows

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 
-from pdfs_host.artifacts.blob import ParsedBlob
+from pdfs_core.artifacts.blob import ParsedBlob
 from pdfs_train.export.vectors import c_bytes
 
 MAX_CONFIG_LINES = 60

@@ -29,10 +29,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pdfs_host.errors import PdfsError
+from pdfs_core.errors import PdfsError
+from pdfs_core.spec import obs_v1
 
 FORMAT = "pdfs-ckpt-1"
-SPEC_ID = "obs_v1"
+SPEC_ID = obs_v1.SPEC_ID
 DIMS = (12, 64, 64, 3)
 ACTOR_KEYS = ("0.weight", "0.bias", "2.weight", "2.bias", "4.weight", "4.bias")
 UNTRAINED_STAGE = "untrained"

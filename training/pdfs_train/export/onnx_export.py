@@ -17,8 +17,8 @@ import warnings
 import numpy as np
 import onnx
 
-from pdfs_host.artifacts.blob import ACT_V1_GAIN, ACT_V1_OFFSET
-from pdfs_host.errors import PdfsError
+from pdfs_core.errors import PdfsError
+from pdfs_core.spec import act_v1
 from pdfs_train.export import EXPORTER_NAME, EXPORTER_VERSION
 
 OPSET = 17
@@ -31,13 +31,9 @@ GRAPH_OPS = ("Sub", "Mul", "Clip", "Gemm", "Tanh", "Gemm", "Tanh", "Gemm", "Clip
 ONNX_VS_TORCH_TOLERANCE = 1e-5
 
 ACTION_MAP = {
-    "spec": "act_v1",
+    "spec": act_v1.SPEC_ID,
     "clip": [-1.0, 1.0],
-    "fields": [
-        {"index": 0, "name": "freq", "unit": "Hz", "offset": ACT_V1_OFFSET[0], "gain": ACT_V1_GAIN[0], "range": [1.0, 5.0]},
-        {"index": 1, "name": "amp", "unit": "deg", "offset": ACT_V1_OFFSET[1], "gain": ACT_V1_GAIN[1], "range": [10.0, 30.0]},
-        {"index": 2, "name": "steer", "unit": "deg", "offset": ACT_V1_OFFSET[2], "gain": ACT_V1_GAIN[2], "range": [-10.0, 10.0]},
-    ],
+    "fields": act_v1.fields(),
 }
 
 

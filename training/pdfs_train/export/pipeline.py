@@ -26,9 +26,9 @@ from typing import Callable
 
 import numpy as np
 
-from pdfs_host.artifacts import int8_bounds, int8_reference
-from pdfs_host.artifacts.blob import pack_blob, parse_blob
-from pdfs_host.errors import PdfsError
+from pdfs_core.artifacts import int8_bounds, int8_reference
+from pdfs_core.artifacts.blob import pack_blob, parse_blob
+from pdfs_core.errors import PdfsError
 from pdfs_train.export import EXPORTER_NAME, EXPORTER_VERSION, c_check, calibration, cheader, manifest, onnx_export
 from pdfs_train.export import quantize as quant
 from pdfs_train.export import vectors as vec

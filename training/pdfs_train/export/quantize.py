@@ -13,7 +13,7 @@ Every session here is made by `session()` with `ORT_OPT_LEVEL` and one thread.
 
 The 7-bit weights are what makes the answer the same on every CPU: without VNNI, MLAS adds
 two u8 x s8 products in a saturating int16, and 8-bit weights overflow it
-(`pdfs_host.artifacts.int8_bounds` has the derivation; the exporter checks the bound on every
+(`pdfs_core.artifacts.int8_bounds` has the derivation; the exporter checks the bound on every
 model it writes).
 
 `extract_params` reads the quantized graph back into `PolicyParams` (the blob's numbers):
@@ -35,10 +35,11 @@ import onnx
 import onnxruntime as ort
 from onnx import TensorProto, helper, numpy_helper
 
-from pdfs_host.artifacts import ort_check
-from pdfs_host.artifacts.ort_check import run, session  # noqa: F401 (the exporter's sessions: ORT_ENABLE_ALL, one thread)
-from pdfs_host.artifacts.blob import ACT_V1_GAIN, ACT_V1_OFFSET, LayerParams, PolicyParams
-from pdfs_host.errors import PdfsError
+from pdfs_core.artifacts import ort_check
+from pdfs_core.artifacts.ort_check import run, session  # noqa: F401 (the exporter's sessions: ORT_ENABLE_ALL, one thread)
+from pdfs_core.artifacts.blob import LayerParams, PolicyParams
+from pdfs_core.errors import PdfsError
+from pdfs_core.spec import act_v1
 from pdfs_train.export.onnx_export import INPUT_NAME, OPSET, read_metadata, set_metadata
 
 ORT_VERSION = ort.__version__
@@ -274,7 +275,7 @@ def extract_params(int8_onnx: bytes) -> PolicyParams:
         s_in=s_in,
         zp_in=zp_in,
         layers=layers,
-        act_offset=np.array(ACT_V1_OFFSET, np.float32),
-        act_gain=np.array(ACT_V1_GAIN, np.float32),
+        act_offset=np.array(act_v1.OFFSET, np.float32),
+        act_gain=np.array(act_v1.GAIN, np.float32),
         per_channel=per_channel,
     )

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pdfs_train import cbuild
+from pdfs_core import cbuild
 from pdfs_train.ppo.agent import Adam, Agent
 
 SOURCE = Path(__file__).resolve().parent / "csrc" / "ppo_step.c"
@@ -52,13 +52,13 @@ def _compiler() -> str:
 
 
 def _cpu_id() -> str:
-    """What -march=native compiles for: the CPUID features (pdfs_host.cpu_features reads the
+    """What -march=native compiles for: the CPUID features (pdfs_core.cpu_features reads the
     instruction itself, so a process under qemu-user gets the emulated CPU's, where the host's
     /proc/cpuinfo would name the host's and a library built for it could fault), plus the
     /proc/cpuinfo lines where there is no CPUID (arm64)."""
     parts = []
     try:
-        from pdfs_host import cpu_features
+        from pdfs_core import cpu_features
 
         parts.append(repr(sorted(cpu_features.int8_features().items())))
     except Exception as e:  # the cache key only: never fail the build over it
