@@ -1,4 +1,6 @@
-"""Environments: obs_v1 features, the task and reward, the surrogate and plant vector envs.
+"""Environments: obs_v1 features, the task and reward, the surrogate and plant vector envs,
+and their single-fish faces registered with Gymnasium on import (`pdfs/FishPlant-v0`,
+`pdfs/FishSurrogate-v0`: pdfs_train.envs.single).
 
 `rollout_observations(policy, n, seed)` is what the exporter calibrates the int8 model on:
 raw obs_v1 rows from trials of `policy` on the reference plant (task distribution of the
@@ -6,6 +8,10 @@ default TaskConfig, still water).
 """
 
 from __future__ import annotations
+
+from pdfs_train.envs.single import register as _register_gymnasium_envs
+
+_register_gymnasium_envs()
 
 
 def rollout_observations(policy, n: int, seed: int, num_envs: int = 64):
