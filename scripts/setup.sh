@@ -7,7 +7,8 @@
 #      qemu-system-arm (the board ELF under QEMU: `pdfs emulate --qemu`, tests/qemu)
 #      (installed only when dpkg says they are missing; `apt-get update` only when apt
 #      cannot find one of them)
-#   2. .venv (created if missing) with `pip install -e '.[train,dev,ray]'`, re-run only when
+#   2. .venv (created if missing) with `pip install -e '.[plant,train,dev,ray]'` (every extra:
+#      the tests need them all; README "Install" says which brings what), re-run only when
 #      pyproject.toml changed (stamp: .venv/.pdfs-setup-stamp) or the install is broken
 #   3. PlatformIO's core package tool-scons, provisioned offline (scripts/pio_offline.py)
 #
@@ -74,15 +75,15 @@ installed_ok() {
   # the editable install points at this checkout and the console script exists
   [ -x "$VENV/bin/pdfs" ] && [ -x "$VENV/bin/pio" ] && "$VENV/bin/python" - "$ROOT" <<'PY' 2>/dev/null
 import os, sys
-import pdfs_host, pdfs_train
+import pdfs_core, pdfs_host, pdfs_plant, pdfs_train
 root = os.path.realpath(sys.argv[1])
-ok = all(os.path.realpath(m.__file__).startswith(root + os.sep) for m in (pdfs_host, pdfs_train))
+ok = all(os.path.realpath(m.__file__).startswith(root + os.sep) for m in (pdfs_core, pdfs_plant, pdfs_host, pdfs_train))
 sys.exit(0 if ok else 1)
 PY
 }
 if [ "$want" != "$have" ] || ! installed_ok; then
-  say "pip install -e '.[train,dev,ray]' (pyproject.toml changed or install incomplete)"
-  "$VENV/bin/python" -m pip install --progress-bar off -q -e ".[train,dev,ray]"
+  say "pip install -e '.[plant,train,dev,ray]' (pyproject.toml changed or install incomplete)"
+  "$VENV/bin/python" -m pip install --progress-bar off -q -e ".[plant,train,dev,ray]"
   installed_ok || die "the editable install of pdfs does not import from $ROOT"
   echo "$want" > "$STAMP"
 else

@@ -28,6 +28,7 @@ import time
 from dataclasses import asdict, dataclass
 from typing import Callable
 
+from pdfs_core.spec import obs_v1
 from pdfs_host.arrival import ArrivalOrder
 from pdfs_host.errors import PdfsError
 from pdfs_host.protocol import codes
@@ -35,7 +36,7 @@ from pdfs_host.protocol import messages as m
 from pdfs_host.protocol.framing import PROTOCOL_VERSION, FrameDecoder
 from pdfs_host.transport import Transport
 
-SUPPORTED_SPEC = "obs_v1"
+SUPPORTED_SPEC = obs_v1.SPEC_ID
 REPLY_TYPES = (m.Ack, m.Nack, m.Info, m.ParamValue, m.Health)
 
 Listener = Callable[[m.Message, int, float], None]

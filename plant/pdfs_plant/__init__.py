@@ -1,4 +1,5 @@
-"""The reference plant (issue #4): the paper's 3-joint fish in MuJoCo, numpy + mujoco only.
+"""The reference plant (issue #4): the paper's 3-joint fish in MuJoCo, numpy + mujoco only
+(and pdfs_core; never torch, pdfs_host or pdfs_train: tests/test_import_direction.py).
 
     from pdfs_plant import PlantParams, FishPlant, PlantBatch, FlowSpec, Cpg
 """

@@ -10,6 +10,8 @@ import json
 import os
 from pathlib import Path
 
+from pdfs_core.spec import act_v1
+
 FORMAT = "pdfs-manifest-1"
 
 KINDS = {
@@ -43,7 +45,7 @@ def manifest(base: Path, files: list[Path], prov: dict, checks: dict) -> str:
         "format": FORMAT,
         "untrained": prov["untrained"],
         "spec_id": prov["spec_id"],
-        "act_spec": "act_v1",
+        "act_spec": act_v1.SPEC_ID,
         "dims": list(prov["dims"]),
         "command": prov["command"],
         "generator": prov["generator"],

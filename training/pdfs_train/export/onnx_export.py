@@ -85,7 +85,7 @@ def metadata(ckpt) -> dict[str, str]:
     mean, inv_std = ckpt.normalisation()
     return {
         "pdfs.spec_id": ckpt.spec_id,
-        "pdfs.act_spec": "act_v1",
+        "pdfs.act_spec": act_v1.SPEC_ID,
         "pdfs.dims": json.dumps([12, 64, 64, 3]),
         "pdfs.obs_mean": _json_floats(mean),
         "pdfs.obs_inv_std": _json_floats(inv_std),

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from pdfs_core.spec import obs_v1
 from pdfs_train.config import PPOConfig
 from pdfs_train.ppo.agent import Adam, Agent, clip_grad_norm_
 from pdfs_train.ppo.ckernel import CKernelUnavailable, CStep
@@ -204,7 +205,7 @@ class PPO:
         return {
             "format": "pdfs-ckpt-1",
             "config": config,
-            "spec_id": "obs_v1",
+            "spec_id": obs_v1.SPEC_ID,
             "actor": self.agent.actor_module().state_dict(),
             "log_std": self.agent.p["log_std"].detach().clone(),
             "critic": self.agent.critic_module().state_dict(),
