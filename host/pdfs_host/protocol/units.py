@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import math
 
+from pdfs_core.spec import act_v1
+
 G = 9.80665  # standard gravity for the MPU-6050's LSB/g scale
 
 
@@ -40,7 +42,9 @@ def action_to_i16(a: float) -> int:
 
 
 def gait_to_wire(freq_hz: float, amp_deg: float, bias_deg: float = 0.0) -> tuple[int, int, int]:
-    return int(round(freq_hz * 1000)), int(round(amp_deg * 100)), int(round(bias_deg * 100))
+    """(mHz, cdeg, cdeg): act_v1's wire units (pdfs_core.spec.act_v1.WIRE_SCALE)."""
+    kf, ka, kb = act_v1.WIRE_SCALE
+    return int(round(freq_hz * kf)), int(round(amp_deg * ka)), int(round(bias_deg * kb))
 
 
 def pos_to_0p1mm(v_m: float) -> int:
