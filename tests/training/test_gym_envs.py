@@ -14,12 +14,16 @@ from pdfs_train.envs.plant_env import PlantVecEnv
 from pdfs_train.envs.single import PLANT_ID, SURROGATE_ID, FishPlantEnv, FishSurrogateEnv
 from pdfs_train.envs.surrogate_env import SurrogateVecEnv
 
+# obs_v1's raw features are unbounded by design (the policy clips after normalising)
+UNBOUNDED_OBS = pytest.mark.filterwarnings("ignore:.*A Box observation space (minimum|maximum) value is")
+
 
 def test_both_ids_are_registered():
     assert {PLANT_ID, SURROGATE_ID} <= set(gymnasium.registry)
     assert PLANT_ID == "pdfs/FishPlant-v0" and SURROGATE_ID == "pdfs/FishSurrogate-v0"
 
 
+@UNBOUNDED_OBS
 def test_plant_env_passes_check_env():
     env = gymnasium.make(PLANT_ID)
     assert isinstance(env.unwrapped, FishPlantEnv)
@@ -29,6 +33,7 @@ def test_plant_env_passes_check_env():
     env.close()
 
 
+@UNBOUNDED_OBS
 def test_surrogate_env_passes_check_env(random_surrogate):
     env = gymnasium.make(SURROGATE_ID, surrogate=random_surrogate)
     assert isinstance(env.unwrapped, FishSurrogateEnv)
