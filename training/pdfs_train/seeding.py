@@ -1,31 +1,21 @@
-"""The one seeding path of the training pipeline.
+"""The training side of the one seeding path (pdfs_core.seeding): torch generators and the
+seeding of the global generators.
 
 `seed_everything(seed)` seeds Python's `random`, NumPy's legacy global state and torch (if
 it is installed), and switches torch to deterministic kernels. Everything that draws
-randomness takes an explicit generator made here from (seed, purpose):
+randomness takes an explicit generator made from (seed, purpose) by `pdfs_core.seeding.derive_seed`:
 `np_rng(seed, "dataset")`, `torch_gen(seed, "ppo")`. Two purposes never share a stream, and
 the same (seed, purpose) always gives the same stream, independent of call order.
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
 import random
 
 import numpy as np
 
-
-def derive_seed(seed: int, purpose: str) -> int:
-    """A 63-bit seed for `purpose`, a pure function of (seed, purpose)."""
-    if int(seed) != seed or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    h = hashlib.sha256(f"pdfs:{int(seed)}:{purpose}".encode()).digest()
-    return int.from_bytes(h[:8], "little") & ((1 << 63) - 1)
-
-
-def np_rng(seed: int, purpose: str) -> np.random.Generator:
-    return np.random.default_rng(derive_seed(seed, purpose))
+from pdfs_core.seeding import derive_seed, np_rng  # noqa: F401 (the one definition, re-exported)
 
 
 def torch_gen(seed: int, purpose: str):

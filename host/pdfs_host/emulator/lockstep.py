@@ -55,7 +55,7 @@ class EmulatorOptions:
     tx_capture: Path | None = None
     start_pose: tuple[float, float, float] = START_POSE
     library: Path | None = None             # None: located/built by firmware_lib
-    plant: Path | None = None               # PlantParams overrides TOML (pdfs_train.plant.overrides)
+    plant: Path | None = None               # PlantParams overrides TOML (pdfs_plant.overrides)
 
 
 class Lockstep:

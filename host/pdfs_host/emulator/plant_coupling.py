@@ -1,4 +1,4 @@
-"""The emulated fish's body: the reference plant (pdfs_train.plant) with the devices the
+"""The emulated fish's body: the reference plant (pdfs_plant) with the devices the
 firmware touches. Servo pulses in, sensor values out.
 
 - servo pulse widths -> `devices.ServoBank` (the servos' own mapping) -> plant setpoints;
@@ -25,8 +25,8 @@ START_POSE = (1.0, 0.5, 0.3)
 
 
 def derive_seed(seed: int, purpose: str) -> int:
-    """The project's one seeding path (pdfs_train.seeding), for the emulator's streams."""
-    from pdfs_train.seeding import derive_seed as _derive
+    """The project's one seeding path (pdfs_core.seeding), for the emulator's streams."""
+    from pdfs_core.seeding import derive_seed as _derive
 
     return _derive(int(seed), f"emulator.{purpose}")
 
@@ -39,11 +39,11 @@ class PlantCoupling:
         biases ({"accel_bias_m_s2": 3 floats, "gyro_bias_rad_s": 3 floats}, either optional: an
         overrides file's [imu] table) in place of the ones the IMU model draws from the seed."""
         try:
-            from pdfs_train.plant import FishPlant, FlowSpec, ImuModel, PlantParams, Tracker
-            from pdfs_train.plant.power import PowerModel
+            from pdfs_plant import FishPlant, FlowSpec, ImuModel, PlantParams, Tracker
+            from pdfs_plant.power import PowerModel
         except ImportError as exc:
-            raise PdfsError(f"the reference plant (pdfs_train.plant) cannot be loaded: {exc}",
-                            hint="run `bash scripts/setup.sh` (installs mujoco and the training package)") from exc
+            raise PdfsError(f"the reference plant (pdfs_plant) cannot be loaded: {exc}",
+                            hint="install the plant extra (pip install -e '.[plant]'), or run `bash scripts/setup.sh`") from exc
 
         flow_spec = FlowSpec.parse(flow) if flow else None
         self.params = params or PlantParams()
@@ -119,7 +119,7 @@ def load_plant_overrides(path):
     without a file; a bad file, or a dt that does not divide the 1 ms chunks, is one PdfsError."""
     if path is None:
         return None
-    from pdfs_train.plant.overrides import OverridesError, load_overrides
+    from pdfs_plant.overrides import OverridesError, load_overrides
 
     try:
         ov = load_overrides(path)
