@@ -12,6 +12,7 @@ OWNED = {
     "include/pdfs/app.h": ("pdfs_app", "g_pdfs_app"),
     "include/pdfs/cobs.h": ("pdfs_cobs",),
     "include/pdfs/commands.h": ("pdfs_cmd",),
+    "include/pdfs/act_v1.h": (),  # generated (scripts/gen_act_v1_header.py): PDFS_ACT_V1_* macros only
     "include/pdfs/control.h": ("pdfs_ctl",),
     "include/pdfs/cpg.h": ("pdfs_cpg", "pdfs_gait"),  # the gait is the CPG's command
     "include/pdfs/crc.h": ("pdfs_crc16", "pdfs_crc32"),
@@ -38,8 +39,6 @@ OWNED = {
                                    "pdfs_sim"),  # pdfs_sim_*: the seam's test-only hooks
     "src/hal/stm32f411/board.h": ("board",),
 }
-# The act_v1 mapping (control.h) keeps its names until issue 14's act_v1 item gives it one source.
-PENDING = {"pdfs_action_to_gait", "pdfs_gait_to_action"}
 
 _DECLS = [
     re.compile(r"^(?:static[ \t]+inline[ \t]+|extern[ \t]+)?(?:const[ \t]+)?(?:struct[ \t]+|enum[ \t]+|unsigned[ \t]+)?"
@@ -70,7 +69,7 @@ def test_declared_names_carry_their_headers_prefix():
     for rel, prefixes in OWNED.items():
         names = declared(ROOT / rel)
         assert names or not prefixes, f"nothing found in {rel}: the declaration patterns are stale"
-        wrong += [f"{rel}: {n}" for n in sorted(names - PENDING) if not _owned(n, prefixes)]
+        wrong += [f"{rel}: {n}" for n in sorted(names) if not _owned(n, prefixes)]
     assert not wrong, "names outside their header's prefixes (docs/firmware.md, Names):\n" + "\n".join(wrong)
 
 

@@ -144,8 +144,8 @@ void pdfs_ctl_fill_info(const pdfs_ctl_t *c, pdfs_msg_info_t *info, uint32_t now
 void pdfs_ctl_event(pdfs_ctl_t *c, uint8_t code, int32_t value, uint32_t now_us);
 
 /* act_v1 mapping without a policy (host mode, open-loop reporting). */
-void pdfs_action_to_gait(const float a[3], pdfs_gait_t *g);
-void pdfs_gait_to_action(const pdfs_gait_t *g, float a[3]);
+void pdfs_ctl_action_to_gait(const float a[3], pdfs_gait_t *g);
+void pdfs_ctl_gait_to_action(const pdfs_gait_t *g, float a[3]);
 
 #ifdef __cplusplus
 }

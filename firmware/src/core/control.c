@@ -117,7 +117,7 @@ void ctl_decide(pdfs_ctl_t *c, uint32_t now_us, bool at_start)
              * at this wrap is undone, SET_ACTION is refused (E_FIX_STALE) until a decision
              * with a fresh fix */
             if (c->host_pending) {
-                pdfs_action_to_gait(c->action, &g);
+                pdfs_ctl_action_to_gait(c->action, &g);
                 c->clamped |= pdfs_cpg_apply(&c->cpg, g);
                 c->host_pending = false;
             }
@@ -136,7 +136,7 @@ void ctl_decide(pdfs_ctl_t *c, uint32_t now_us, bool at_start)
         if (at_start) {
             c->clamped |= pdfs_cpg_apply(&c->cpg, c->open_loop_gait);
         }
-        pdfs_gait_to_action(&c->open_loop_gait, c->action);
+        pdfs_ctl_gait_to_action(&c->open_loop_gait, c->action);
         decided_by = PDFS_DECIDED_OPEN_LOOP;
         break;
     }

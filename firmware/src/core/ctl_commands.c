@@ -52,7 +52,7 @@ int pdfs_ctl_set_action(pdfs_ctl_t *c, const pdfs_msg_set_action_t *m, uint32_t 
         a[i] = (float)m->action[i] * 1e-4f;
     }
     pdfs_gait_t g;
-    pdfs_action_to_gait(a, &g);
+    pdfs_ctl_action_to_gait(a, &g);
     const uint32_t window_us =
         (uint32_t)pdfs_params_value(&c->params, PDFS_PARAM_HOST_ACTION_WINDOW_MS) * 1000u;
     const uint32_t irq = hal_irq_save();

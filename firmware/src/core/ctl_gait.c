@@ -5,14 +5,14 @@
 #include "pdfs/act_v1.h"
 
 /* the act_v1 map, generated from core/pdfs_core/spec/act_v1.py (pdfs/act_v1.h) */
-void pdfs_action_to_gait(const float a[3], pdfs_gait_t *g)
+void pdfs_ctl_action_to_gait(const float a[3], pdfs_gait_t *g)
 {
     g->freq_hz = PDFS_ACT_V1_OFFSET_F + PDFS_ACT_V1_GAIN_F * a[0];
     g->amp_rad = (PDFS_ACT_V1_OFFSET_A + PDFS_ACT_V1_GAIN_A * a[1]) * DEG2RAD;
     g->bias_rad = (PDFS_ACT_V1_OFFSET_B + PDFS_ACT_V1_GAIN_B * a[2]) * DEG2RAD;
 }
 
-void pdfs_gait_to_action(const pdfs_gait_t *g, float a[3])
+void pdfs_ctl_gait_to_action(const pdfs_gait_t *g, float a[3])
 {
     a[0] = (g->freq_hz - PDFS_ACT_V1_OFFSET_F) * PDFS_ACT_V1_INV_GAIN_F;
     a[1] = (g->amp_rad * RAD2DEG - PDFS_ACT_V1_OFFSET_A) * PDFS_ACT_V1_INV_GAIN_A;
@@ -24,7 +24,7 @@ void ctl_policy_action_to_gait(const pdfs_ctl_t *c, const float a[3], pdfs_gait_
 {
     const pdfs_policy_t *p = &c->policy.active;
     if (!c->policy.has_active || p->act_offset == NULL || p->act_gain == NULL) {
-        pdfs_action_to_gait(a, g);
+        pdfs_ctl_action_to_gait(a, g);
         return;
     }
     g->freq_hz = p->act_offset[0] + p->act_gain[0] * a[0];

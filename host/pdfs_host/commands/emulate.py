@@ -208,8 +208,8 @@ def run(args) -> int:
         except (FlowSpecError, ValueError) as exc:
             raise PdfsError(f"bad --flow {args.flow!r}: {exc}", hint="see `pdfs emulate --help` (FLOW)") from None
     if args.plant is not None:
-        from pdfs_host.emulator.runner import _plant_overrides
-        _plant_overrides(args.plant)   # a bad file is one error line before anything starts
+        from pdfs_host.emulator.plant_coupling import load_plant_overrides
+        load_plant_overrides(args.plant)   # a bad file is one error line before anything starts
     if not 1 <= args.chunk_ms <= 5:
         raise PdfsError(f"--chunk-ms {args.chunk_ms}: must be 1..5")
     if not 0 < args.lookahead_ms <= 10_000:

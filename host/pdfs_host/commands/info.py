@@ -14,7 +14,6 @@ import sys
 import time
 
 from pdfs_host import cli_options as opt
-from pdfs_host.errors import PdfsError
 
 TELEMETRY_WAIT_S = 1.0
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pdfs_host.console import note
 from pdfs_host.errors import PdfsError
 
 SIM_API_VERSION = 2          # PDFS_SIM_API_VERSION in sim_api.h
@@ -117,7 +118,7 @@ def build_library(root: Path | None = None, *, baud: int | None = None, quiet: b
             env["PLATFORMIO_BUILD_FLAGS"] = f"-DHAL_UART_BAUD={int(baud)}u"
             shown = f"PLATFORMIO_BUILD_DIR={env['PLATFORMIO_BUILD_DIR']} PLATFORMIO_BUILD_FLAGS={env['PLATFORMIO_BUILD_FLAGS']} {shown}"
         if not quiet:
-            print(f"pdfs: building the emulator firmware: {shown}", file=sys.stderr, flush=True)
+            note(f"building the emulator firmware: {shown}")
         proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, env=env)
         if proc.returncode != 0 and "sconsign" in proc.stdout + proc.stderr:
             # another build of the same folder (outside this lock) raced ours: once more

@@ -27,6 +27,7 @@ import subprocess
 import time
 from pathlib import Path
 
+from pdfs_host.console import note
 from pdfs_host.errors import PdfsError
 
 QEMU = "qemu-system-arm"
@@ -47,8 +48,6 @@ def default_elf(root: Path | None = None, env_name: str = BOARD_ENV) -> Path:
 def build_elf(root: Path | None = None, quiet: bool = True, env_name: str = BOARD_ENV) -> Path:
     """`pio run -e ENV` (the board build by default; blackpill_f411ce_faulttest for the tests),
     returning its firmware.elf."""
-    import sys
-
     from pdfs_host.emulator.firmware_lib import _pio_command, repo_root
 
     root = root or repo_root()
@@ -57,7 +56,7 @@ def build_elf(root: Path | None = None, quiet: bool = True, env_name: str = BOAR
     env.setdefault("PLATFORMIO_SETTING_ENABLE_TELEMETRY", "no")
     env.setdefault("PLATFORMIO_SETTING_CHECK_PLATFORMIO_INTERVAL", "3650")
     if not quiet:
-        print(f"pdfs: building the board firmware: {' '.join(cmd)}", file=sys.stderr, flush=True)
+        note(f"building the board firmware: {' '.join(cmd)}")
     proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, env=env)
     elf = default_elf(root, env_name)
     if proc.returncode != 0 or not elf.is_file():

@@ -12,18 +12,17 @@ from __future__ import annotations
 
 import math
 import select
-import sys
 import time
 from typing import Callable
 
+from pdfs_host.console import note
 from pdfs_host.emulator import firmware_lib as fwl
 from pdfs_host.emulator.lockstep import DEFAULT_CHUNK_US, EmulatorOptions, Lockstep
 from pdfs_host.emulator.pacing import Pacer
-from pdfs_host.emulator.plant_coupling import load_plant_overrides as _plant_overrides
 from pdfs_host.emulator.port_output import RX_PENDING_MAX, PortOutput, port_name
 from pdfs_host.emulator.status import STATUS_EVERY_S, status_doc, write_status_file
 
-__all__ = ["DEFAULT_CHUNK_US", "Emulator", "EmulatorOptions", "print_event", "_plant_overrides"]
+__all__ = ["DEFAULT_CHUNK_US", "Emulator", "EmulatorOptions", "print_event"]
 
 
 class Emulator(Lockstep):
@@ -149,4 +148,4 @@ class Emulator(Lockstep):
 
 
 def print_event(text: str) -> None:
-    print(f"pdfs emulate: {text}", file=sys.stderr, flush=True)
+    note(text, "pdfs emulate")
