@@ -1,7 +1,7 @@
 """The engine that steps n fish of the reference plant, in one of two backends (`BACKENDS`):
-"c" (cstep.py, csrc/plant_step.c) and "python" (this module: Python floats for one fish,
-`mujoco.rollout` on a thread pool and numpy over the fish for a batch, the oracle the C one is
-tested against). `FishPlant` and `PlantBatch` (model.py) are its public faces; the timing
+"c" (cstep.py, csrc/plant_step.c: the fast one, the default) and "python" (this module:
+`mujoco.rollout` on a thread pool and numpy over the fish, one fish or a batch alike: the
+oracle the C one is tested against, and the fallback without a compiler). `FishPlant` and `PlantBatch` (model.py) are its public faces; the timing
 within a physics step is in model.py's docstring.
 """
 
@@ -19,7 +19,7 @@ from mujoco import rollout as mj_rollout
 
 from . import cstep
 from .flow import FlowField, FlowMix, FlowSpec, per_fish_specs
-from .mjcf import BODIES, added_mass, load_model
+from .mjcf import BODIES, SENSOR_LAYOUT, added_mass, load_model
 from .params import PlantParams
 from .power import PowerModel
 from .wake import TailForce
@@ -56,10 +56,13 @@ def resolve_backend(backend: str | None) -> str:
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
-_ACC_X = [6, 18, 21, 24]  # sensordata: axial (x) acceleration of head, link1..3 COM
-_VEL_X = [12, 27, 30, 33]  # sensordata: x velocity of head, link1..3 COM (y follows)
-_VEL_Y = [13, 28, 31, 34]
-_CUM = [11, 12, 13]  # gyro z, head u, head v: integrated for the cycle statistics
+_L = SENSOR_LAYOUT
+_ACC_X = [_L["acc"], _L["acc1"], _L["acc2"], _L["acc3"]]  # sensordata: axial (x) acceleration of head, link1..3 COM
+_VEL_X = [_L["head_vel"], _L["vel1"], _L["vel2"], _L["vel3"]]  # sensordata: x velocity of head, link1..3 COM
+_VEL_Y = [i + 1 for i in _VEL_X]  # (y follows x)
+_CUM = [_L["gyro"] + 2, _L["head_vel"], _L["head_vel"] + 1]  # gyro z, head u, head v: integrated for the cycle statistics
+_TE_VX = SENSOR_LAYOUT["te_vel"]  # the fin's trailing edge, velocity in the fin frame (x, y)
+_TE_VY = _TE_VX + 1
 H_FLOW = 1e-3  # s: the central difference of the medium's velocity in the force update
 _G = 9.80665  # standard gravity for the IMU's specific force (the sensor sees true g)
 
@@ -129,11 +132,8 @@ class _Engine:
         self._scratch = mujoco.MjData(base)
         if self.backend == "c":  # one MjData per fish, stepped in C
             self.datas = [mujoco.MjData(mm) for mm in self.models]
-        elif inline:
-            self.datas = [mujoco.MjData(mm) for mm in self.models]
-            self._buf = np.zeros((1, self.K, self.nsens))
         else:
-            nt = min(os.cpu_count() or 1, n) if nthread is None else nthread
+            nt = 1 if inline else (min(os.cpu_count() or 1, n) if nthread is None else nthread)
             self._roll = mj_rollout.Rollout(nthread=nt)
             self.datas = [mujoco.MjData(base) for _ in range(max(nt, 1))]
         self.state = np.zeros((n, self.nstate))
@@ -229,8 +229,11 @@ class _Engine:
 
     # ---- stepping ----------------------------------------------------------------------
     def step_one(self, sp, nsteps: int) -> None:
-        """The inline single-fish path of `step` (FishPlant): Python floats, no numpy overhead
-        per chunk beyond the power block; the same physics as `step` + `_update_force`."""
+        """One fish's `step` (FishPlant, CycleRunner's fleet): the C engine's inline call with
+        Python floats, or the numpy path for one fish."""
+        if self._c is None:
+            self.step(self._ix0, np.asarray(sp, dtype=float).reshape(1, 3), nsteps)
+            return
         p = self.p
         lim = p.joint_limit_rad
         s0, s1, s2 = (min(max(float(v), -lim), lim) for v in sp)
@@ -240,126 +243,11 @@ class _Engine:
             s0 = c0 + min(max(s0 - c0, -dq), dq)
             s1 = c1 + min(max(s1 - c1, -dq), dq)
             s2 = c2 + min(max(s2 - c2, -dq), dq)
-        if self._c is not None:
-            self._c.step1(0, nsteps, s0, s1, s2)
-            return
-        self.ctrl[0] = (s0, s1, s2)
-        m, d = self.models[0], self.datas[0]
-        d.ctrl[:] = self.ctrl[0]
-        buf = self._buf[0]
-        K = self.K
-        dt = self.dt
-        while nsteps > 0:
-            steps = int(self.steps[0])
-            k = min(nsteps, K - steps % K)
-            for j in range(k):
-                mujoco.mj_step(m, d)
-                buf[j] = d.sensordata
-            mujoco.mj_getState(m, d, self.state[0], _STATE)
-            rows = buf[:k].tolist()
-            pw = self.power.total_power_rows(rows)
-            # every running sum adds one physics step at a time, so the sums (and the
-            # trajectory) are bitwise the same however the caller chunks its steps
-            e = float(self.energy[0])
-            for x in pw:
-                e += x * dt
-            self.energy[0] = e
-            self.p_last[0] = pw[-1]
-            self.sens[0] = buf[k - 1]
-            acc = self.acc_sum[0]
-            cum = self.cum[0]
-            a0, a1, a2, a3 = acc.tolist()
-            g, uu, vv = cum.tolist()
-            for r in rows:
-                a0 += r[6]
-                a1 += r[18]
-                a2 += r[21]
-                a3 += r[24]
-                g += r[11] * dt
-                uu += r[12] * dt
-                vv += r[13] * dt
-            acc[:] = (a0, a1, a2, a3)
-            cum[:] = (g, uu, vv)
-            steps += k
-            self.steps[0] = steps
-            nsteps -= k
-            if steps % K == 0:
-                self._update_force_one()
-
-    def _update_force_one(self) -> None:
-        """`_update_force` for the single inline fish, scalar (same formulas, same order)."""
-        st = self.state[0].tolist()
-        sn = self.sens[0].tolist()
-        yaw, q1, q2, q3 = st[3], st[4], st[5], st[6]
-        th = (yaw, yaw + q1, yaw + q1 + q2, yaw + q1 + q2 + q3)
-        rr = st[9], st[9] + st[10], st[9] + st[10] + st[11], st[9] + st[10] + st[11] + st[12]
-        c = [math.cos(a) for a in th]
-        s = [math.sin(a) for a in th]
-        t = int(self.steps[0]) * self.dt
-        wx, wy = float(self.wind[0, 0]), float(self.wind[0, 1])
-        still = self._still
-        acc = (self.acc_sum[0] * (1.0 / self.K)).tolist()
-        self.acc_sum[0] = 0.0
-        ma = self.ma_list
-        fx = [0.0] * 4
-        fy = [0.0] * 4
-        tz = [0.0] * 4
-        if not still:
-            h = H_FLOW
-            tm = t + 0.5 * self.K * self.dt
-            if self._plume:  # the water's velocity along the head's path (material derivative)
-                xd = st[7]
-                xm = st[1] + xd * 0.5 * self.K * self.dt
-                xa, xb = np.array([xm + xd * h]), np.array([xm - xd * h])
-            else:
-                xa = xb = None
-            du = ((self.flow.velocity(np.array([tm + h]), self._ix0, xa) - self.flow.velocity(np.array([tm - h]), self._ix0, xb))
-                  / (2 * h))[0].tolist()
-        for j in range(4):
-            cj, sj = c[j], s[j]
-            u = sn[_VEL_X[j]] - (cj * wx + sj * wy)
-            v = sn[_VEL_Y[j]] - (-sj * wx + cj * wy)
-            fbx = ma[j] * (acc[j] + rr[j] * v)
-            fby = ma[j] * (rr[j] * u)
-            fx[j] = cj * fbx - sj * fby
-            fy[j] = sj * fbx + cj * fby
-            tz[j] = -ma[j] * u * v
-            if not still:
-                along = du[0] * cj + du[1] * sj
-                fx[j] += (self.mtot_list[j]) * du[0] - ma[j] * along * cj
-                fy[j] += (self.mtot_list[j]) * du[1] - ma[j] * along * sj
-        if self.k_wave > 0.0:
-            u0 = sn[_VEL_X[0]] - (c[0] * wx + s[0] * wy)
-            r4 = (u0 * self.inv_u_hump) ** 4
-            fw = -self.k_wave * r4 / (1.0 + r4) * abs(u0) * u0
-            fx[0] += c[0] * fw
-            fy[0] += s[0] * fw
-        c3, s3 = c[3], s[3]
-        vx = sn[15] - (c3 * wx + s3 * wy)
-        vy = sn[16] - (-s3 * wx + c3 * wy)
-        fxl, fyl = self.tail.update_one(0, t, vx, vy)
-        tfx = c3 * fxl - s3 * fyl
-        tfy = s3 * fxl + c3 * fyl
-        fx[3] += tfx
-        fy[3] += tfy
-        tz[3] += self.lever * (c3 * tfy - s3 * tfx)
-        xf = self.xfrc[0]
-        xa = self.datas[0].xfrc_applied
-        for j, b in enumerate(self.body_list):
-            xf[b, 0] = fx[j]
-            xf[b, 1] = fy[j]
-            xf[b, 5] = tz[j]
-        xa[:] = xf
-        if not still:
-            xm = np.array([st[1] + st[7] * 0.5 * self.K * self.dt]) if self._plume else None
-            w = self.flow.velocity(np.array([t + 0.5 * self.K * self.dt]), self._ix0, xm)
-            self.wind[0] = w[0]
-            self.models[0].opt.wind[0] = w[0, 0]
-            self.models[0].opt.wind[1] = w[0, 1]
+        self._c.step1(0, nsteps, s0, s1, s2)
 
     def step(self, idx: np.ndarray, setpoints: np.ndarray, nsteps) -> None:
         """Advance fish idx by nsteps (int or per-fish array) with setpoints held."""
-        if self.inline:
+        if self.inline and self._c is not None:
             ns = np.broadcast_to(np.asarray(nsteps, dtype=np.int64), idx.shape)
             for row in range(len(idx)):
                 self.step_one(setpoints[row], int(ns[row]))
@@ -409,7 +297,7 @@ class _Engine:
         for j in range(k):  # one step at a time: the same sums however the steps are chunked
             e += pw[:, j] * dt
             acc += sb[:, j, _ACC_X]
-            cum += sb[:, j, 11:14] * dt
+            cum += sb[:, j, _CUM] * dt
         self.energy[ix] = e
         self.p_last[ix] = pw[:, -1]
         self.acc_sum[ix] = acc
@@ -474,8 +362,8 @@ class _Engine:
             fx[:, 0] += c[:, 0] * fw
             fy[:, 0] += s[:, 0] * fw
         # 4) Lighthill's tail force at the trailing edge, with the Wagner lag and wake memory
-        vx = sens[:, 15] - (c3 * wind[:, 0] + s3 * wind[:, 1])  # edge velocity rel. water, fin frame
-        vy = sens[:, 16] - (-s3 * wind[:, 0] + c3 * wind[:, 1])
+        vx = sens[:, _TE_VX] - (c3 * wind[:, 0] + s3 * wind[:, 1])  # edge velocity rel. water, fin frame
+        vy = sens[:, _TE_VY] - (-s3 * wind[:, 0] + c3 * wind[:, 1])
         fxl, fyl = self.tail.update(ix, t, vx, vy)
         tfx = c3 * fxl - s3 * fyl
         tfy = s3 * fxl + c3 * fyl
@@ -488,8 +376,6 @@ class _Engine:
             xf[ix, b[j], 0] = fx[:, j]
             xf[ix, b[j], 1] = fy[:, j]
             xf[ix, b[j], 5] = tz[:, j]
-        if self.inline:
-            self.datas[0].xfrc_applied[:] = xf[0]
         if not still:
             xm = st[:, 1] + st[:, 7] * 0.5 * self.K * self.dt if self._plume else None
             w = self.flow.velocity(t + 0.5 * self.K * self.dt, ix, xm)

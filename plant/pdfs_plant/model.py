@@ -5,10 +5,11 @@ the explicit tail force (wake.py), the medium velocity (flow.py) and the power m
 `PlantBatch` is n independent fish stepped together (training). Both run `_Engine` (engine.py) on
 the model mjcf.py builds from fish.xml and PlantParams, in one of two backends (`BACKENDS`): "c", the default, runs every step of a call for every fish in C
 (cstep.py, csrc/plant_step.c: MuJoCo's C API, the force, power and flow model, a thread pool for a
-batch); "python" is engine.py's NumPy / Python engine (Python floats for one fish,
-`mujoco.rollout` on a thread pool and numpy over the fish for a batch), the oracle the C one is
-tested against. The same seed, flow and setpoints give the same trajectory (bitwise in C; to
-1e-15 in Python: scalar vs vector rounding), and each is bitwise reproducible. Everything is
+batch); "python" is engine.py's NumPy engine (`mujoco.rollout` and numpy over the fish, one
+fish or a batch alike), the oracle the C one is tested against and the fallback without a
+compiler. The same seed, flow and setpoints give the same trajectory for a FishPlant and a
+batch's fish (bitwise in either backend; C against Python to float rounding), and each is
+bitwise reproducible. Everything is
 numpy + mujoco (and a C compiler at first use): no torch.
 
 Timing within a physics step: MuJoCo evaluates the sensors (actuator torque, joint speed,

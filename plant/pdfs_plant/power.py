@@ -67,20 +67,6 @@ class PowerModel:
         ps = self.servo_power(f_act, omega).sum(axis=-1)
         return np.minimum(self.p_idle + ps * self.inv_eta_bec, self.p_max)
 
-    def total_power_rows(self, rows: list) -> list[float]:
-        """`total_power` for rows [F1, F2, F3, w1, w2, w3, ...] of Python floats (the inline
-        single-fish path): the same formulas in the same order, without numpy overhead."""
-        c, ic, ie, kf, pis = self.c, self.inv_c, self.inv_eta_g, self.k_friction, self.p_idle_servo
-        out = []
-        for r in rows:
-            tot = 0.0
-            for F, w in ((r[0], r[3]), (r[1], r[4]), (r[2], r[5])):
-                tau = F - c * w
-                mech = tau * w
-                tot += ((pis + kf * abs(w)) + (mech if mech > 0.0 else 0.0) * ie) + tau * tau * ic
-            out.append(min(self.p_idle + tot * self.inv_eta_bec, self.p_max))
-        return out
-
     def bus_one(self, power: float) -> tuple[float, float]:
         """`bus` for one load in Python floats (the emulator's per-chunk path): the same
         formulas in the same order."""

@@ -140,65 +140,6 @@ class TailForce:
         self.t_prev[idx] = t
         return fx, fy
 
-    def update_one(self, i: int, t: float, vx: float, vy: float) -> tuple[float, float]:
-        """`update` for one fish with Python floats (the inline single-fish path): the same
-        formulas in the same order, without numpy's per-call overhead."""
-        u = -vx
-        w = vy
-        dt = t - float(self.t_prev[i])
-        if self.memory:
-            wp = float(self.w_prev[i])
-            crossed = (wp * w < 0.0 or (wp != 0.0 and w == 0.0)) and self.armed[i] != 0.0
-            tcross = float(self.t_cross[i])
-            event = False
-            if crossed:
-                tc = float(self.t_prev[i]) + (wp / (wp - w)) * dt
-                if self.has_ref[i] == 0.0:  # the first after rest: starts the clock
-                    self.has_ref[i], self.armed[i], self.t_cross[i] = 1.0, 0.0, tc
-                    tcross = tc
-                else:
-                    half = tc - tcross
-                    event = ok = half >= self.min_half
-            if not event and (t - tcross > self.max_half):
-                event, ok, tc = True, False, t
-                self.has_ref[i] = 0.0
-            if event:
-                f = 0.5 / half if ok else self.f_rest
-                if ok:
-                    self.armed[i] = 0.0
-                fw = float(self.f_wake[i])
-                fw = fw + (self.alpha_up if f > fw else self.alpha_dn) * (f - fw)
-                mu = (fw - f) / (fw + f)
-                self.eta[i] = 1.0 - self.loss_dn * max(mu, 0.0) - self.loss_up * max(-mu, 0.0)
-                self.f_wake[i] = fw
-                self.f_tail[i] = f if ok else 0.0
-                self.t_cross[i] = tc
-            if abs(w) > self.arm_w:
-                self.armed[i] = 1.0
-            scale = self.m * float(self.eta[i])
-        else:
-            scale = self.m
-        fx = 0.5 * scale * w * w
-        fy = scale * w * u
-        if self.wagner:
-            rate = max(math.sqrt(u * u + w * w), self.v_min) * self.inv_b * dt
-            k1 = 1.0 - math.exp(-JONES_B[0] * rate)
-            k2 = 1.0 - math.exp(-JONES_B[1] * rate)
-            z1, z2 = self.z1[i], self.z2[i]
-            a, b = float(z1[0]), float(z1[1])
-            a += k1 * (fx - a)
-            b += k1 * (fy - b)
-            z1[0], z1[1] = a, b
-            c, d = float(z2[0]), float(z2[1])
-            c += k2 * (fx - c)
-            d += k2 * (fy - d)
-            z2[0], z2[1] = c, d
-            a0 = 1.0 - JONES_A[0] - JONES_A[1]
-            fx, fy = a0 * fx + JONES_A[0] * a + JONES_A[1] * c, a0 * fy + JONES_A[0] * b + JONES_A[1] * d
-        self.w_prev[i] = w
-        self.t_prev[i] = t
-        return fx, fy
-
     def _wake(self, idx: np.ndarray, t: np.ndarray, dt: np.ndarray, w: np.ndarray) -> None:
         wp = self.w_prev[idx]
         crossed = ((wp * w < 0.0) | ((wp != 0.0) & (w == 0.0))) & (self.armed[idx] != 0.0)

@@ -30,8 +30,6 @@ def test_power_model_physics():
     f = rng.uniform(-2, 2, (1000, 3))
     om = rng.uniform(-10, 10, (1000, 3))
     assert pm.total_power(f, om).min() >= idle
-    rows = np.concatenate([f, om], axis=1).tolist()
-    assert np.allclose(pm.total_power_rows(rows), pm.total_power(f, om), rtol=1e-14)
     # battery: V I = P, V below the open-circuit voltage
     v, i = pm.bus(np.array([2.0, 10.0]))
     assert np.allclose(v * i, [2.0, 10.0]) and np.all(v < p.battery_ocv_v)

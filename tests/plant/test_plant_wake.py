@@ -99,19 +99,18 @@ def test_jones_lag_step_response_is_wagner():
     assert out[0] < 0.6 and out[-1] == pytest.approx(phi[-1], abs=1e-3)
 
 
-def test_scalar_and_vector_tail_force_agree():
+def test_tail_force_measures_the_tail_beat_frequency():
     p = PlantParams()
-    a, b = TailForce(1, p), TailForce(1, p)
+    a = TailForce(1, p)
     ix = np.zeros(1, dtype=np.int64)
     rng = np.random.default_rng(0)
     for k in range(1, 2000):
         t = k * 0.005
         vx, vy = -0.3 + 0.05 * rng.normal(), 0.4 * math.sin(2 * math.pi * 3 * t)
-        fa = a.update(ix, np.array([t]), np.array([vx]), np.array([vy]))
-        fb = b.update_one(0, t, vx, vy)
-        assert fa[0][0] == pytest.approx(fb[0], rel=1e-12, abs=1e-15)
-        assert fa[1][0] == pytest.approx(fb[1], rel=1e-12, abs=1e-15)
+        fx, fy = a.update(ix, np.array([t]), np.array([vx]), np.array([vy]))
+        assert np.isfinite(fx[0]) and np.isfinite(fy[0])
     assert a.f_tail[0] == pytest.approx(3.0, rel=0.02)  # the measured tail-beat frequency
+    assert a.eta[0] == pytest.approx(1.0, abs=0.01)  # steady beating: f_w = f, no thrust loss
 
 
 def _swim_after_rest(rest_s, backend, jitter_rad=0.0):

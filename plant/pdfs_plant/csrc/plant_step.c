@@ -1,8 +1,8 @@
 /* plant_step.c: the reference plant's stepping loop and explicit force model in C.
  *
- * The same model as the Python engine of plant/pdfs_plant/ (model.py
- * `_Engine.step_one` and `_update_force_one`, wake.py `TailForce.update_one`, power.py
- * `PowerModel.total_power_rows`, flow.py `FlowField.velocity`), written formula by formula
+ * The same model as the Python engine of plant/pdfs_plant/ (engine.py
+ * `_Engine.step` and `_update_force`, wake.py `TailForce.update`, power.py
+ * `PowerModel.total_power`, flow.py `FlowField.velocity`), written formula by formula
  * in the same operation order, so that the two agree to float rounding: with
  * -ffp-contract=off and no fast-math every double operation is one IEEE operation in
  * source order; only sin, cos, exp, pow and sqrt come from the C library here and from
@@ -139,7 +139,7 @@ static int flow_velocity(const plant_flow *f, double t, double x, double out[2])
     return 0;
 }
 
-/* ---- wake.py TailForce.update_one -------------------------------------------------- */
+/* ---- wake.py TailForce.update (one fish) ----------------------------------------------- */
 
 static void tail_update(const plant_ctx *c, int i, double t, double vx, double vy, double *fx_out, double *fy_out) {
     double u = -vx;
@@ -218,7 +218,7 @@ static void tail_update(const plant_ctx *c, int i, double t, double vx, double v
     *fy_out = fy;
 }
 
-/* ---- model.py _Engine._update_force_one ---------------------------------------------- */
+/* ---- engine.py _Engine._update_force ------------------------------------------------- */
 
 static int update_force(const plant_ctx *c, int i) {
     const double *st = c->state + (size_t)i * c->nstate;
@@ -312,7 +312,7 @@ static int update_force(const plant_ctx *c, int i) {
     return 0;
 }
 
-/* ---- power.py PowerModel.total_power_rows ---------------------------------------------- */
+/* ---- power.py PowerModel.total_power -------------------------------------------------- */
 
 static double total_power(const plant_ctx *c, const double *r) {
     double tot = 0.0;
@@ -327,7 +327,7 @@ static double total_power(const plant_ctx *c, const double *r) {
     return p < c->pw_p_max ? p : c->pw_p_max;
 }
 
-/* ---- model.py _Engine.step_one ---------------------------------------------------------- */
+/* ---- engine.py _Engine.step -------------------------------------------------------------- */
 
 static int step_fish(const plant_ctx *c, int i, int64_t nsteps) {
     const mjModel *m = c->models[i];
