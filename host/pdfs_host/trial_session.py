@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 from pdfs_core.spec import act_v1
 from pdfs_host import __version__, emulator_registry
+from pdfs_host.console import warn
 from pdfs_host.errors import EXIT_USAGE, PdfsError
 from pdfs_host.protocol import codes
 from pdfs_host.protocol import messages as m
@@ -535,6 +536,33 @@ class TrialResult:
     """why the log has no summary, when summary is None"""
 
 
+def trained_range_note(ta: TrialArgs, info: m.Info, policy=None) -> str | None:
+    """One line when the trial's target or horizon lies outside what its policy was trained for
+    (the manifest's `trained_tasks`: the board's policy found by its hash, pdfs_host.policy_registry,
+    or the host policy's manifest beside its .onnx); None when inside, open-loop, or unknown."""
+    import json
+
+    from pdfs_core.spec.trained_tasks import outside
+    from pdfs_host import policy_registry
+
+    if ta.mode == Mode.OPEN_LOOP:
+        return None
+    if policy is not None:
+        try:
+            doc = json.loads((policy.path.parent / "manifest.json").read_text())
+        except (OSError, ValueError):
+            return None
+        which = f"the host policy {policy.path}"
+    else:
+        doc = policy_registry.lookup(info.policy_hash.hex())
+        which = f"the board's policy {info.policy_hash.hex()}"
+    tasks = doc.get("trained_tasks") if isinstance(doc, dict) else None
+    what = outside(ta.target, ta.horizon_s, tasks) if isinstance(tasks, dict) else []
+    if not what:
+        return None
+    return f"{'; '.join(what)}: outside what {which} was trained for; expect a larger e_pos than docs/results.md's"
+
+
 def trial(ta: TrialArgs, tracker_url: str, *, device=None) -> TrialResult:
     """One whole trial from a port: open it (or use `device`), connect, check a host policy
     against the board, bind the tracker stream, run and log the trial, summarize the log."""
@@ -553,6 +581,9 @@ def trial(ta: TrialArgs, tracker_url: str, *, device=None) -> TrialResult:
         dims = tuple(info.dims[: info.n_layers + 1])
         if policy is not None:
             policy.check_board(info.spec_id, dims)
+        range_note = trained_range_note(ta, info, policy)
+        if range_note:
+            warn(range_note)
         with TrackerStream(tracker_url) as tracker:
             outcome = run_trial(dev, info, tracker, ta, policy)
     finally:

@@ -71,6 +71,13 @@ def test_trial_in_each_mode(shared_emulator, mode, extra, ext, capsys, tmp_path)
     rc, out, err = run_pdfs(["trial", "--port", emu.port, "--log", str(log), "--target", "1.0,0.2",
                              "--horizon", str(HORIZON), "--mode", mode, "--json", *extra], capsys)
     assert rc == 0, err
+    # a 4 s horizon is outside what the shipped policy was trained for (5-20 s): one warning line
+    # in the policy modes, found by the board's policy hash (onboard) or beside the host policy
+    warned = [ln for ln in err.splitlines() if "was trained for" in ln]
+    if mode == "open-loop":
+        assert warned == []
+    else:
+        assert len(warned) == 1 and warned[0].startswith("pdfs: warning: the horizon is 4 s (trained: 5-20 s)"), err
     summary = json.loads(out)
     assert summary["end_reason"] == "horizon"
     assert abs(summary["duration_s"] - HORIZON) < 0.02

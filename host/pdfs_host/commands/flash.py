@@ -102,8 +102,12 @@ def flash_policy(dev, info: m.Info, data: bytes, *, source: str | None = None, f
     from pdfs_host.device import DeviceNack
     from pdfs_host.progress import Progress
 
+    from pdfs_host import policy_registry
+
     parsed = check_blob_for_board(data, info, source=source)  # raises before anything is written
     hash_hex = parsed.policy_hash.hex()
+    if source:  # its manifest, for pdfs trial's trained-range check (policy_registry.py)
+        policy_registry.remember(source, hash_hex)
     if (not force and info.policy_hash == parsed.policy_hash and info.policy_crc32 == parsed.crc32):
         return FlashResult(True, len(data), hash_hex, parsed.crc32, 0.0)
     if info.state in (codes.State.TRIAL, codes.State.RAMP_DOWN):

@@ -10,7 +10,7 @@ import json
 import os
 from pathlib import Path
 
-from pdfs_core.spec import act_v1
+from pdfs_core.spec import act_v1, trained_tasks
 
 FORMAT = "pdfs-manifest-1"
 
@@ -57,6 +57,8 @@ def manifest(base: Path, files: list[Path], prov: dict, checks: dict) -> str:
         },
         "onnxruntime": {"version": prov["ort_version"], "session_optimization_level": prov["ort_opt_level"]},
         "quantization": {"per_channel": prov["per_channel"], "calibration": prov["calibration"]},
+        **({"trained_tasks": trained_tasks.from_task_config(prov["config"]["task"])}
+           if isinstance(prov.get("config"), dict) and "task" in prov["config"] else {}),
         "policy": {
             "hash": prov["policy_hash"],
             "crc32": prov["blob_crc32"],

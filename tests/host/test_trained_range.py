@@ -1,0 +1,80 @@
+"""The trained-range check of `pdfs trial`: the manifest's `trained_tasks` (pdfs_core.spec.trained_tasks),
+the manifests kept by `pdfs flash` and found again by the board's policy hash (pdfs_host.policy_registry).
+The warning itself, through a real trial against the emulator: tests/e2e/test_trials_e2e.py."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from pdfs_core.spec.trained_tasks import KEYS, from_task_config, outside
+from pdfs_host import policy_registry
+
+SHIPPED = {"dist_min_m": 0.5, "dist_max_m": 2.0, "lateral_max_m": 0.3, "horizon_min_s": 5.0, "horizon_max_s": 20.0,
+           "speed_min_m_s": 0.035, "speed_max_m_s": 0.36}
+
+
+def test_the_shipped_manifest_carries_the_training_task_ranges(repo_root):
+    doc = json.loads((repo_root / "models" / "manifest.json").read_text())
+    assert doc["trained_tasks"] == SHIPPED
+    assert set(SHIPPED) == set(KEYS)
+
+
+def test_from_task_config_reads_the_task_table_and_names_a_missing_key():
+    task = {"dist_min": 0.5, "dist_max": 2.0, "lateral_max": 0.3, "horizon_min": 5.0, "horizon_max": 20.0,
+            "feasible_speed": [0.035, 0.36], "success_radius": 0.1}
+    assert from_task_config(task) == SHIPPED
+    del task["lateral_max"]
+    with pytest.raises(ValueError, match="lateral_max"):
+        from_task_config(task)
+
+
+@pytest.mark.parametrize("target, horizon, says", [
+    ((1.5, 0.0), 12.0, []),                                  # inside
+    ((2.0, -0.3), 10.0, []),                                 # on the edges
+    ((-1.0, 0.0), 20.0, ["the target is -1 m ahead (trained: 0.5-2 m)"]),
+    ((1.0, 0.9), 14.0, ["0.9 m to the side (trained: within 0.3 m)"]),
+    ((1.0, 0.0), 4.0, ["the horizon is 4 s (trained: 5-20 s)"]),
+    ((0.3, 0.0), 10.0, ["the target is 0.3 m ahead (trained: 0.5-2 m)", "it needs a mean speed of 0.030 m/s "
+                                                                         "(trained: 0.035-0.36 m/s)"]),
+    ((2.0, 0.0), 5.0, ["it needs a mean speed of 0.400 m/s (trained: 0.035-0.36 m/s)"]),
+])
+def test_outside_names_each_thing_outside_the_trained_tasks(target, horizon, says):
+    assert outside(target, horizon, SHIPPED) == says
+
+
+def test_outside_says_nothing_without_complete_ranges():
+    assert outside((-5.0, 3.0), 60.0, {}) == []
+    assert outside((-5.0, 3.0), 60.0, {k: v for k, v in SHIPPED.items() if k != "speed_max_m_s"}) == []
+
+
+def test_flash_keeps_the_manifest_beside_the_blob_and_trial_finds_it_by_hash(tmp_path, monkeypatch, repo_root):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.setattr(policy_registry, "SHIPPED_MANIFEST", tmp_path / "none.json")
+    out = tmp_path / "export"
+    out.mkdir()
+    shutil.copy(repo_root / "models" / "policy.bin", out / "policy.bin")
+    doc = json.loads((repo_root / "models" / "manifest.json").read_text())
+    doc["trained_tasks"]["lateral_max_m"] = 1.0          # a policy of its own, told apart by its ranges
+    (out / "manifest.json").write_text(json.dumps(doc))
+    h = doc["policy"]["hash"]
+    assert policy_registry.lookup(h) is None               # nothing known yet
+    assert policy_registry.remember(out / "policy.bin", "00" * 8) is None   # not this blob's manifest
+    kept = policy_registry.remember(out / "policy.bin", h)
+    assert kept == tmp_path / "cache" / "pdfs" / "policies" / f"{h}.json"
+    assert policy_registry.lookup(h.upper())["trained_tasks"]["lateral_max_m"] == 1.0
+    assert policy_registry.lookup("ff" * 8) is None
+    # a blob with no manifest beside it: nothing kept, nothing fails
+    lone = tmp_path / "lone"
+    lone.mkdir()
+    shutil.copy(out / "policy.bin", lone / "policy.bin")
+    assert policy_registry.remember(lone / "policy.bin", h) is None
+
+
+def test_the_shipped_policy_is_known_without_a_flash(tmp_path, monkeypatch, repo_root):
+    # every board build carries the shipped policy as its default: its manifest is the repository's
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    doc = json.loads((repo_root / "models" / "manifest.json").read_text())
+    assert policy_registry.lookup(doc["policy"]["hash"])["trained_tasks"] == SHIPPED
