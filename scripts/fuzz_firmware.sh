@@ -55,7 +55,7 @@ for src in firmware/src/core/*.c firmware/src/app/*.c; do
     unit=$(basename "$src" .c)
     case $unit in
         crc | cobs | frame) compile "$unit" "$src" ;;
-        commands | ctl_commands | params | policy_store | proto_msg | retry | link)
+        commands | ctl_commands | params | policy_store | proto_msg)
             compile "$unit" "${SAN[@]}" -fsanitize=fuzzer-no-link "$src" ;;
         *) compile "$unit" "${SAN[@]}" -fsanitize-coverage=inline-8bit-counters,pc-table "$src" ;;
     esac || exit 2

@@ -94,17 +94,10 @@ static bool host_mid_frame(const host_dec_t *d)
     return d->n > 0u || d->overflow;
 }
 
-/* 1: a frame in *f; 0: nothing yet; -1: a frame that does not decode (COBS, length, CRC) */
-static int host_feed(host_dec_t *d, uint8_t byte, pdfs_frame_t *f)
+/* The delimiter: 1 a frame in *f, 0 nothing (an empty frame), -1 a frame that does not
+ * decode (too long, COBS, length, CRC). */
+static int host_close(host_dec_t *d, pdfs_frame_t *f)
 {
-    if (byte != 0u) {
-        if (d->n < sizeof d->buf) {
-            d->buf[d->n++] = byte;
-        } else {
-            d->overflow = true;
-        }
-        return 0;
-    }
     const size_t n = d->n;
     const bool overflow = d->overflow;
     d->n = 0;
@@ -142,6 +135,30 @@ static int host_feed(host_dec_t *d, uint8_t byte, pdfs_frame_t *f)
     f->len = (uint8_t)(o - 5u);
     memcpy(f->payload, body + 3, o - 5u);
     return 1;
+}
+
+/* n line bytes: on_close(result, frame) at every delimiter that ends a non-empty frame */
+static void host_feed(host_dec_t *d, const uint8_t *b, size_t n,
+                      void (*on_close)(int rc, const pdfs_frame_t *f))
+{
+    while (n > 0u) {
+        const uint8_t *zero = memchr(b, 0, n);
+        const size_t run = zero != NULL ? (size_t)(zero - b) : n;
+        const size_t room = sizeof d->buf - d->n;
+        memcpy(d->buf + d->n, b, run < room ? run : room);
+        d->n += run < room ? run : room;
+        d->overflow = d->overflow || run > room;
+        if (zero == NULL) {
+            return;
+        }
+        pdfs_frame_t f;
+        const int rc = host_close(d, &f);
+        if (rc != 0) {
+            on_close(rc, &f);
+        }
+        b = zero + 1;
+        n -= run + 1u;
+    }
 }
 
 /* COBS of body[0..n) (n <= PDFS_FRAME_MAX_BODY < 254: one code per zero) and the delimiter */
@@ -234,20 +251,23 @@ static void host_frame(const pdfs_frame_t *f)
         }
         break;
     case PDFS_MSG_TELEMETRY: {
-        pdfs_msg_telemetry_t t;
-        if (pdfs_msg_decode_telemetry(f->payload, f->len, &t) != 0) {
+        /* protocol.md TELEMETRY: the length, tel_seq at 4, state at 41, flags at 42 */
+        if (f->len != PDFS_LEN_TELEMETRY) {
             abort();
         }
-        if (g_have_tel && t.tel_seq <= g_last_tel_seq && t.tel_seq != 0u) {
+        const uint32_t tel_seq = pdfs_rd_u32(f->payload + 4);
+        const uint8_t state = f->payload[41];
+        const uint16_t flags = pdfs_rd_u16(f->payload + 42);
+        if (g_have_tel && tel_seq <= g_last_tel_seq && tel_seq != 0u) {
             abort(); /* tel_seq only grows within one boot */
         }
-        g_last_tel_seq = t.tel_seq;
+        g_last_tel_seq = tel_seq;
         g_have_tel = 1;
-        g_hit.state[t.state & 3u] = 1;
-        if (t.state == PDFS_STATE_TRIAL) {
-            const unsigned mode = (t.flags & PDFS_FLAG_MODE_HOST) != 0u      ? 1u
-                                  : (t.flags & PDFS_FLAG_MODE_ONBOARD) != 0u ? 2u
-                                                                             : 0u;
+        g_hit.state[state & 3u] = 1;
+        if (state == PDFS_STATE_TRIAL) {
+            const unsigned mode = (flags & PDFS_FLAG_MODE_HOST) != 0u      ? 1u
+                                  : (flags & PDFS_FLAG_MODE_ONBOARD) != 0u ? 2u
+                                                                           : 0u;
             g_hit.trial_mode[mode] = 1;
         }
         break;
@@ -273,36 +293,40 @@ static void host_frame(const pdfs_frame_t *f)
     }
 }
 
-void fz_tx_sink(uint8_t byte)
+static void host_closed(int rc, const pdfs_frame_t *f)
 {
-    pdfs_frame_t f;
-    hash_byte(byte);
-    const int rc = host_feed(&g_host, byte, &f);
-    if (byte == 0u && g_torn) {
-        g_torn = 0;
-        if (rc < 0) {
-            return; /* the frame a reset cut off, ended by the boot's lone delimiter */
-        }
-    }
-    if (rc < 0) {
+    const int torn = g_torn;
+    g_torn = 0;
+    if (rc == 1) {
+        host_frame(f);
+    } else if (!torn) { /* not the frame a reset cut off (ended by the boot's lone delimiter) */
         if (g_trace) {
-            fprintf(stderr, "t=%u ms  a corrupt frame (%d)\n", fz_time_ms(), rc);
+            fprintf(stderr, "t=%u ms  a corrupt frame\n", fz_time_ms());
         }
         abort(); /* the device emitted a corrupt frame */
     }
+}
+
+void fz_tx_sink(const uint8_t *b, size_t n)
+{
+    if (g_check_boot) {
+        for (size_t i = 0; i < n; i++) {
+            hash_byte(b[i]);
+        }
+    }
+    host_feed(&g_host, b, n, host_closed);
+}
+
+static void board_closed(int rc, const pdfs_frame_t *f)
+{
     if (rc == 1) {
-        host_frame(&f);
+        g_received[f->type][f->seq] = g_input;
     }
 }
 
 void fz_rx_read_hook(const uint8_t *b, size_t n)
 {
-    for (size_t i = 0; i < n; i++) {
-        pdfs_frame_t f;
-        if (host_feed(&g_board, b[i], &f) == 1) {
-            g_received[f.type][f.seq] = g_input;
-        }
-    }
+    host_feed(&g_board, b, n, board_closed);
 }
 
 void fz_boot_hook(int reason)

@@ -50,23 +50,29 @@ static uint32_t g_flash_words[HAL_FLASH_POLICY_SIZE / 4u];
 
 /* ---- rings ----------------------------------------------------------------------------- */
 
-static bool ring_put(ring_t *r, uint8_t b)
+/* n bytes in (the caller checked the room) / out (the caller checked the count) */
+static void ring_write(ring_t *r, const uint8_t *src, uint32_t n)
 {
-    if (r->count == r->cap) {
-        return false;
+    uint32_t at = r->head + r->count;
+    if (at >= r->cap) {
+        at -= r->cap;
     }
-    const uint32_t at = r->head + r->count;
-    r->buf[at >= r->cap ? at - r->cap : at] = b;
-    r->count++;
-    return true;
+    const uint32_t first = n < r->cap - at ? n : r->cap - at;
+    memcpy(r->buf + at, src, first);
+    memcpy(r->buf, src + first, n - first);
+    r->count += n;
 }
 
-static uint8_t ring_get(ring_t *r)
+static void ring_read(ring_t *r, uint8_t *dst, uint32_t n)
 {
-    const uint8_t b = r->buf[r->head];
-    r->head = r->head + 1u == r->cap ? 0u : r->head + 1u;
-    r->count--;
-    return b;
+    const uint32_t first = n < r->cap - r->head ? n : r->cap - r->head;
+    memcpy(dst, r->buf + r->head, first);
+    memcpy(dst + first, r->buf, n - first);
+    r->head += n;
+    if (r->head >= r->cap) {
+        r->head -= r->cap;
+    }
+    r->count -= n;
 }
 
 static void ring_clear(ring_t *r, uint32_t cap)
@@ -79,9 +85,13 @@ static void ring_clear(ring_t *r, uint32_t cap)
 /* the TX pin: bytes leave while there is line time for them; an idle line banks nothing */
 static void tx_drain(void)
 {
-    while (F.tx.count > 0u && F.tx_credit >= BYTE_CREDIT) {
-        F.tx_credit -= BYTE_CREDIT;
-        fz_tx_sink(ring_get(&F.tx));
+    const uint64_t may = F.tx_credit / BYTE_CREDIT;
+    const uint32_t n = may < F.tx.count ? (uint32_t)may : F.tx.count;
+    if (n > 0u) {
+        uint8_t out[HAL_UART_TX_RING];
+        ring_read(&F.tx, out, n);
+        F.tx_credit -= (uint64_t)n * BYTE_CREDIT;
+        fz_tx_sink(out, n);
     }
     if (F.tx.count == 0u) {
         F.tx_credit = 0;
@@ -213,11 +223,9 @@ void hal_init(uint32_t servo_rate_hz)
 
 size_t hal_uart_read(uint8_t *buf, size_t max)
 {
-    size_t n = 0;
-    while (n < max && F.rx.count > 0u) {
-        buf[n++] = ring_get(&F.rx);
-    }
+    const uint32_t n = max < F.rx.count ? (uint32_t)max : F.rx.count;
     if (n > 0u) {
+        ring_read(&F.rx, buf, n);
         fz_rx_read_hook(buf, n);
     }
     return n;
@@ -228,9 +236,7 @@ int hal_uart_write(const uint8_t *buf, size_t n)
     if (n > F.tx.cap - F.tx.count) {
         return PDFS_E_NOSPACE;
     }
-    for (size_t i = 0; i < n; i++) {
-        (void)ring_put(&F.tx, buf[i]);
-    }
+    ring_write(&F.tx, buf, (uint32_t)n);
     return 0;
 }
 
@@ -336,16 +342,23 @@ void fz_poll(void)
 
 void fz_rx(const uint8_t *b, size_t n, bool burst)
 {
-    for (size_t i = 0; i < n; i++) {
+    size_t i = 0;
+    while (i < n) {
         if (F.rx.count == F.rx.cap && !burst) {
-            fz_poll();
+            fz_poll(); /* a stalled loop reads nothing: the bytes below are lost */
         }
-        if (!ring_put(&F.rx, b[i])) {
-            F.rx_lost++; /* the RX interrupt found the ring full */
-            F.rx_lost_total++;
+        const uint32_t room = F.rx.cap - F.rx.count;
+        const uint32_t k = n - i < room ? (uint32_t)(n - i) : room;
+        const size_t taken = k > 0u ? k : n - i;
+        if (k > 0u) {
+            ring_write(&F.rx, b + i, k);
+        } else {
+            F.rx_lost += (uint32_t)taken; /* the RX interrupt found the ring full */
+            F.rx_lost_total += (uint32_t)taken;
         }
-        if (F.tx.count > 0u) { /* full duplex: one byte time passed on the TX line too */
-            F.tx_credit += BYTE_CREDIT;
+        i += taken;
+        if (F.tx.count > 0u) { /* full duplex: as many byte times passed on the TX line */
+            F.tx_credit += (uint64_t)taken * BYTE_CREDIT;
             tx_drain();
         }
     }
@@ -404,10 +417,8 @@ void fz_stall_ms(uint32_t ms)
 
 void fz_tx_flush(void)
 {
-    while (F.tx.count > 0u) {
-        fz_tx_sink(ring_get(&F.tx));
-    }
-    F.tx_credit = 0;
+    F.tx_credit = (uint64_t)F.tx.count * BYTE_CREDIT;
+    tx_drain();
 }
 
 void fz_sensor_fault(int device, int fault)

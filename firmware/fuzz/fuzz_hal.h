@@ -56,9 +56,9 @@ void fz_flash_fail_next(int program_ops, int erase_ops);
 uint32_t fz_time_ms(void);
 uint32_t fz_rx_lost_total(void);
 
-/* Implemented by the harness: every byte the board's TX pin sends, and every byte the
- * firmware reads from its RX ring (hal_uart_read), and every boot (app_init about to run). */
-void fz_tx_sink(uint8_t byte);
+/* Implemented by the harness: the bytes the board's TX pin sends, the bytes the firmware
+ * reads from its RX ring (hal_uart_read), in order, and every boot (app_init about to run). */
+void fz_tx_sink(const uint8_t *b, size_t n);
 void fz_rx_read_hook(const uint8_t *b, size_t n);
 void fz_boot_hook(int reason);
 
