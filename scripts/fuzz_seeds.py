@@ -27,7 +27,13 @@ def cmd(type_, seq, payload=b"", dt=DT_1MS):
 
 
 def time_ms(ms):
-    return bytes([TIME]) + struct.pack("<H", ms)
+    """TIME records (each runs at most 1023 ms)"""
+    out = b""
+    while ms > 0:
+        step = min(ms, 1000)
+        out += bytes([TIME]) + struct.pack("<H", step)
+        ms -= step
+    return out
 
 
 def start_trial(seq, mode, horizon_ms=1000, freq_mhz=2000, amp_cdeg=2000, bias_cdeg=0):
