@@ -74,8 +74,10 @@ def scenarios():
     # right again), 3 wrong CRC in POLICY_BEGIN, 4/5 program/erase failure, 6 a chunk skipped
     # and resumed, 7 no COMMIT
     for name, flags, pos in [("upload", 0x00, 7), ("upload_small_chunks", 0x03, 7),
-                             ("upload_corrupt", 0x04, 7), ("upload_corrupt_header", 0x04, 0x80),
-                             ("upload_corrupt_payload", 0x04, 0x87), ("upload_bad_crc", 0x08, 7),
+                             ("upload_corrupt", 0x04, 70), ("upload_corrupt_magic", 0x04, 0x80),
+                             ("upload_corrupt_version", 0x04, 4), ("upload_corrupt_spec", 0x04, 0x88),
+                             ("upload_corrupt_shape", 0x04, 20), ("upload_corrupt_size", 0x04, 49),
+                             ("upload_corrupt_payload", 0x04, 0xC7), ("upload_bad_crc", 0x08, 7),
                              ("upload_flash_fail", 0x10, 7), ("upload_erase_fail", 0x20, 7),
                              ("upload_resume", 0x41, 7), ("upload_open", 0x80, 7)]:
         up = bytes([UPLOAD | DT_10MS << 4, flags, 1, pos])

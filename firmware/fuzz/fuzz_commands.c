@@ -74,6 +74,29 @@ static void crc16_init(void)
     }
 }
 
+static uint32_t g_crc32_table[256];
+
+static void crc32_init(void)
+{
+    for (uint32_t b = 0; b < 256u; b++) {
+        uint32_t c = b;
+        for (int k = 0; k < 8; k++) {
+            c = (c & 1u) ? (c >> 1) ^ 0xEDB88320u : c >> 1;
+        }
+        g_crc32_table[b] = c;
+    }
+}
+
+/* CRC-32 as zlib.crc32(data) (the blob's and POLICY_BEGIN's, docs/contracts.md 6) */
+static uint32_t crc32(const uint8_t *p, size_t n)
+{
+    uint32_t c = 0xFFFFFFFFu;
+    while (n-- > 0u) {
+        c = (c >> 8) ^ g_crc32_table[(c ^ *p++) & 0xFFu];
+    }
+    return c ^ 0xFFFFFFFFu;
+}
+
 static uint16_t crc16(const uint8_t *p, size_t n)
 {
     uint16_t c = 0xFFFFu;
@@ -383,11 +406,17 @@ static void upload(uint8_t flags, uint8_t seq, uint8_t pos)
     const uint32_t size = pdfs_default_policy_blob_len;
     memcpy(blob, pdfs_default_policy_blob, size);
     if (flags & 0x04u) {
-        /* one byte changed: the blob's own CRC-32 fails, or (pos bit 7) is made right again so
-         * that the checks behind it (version, spec, shape, values, hash) see the change */
-        blob[((uint32_t)(pos & 0x7Fu) * 53u) % (size - 4u)] ^= (uint8_t)(1u + (pos >> 5));
+        /* one byte changed (bit (seq & 7) flipped): any header byte (pos 0-63) or one of 64
+         * payload bytes; the blob's own CRC-32 then fails, or (pos bit 7) is made right again
+         * so that the checks behind it (spec, values, hash) see the change too */
+        const uint32_t idx = pos & 0x7Fu;
+        const uint32_t at = idx < PDFS_POLICY_HEADER_SIZE
+                                ? idx
+                                : PDFS_POLICY_HEADER_SIZE +
+                                      ((idx - PDFS_POLICY_HEADER_SIZE) * 107u) % (size - 4u - PDFS_POLICY_HEADER_SIZE);
+        blob[at] ^= (uint8_t)(1u << (seq & 7u));
         if (pos & 0x80u) {
-            pdfs_wr_u32(blob + size - 4u, pdfs_crc32(blob, size - 4u));
+            pdfs_wr_u32(blob + size - 4u, crc32(blob, size - 4u));
         }
     }
     const uint32_t chunk = CHUNK[flags & 3u];
@@ -395,7 +424,7 @@ static void upload(uint8_t flags, uint8_t seq, uint8_t pos)
     const uint32_t skip = (flags & 0x40u) ? (uint32_t)pos % nchunks : nchunks;
     uint8_t p[PDFS_LEN_POLICY_CHUNK_MAX];
     pdfs_wr_u32(p, size);
-    pdfs_wr_u32(p + 4, pdfs_crc32(blob, size) ^ ((flags & 0x08u) ? 1u : 0u));
+    pdfs_wr_u32(p + 4, crc32(blob, size) ^ ((flags & 0x08u) ? 1u : 0u));
     send_frame(PDFS_MSG_POLICY_BEGIN, seq++, p, 8u);
     for (uint32_t k = 0; k < nchunks; k++) {
         if (k == skip) {
@@ -672,6 +701,7 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
     fz_power_on();
     fz_snapshot_save();
     crc16_init();
+    crc32_init();
     atexit(print_reach);
     return 0;
 }
