@@ -29,12 +29,14 @@
  * ring flushed to the host.
  *
  * Invariants (abort on violation): every device frame on the line decodes (no CRC or framing
- * error at the host side, except the one frame a reset cut off mid-wire), is protocol version PDFS_PROTO_VERSION and of a type 0x80-0x8F;
- * every reply (ACK, NACK, INFO, PARAM_VALUE, HEALTH) echoes the type and seq of a frame the
- * firmware read in this input; TELEMETRY decodes and its tel_seq only grows within one boot.
+ * error at the host side, except the one frame a reset cut off mid-wire), is protocol version
+ * PDFS_PROTO_VERSION and of a type 0x80-0x8F; every reply (ACK, NACK, INFO, PARAM_VALUE,
+ * HEALTH) echoes the type and seq of a frame the firmware read in this input; TELEMETRY has
+ * its length and its tel_seq only grows within one boot.
  *
  * At exit it prints how many inputs reached each command's ACK and NACK, each trial state and
  * end reason, each event, decision kind and reset, and the upload outcomes.
+ * PDFS_FUZZ_TRACE=1 prints every device frame (for reading one input).
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -43,7 +45,6 @@
 #include "fuzz_hal.h"
 #include "hal/hal.h"
 #include "pdfs/app.h"
-#include "pdfs/crc.h"
 #include "pdfs/frame.h"
 #include "pdfs/policy.h"
 #include "pdfs/proto.h"
@@ -55,7 +56,6 @@ static const uint16_t DT_MS[16] = {0, 0, 0, 0, 0, 0, 0, 0, 1, 2, 5, 10, 20, 50, 
 
 enum { OP_CMD, OP_RAW, OP_BURST, OP_UPLOAD, OP_TIME, OP_SENSOR, OP_RESET, OP_STALL, OP_VERSION,
        OP_BADCRC };
-
 
 /* ---- the host's side of the framing (protocol.md, Framing) ------------------------------
  * An implementation of its own (COBS, table-driven CRC-16/CCITT-FALSE), as the Python host
