@@ -278,9 +278,9 @@ static void host_frame(const pdfs_frame_t *f)
         if (f->len != PDFS_LEN_TELEMETRY) {
             abort();
         }
-        const uint32_t tel_seq = pdfs_rd_u32(f->payload + 4);
+        const uint32_t tel_seq = pdfs_msg_rd_u32(f->payload + 4);
         const uint8_t state = f->payload[41];
-        const uint16_t flags = pdfs_rd_u16(f->payload + 42);
+        const uint16_t flags = pdfs_msg_rd_u16(f->payload + 42);
         if (g_have_tel && tel_seq <= g_last_tel_seq && tel_seq != 0u) {
             abort(); /* tel_seq only grows within one boot */
         }
@@ -357,7 +357,7 @@ void fz_boot_hook(int reason)
     if (g_trace) {
         fprintf(stderr, "boot, reason %d\n", reason);
     }
-    memset(&g_board, 0, sizeof g_board); /* app_init starts the firmware's decoder afresh */
+    memset(&g_board, 0, sizeof g_board); /* pdfs_app_init starts the firmware's decoder afresh */
     /* a reset while a frame was half-way out: the host sees its bytes end in one error
      * (protocol.md, Framing) */
     g_torn = host_mid_frame(&g_host);
@@ -403,8 +403,8 @@ static void upload(uint8_t flags, uint8_t seq, uint8_t pos)
 {
     static const uint32_t CHUNK[4] = {PDFS_LEN_POLICY_CHUNK_MAX - 4u, 128u, 61u, 16u};
     static uint8_t blob[PDFS_POLICY_MAX_BYTES];
-    const uint32_t size = pdfs_default_policy_blob_len;
-    memcpy(blob, pdfs_default_policy_blob, size);
+    const uint32_t size = pdfs_policy_default_blob_len;
+    memcpy(blob, pdfs_policy_default_blob, size);
     if (flags & 0x04u) {
         /* one byte changed (bit (seq & 7) flipped): any header byte (pos 0-63) or one of 64
          * payload bytes; the blob's own CRC-32 then fails, or (pos bit 7) is made right again
@@ -416,15 +416,15 @@ static void upload(uint8_t flags, uint8_t seq, uint8_t pos)
                                       ((idx - PDFS_POLICY_HEADER_SIZE) * 107u) % (size - 4u - PDFS_POLICY_HEADER_SIZE);
         blob[at] ^= (uint8_t)(1u << (seq & 7u));
         if (pos & 0x80u) {
-            pdfs_wr_u32(blob + size - 4u, crc32(blob, size - 4u));
+            pdfs_msg_wr_u32(blob + size - 4u, crc32(blob, size - 4u));
         }
     }
     const uint32_t chunk = CHUNK[flags & 3u];
     const uint32_t nchunks = (size + chunk - 1u) / chunk;
     const uint32_t skip = (flags & 0x40u) ? (uint32_t)pos % nchunks : nchunks;
     uint8_t p[PDFS_LEN_POLICY_CHUNK_MAX];
-    pdfs_wr_u32(p, size);
-    pdfs_wr_u32(p + 4, crc32(blob, size) ^ ((flags & 0x08u) ? 1u : 0u));
+    pdfs_msg_wr_u32(p, size);
+    pdfs_msg_wr_u32(p + 4, crc32(blob, size) ^ ((flags & 0x08u) ? 1u : 0u));
     send_frame(PDFS_MSG_POLICY_BEGIN, seq++, p, 8u);
     for (uint32_t k = 0; k < nchunks; k++) {
         if (k == skip) {
@@ -432,13 +432,13 @@ static void upload(uint8_t flags, uint8_t seq, uint8_t pos)
             const uint32_t k2 = k + 1u < nchunks ? k + 1u : k;
             const uint32_t off2 = k2 * chunk;
             const uint32_t n2 = size - off2 < chunk ? size - off2 : chunk;
-            pdfs_wr_u32(p, off2);
+            pdfs_msg_wr_u32(p, off2);
             memcpy(p + 4, blob + off2, n2);
             send_frame(PDFS_MSG_POLICY_CHUNK, seq++, p, 4u + n2);
         }
         const uint32_t off = k * chunk;
         const uint32_t n = size - off < chunk ? size - off : chunk;
-        pdfs_wr_u32(p, off);
+        pdfs_msg_wr_u32(p, off);
         memcpy(p + 4, blob + off, n);
         send_frame(PDFS_MSG_POLICY_CHUNK, seq++, p, 4u + n);
     }
@@ -584,7 +584,7 @@ static void run_input(const uint8_t *data, size_t size)
     if (g_pdfs_app.ctl.policy.source == PDFS_POLICY_SRC_FLASH) {
         g_hit.policy_flash = 1;
     }
-    for (unsigned kind = 0; kind < PDFS_TX_KINDS; kind++) {
+    for (unsigned kind = 0; kind < PDFS_LINK_TX_KINDS; kind++) {
         if (g_pdfs_app.link.tx_dropped[kind] != 0u) {
             g_hit.tx_dropped = 1;
         }

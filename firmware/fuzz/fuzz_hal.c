@@ -42,7 +42,6 @@ static struct {
     uint32_t rx_lost, rx_lost_total;
     int fail_program, fail_erase;
     bool flash_dirty; /* the sector is not erased any more */
-    uint64_t bus_ns;  /* I2C time the transfers would have taken (not on the clock) */
 } F;
 
 static uint32_t g_flash_words[HAL_FLASH_POLICY_SIZE / 4u];
@@ -106,17 +105,12 @@ static void tx_line_time(uint64_t ns)
     }
 }
 
-/* ---- sim_internal.h: what the I2C bus and device models use ----------------------------- */
+/* ---- sim_clock.h: what the I2C bus model spends ------------------------------------------ */
 
-uint64_t sim_now_ns(void)
-{
-    return F.now_ns;
-}
-
-void sim_consume_ns(uint64_t ns)
-{
-    F.bus_ns += ns; /* free: the clock moves only when the harness says so */
-}
+/* sim_i2c.c spends a transfer's bus time on the simulation's clock (sim_clock_consume_ns, inline
+ * over g_sim_clock). Here that clock is a sink nobody reads: virtual time is F.now_ns, moved only
+ * by the harness, so bus time is free. */
+sim_clock_t g_sim_clock;
 
 /* ---- hal.h ------------------------------------------------------------------------------- */
 
@@ -305,7 +299,7 @@ static void board_boot(hal_reset_reason_t why)
         g_sim_ina.bus.reset(&g_sim_ina.bus);
     }
     fz_boot_hook((int)why);
-    app_init();
+    pdfs_app_init();
 }
 
 void fz_power_on(void)
@@ -334,7 +328,7 @@ void fz_poll(void)
     if (F.now_ns < F.stall_until_ns) {
         return; /* the main loop is stuck: nothing reads the RX ring */
     }
-    app_poll();
+    pdfs_app_poll();
     if (F.pending_reset >= 0) {
         board_boot((hal_reset_reason_t)F.pending_reset);
     }
@@ -391,14 +385,14 @@ void fz_advance_ms(uint32_t ms)
                 board_boot(HAL_RESET_WATCHDOG);
                 continue;
             }
-            app_isr_tick_1khz();
+            pdfs_app_isr_tick_1khz();
         } else if (F.next_servo_ns <= F.now_ns) {
             F.next_servo_ns += F.servo_period_ns;
             memcpy(F.pwm_out, F.pwm_pending, sizeof F.pwm_out);
-            app_isr_servo_frame();
+            pdfs_app_isr_servo_frame();
         } else if (F.next_sample_ns <= F.now_ns) {
             F.next_sample_ns += SAMPLE_NS;
-            app_isr_sample_100hz();
+            pdfs_app_isr_sample_100hz();
         } else {
             F.next_loop_ns = F.now_ns + LOOP_NS;
             fz_poll();

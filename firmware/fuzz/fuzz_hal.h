@@ -24,7 +24,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-/* Power-on: erased flash, fresh device models, firmware RAM zeroed, app_init(). */
+/* Power-on: erased flash, fresh device models, firmware RAM zeroed, pdfs_app_init(). */
 void fz_power_on(void);
 /* A reset of the board (hal_reset_reason_t; a fault reason becomes a pin reset, as
  * pdfs_sim_reset does): the firmware boots again, flash and device models kept. */
@@ -57,7 +57,7 @@ uint32_t fz_time_ms(void);
 uint32_t fz_rx_lost_total(void);
 
 /* Implemented by the harness: the bytes the board's TX pin sends, the bytes the firmware
- * reads from its RX ring (hal_uart_read), in order, and every boot (app_init about to run). */
+ * reads from its RX ring (hal_uart_read), in order, and every boot (pdfs_app_init about to run). */
 void fz_tx_sink(const uint8_t *b, size_t n);
 void fz_rx_read_hook(const uint8_t *b, size_t n);
 void fz_boot_hook(int reason);
