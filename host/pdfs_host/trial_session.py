@@ -196,6 +196,10 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
             writer.update_meta(more)  # persisted now: a log cut short still has its target
             end_meta.update(more)
             _start(dev, rec, ta, target_tank, st)
+            range_note = trained_range_note(ta, info, policy)
+            if range_note:  # once the board took the trial: a refused one says only why
+                warn(range_note)
+                rec.note(f"warning: {range_note}")
             _loop(dev, tracker, rec, q, st, ta, handler, status)
         except (KeyboardInterrupt, _Terminate):
             outcome.interrupted = True
@@ -581,9 +585,6 @@ def trial(ta: TrialArgs, tracker_url: str, *, device=None) -> TrialResult:
         dims = tuple(info.dims[: info.n_layers + 1])
         if policy is not None:
             policy.check_board(info.spec_id, dims)
-        range_note = trained_range_note(ta, info, policy)
-        if range_note:
-            warn(range_note)
         with TrackerStream(tracker_url) as tracker:
             outcome = run_trial(dev, info, tracker, ta, policy)
     finally:
