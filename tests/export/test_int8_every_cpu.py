@@ -181,3 +181,13 @@ def test_shipped_model_exact_on_arm64_under_qemu(repo_root, summary_line):
     assert lines.count("== qemu-aarch64 -cpu cortex-a53") == 1 and lines.count("== qemu-aarch64 -cpu max") == 1
     assert sum(" 0 of 1000 inputs differ" in ln for ln in lines) == 2, r.stdout
     assert any("asimddp no" in ln for ln in lines) and any("asimddp yes" in ln for ln in lines)
+
+
+def test_the_published_ort_check_command_still_runs(shipped):
+    # issue 11 published `python -m pdfs_host.artifacts.ort_check`; the code now lives in
+    # pdfs_core.artifacts, and the old name runs it
+    int8_onnx, blob = shipped
+    r = subprocess.run([sys.executable, "-m", "pdfs_host.artifacts.ort_check", str(int8_onnx), str(blob), "-n", "200",
+                        "--json"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout.splitlines()[-1])["mismatches"] == 0
