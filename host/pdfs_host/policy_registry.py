@@ -53,6 +53,18 @@ def remember(blob_path: str | Path, policy_hash: str) -> Path | None:
     return dest
 
 
+def manifest_beside(path: str | Path, sha256: str) -> dict | None:
+    """The `manifest.json` beside an exported file (e.g. the host policy's .onnx) when it lists
+    that file with this SHA-256 (hex), else None: a manifest of other artifacts says nothing."""
+    path = Path(path)
+    doc = _read(path.resolve().parent / "manifest.json")
+    arts = doc.get("artifacts") if doc is not None else None
+    if not isinstance(arts, list):
+        return None
+    ok = any(isinstance(a, dict) and a.get("path") == path.name and a.get("sha256") == sha256.lower() for a in arts)
+    return doc if ok else None
+
+
 def lookup(policy_hash: str) -> dict | None:
     """The manifest of the policy with this hash (hex), or None when this host does not know it."""
     h = policy_hash.lower()

@@ -543,19 +543,15 @@ class TrialResult:
 def trained_range_note(ta: TrialArgs, info: m.Info, policy=None) -> str | None:
     """One line when the trial's target or horizon lies outside what its policy was trained for
     (the manifest's `trained_tasks`: the board's policy found by its hash, pdfs_host.policy_registry,
-    or the host policy's manifest beside its .onnx); None when inside, open-loop, or unknown."""
-    import json
-
+    or the manifest beside the host policy's .onnx that lists it); None when inside, open-loop, or
+    unknown."""
     from pdfs_core.spec.trained_tasks import outside
     from pdfs_host import policy_registry
 
     if ta.mode == Mode.OPEN_LOOP:
         return None
     if policy is not None:
-        try:
-            doc = json.loads((policy.path.parent / "manifest.json").read_text())
-        except (OSError, ValueError):
-            return None
+        doc = policy_registry.manifest_beside(policy.path, policy.sha256)
         which = f"the host policy {policy.path}"
     else:
         doc = policy_registry.lookup(info.policy_hash.hex())

@@ -78,3 +78,17 @@ def test_the_shipped_policy_is_known_without_a_flash(tmp_path, monkeypatch, repo
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     doc = json.loads((repo_root / "models" / "manifest.json").read_text())
     assert policy_registry.lookup(doc["policy"]["hash"])["trained_tasks"] == SHIPPED
+
+
+def test_the_manifest_beside_a_host_policy_counts_only_when_it_lists_that_file(tmp_path, repo_root):
+    import hashlib
+
+    onnx = repo_root / "models" / "policy.onnx"
+    sha = hashlib.sha256(onnx.read_bytes()).hexdigest()
+    assert policy_registry.manifest_beside(onnx, sha)["trained_tasks"] == SHIPPED
+    assert policy_registry.manifest_beside(onnx, "0" * 64) is None       # another file of that name
+    other = tmp_path / "policy.onnx"
+    other.write_bytes(b"not the exported model")
+    shutil.copy(repo_root / "models" / "manifest.json", tmp_path / "manifest.json")
+    assert policy_registry.manifest_beside(other, hashlib.sha256(other.read_bytes()).hexdigest()) is None
+    assert policy_registry.manifest_beside(tmp_path / "lone.onnx", sha) is None
