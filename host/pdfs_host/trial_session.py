@@ -11,11 +11,8 @@
 and policy hash, waits for the first fix (the trial frame's origin) and converts the target
 to the tank frame, starts the trial, relays every fix to the board as POS_FIX, logs every
 frame and fix as it arrives, and ends at the board's TRIAL_ENDED (Ctrl-C or SIGTERM send
-STOP first). `pdfs_host.metrics.summarize(read_log(path))` gives the summary of the log.
-Handshake; record the firmware build id and policy hash; bind the tracker stream; wait for
-the first fix (the trial frame's origin) and convert the target to the tank frame; start
-the trial; relay every fix to the board as POS_FIX; log every frame and fix as it arrives;
-end at the board's TRIAL_ENDED (Ctrl-C sends STOP first); print the summary of the log.
+STOP first). `pdfs_host.metrics.summarize(read_log(path))` gives the summary of the log;
+`trial(TrialArgs, tracker_url)` does all of it from a port, as `pdfs trial` does.
 
 Arrival order: the board's frames are stamped by the device's reader thread as it reads
 them, the tracker's fixes by the kernel as their datagrams arrive (tracker.py); the trial
@@ -106,8 +103,6 @@ _START_HINTS = {
 
 def faulted_sensors(tel) -> str:
     """Which sensors the board reports faulted (the last TELEMETRY flags), in words."""
-    from pdfs_host.protocol.codes import Flag
-
     if tel is None:
         return "no telemetry arrived yet to say which sensor"
     names = [name for flag, name in ((Flag.IMU_FAULT, "the IMU (MPU-6050)"), (Flag.POWER_FAULT, "the power sensor (INA219)"))
@@ -188,6 +183,7 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
     except ValueError:  # not the main thread (tests)
         old_term = None
     end_meta: dict = {}
+    range_note = trained_range_note(ta, info, policy)  # read now: no file reading once it swims
     try:
         try:
             origin = _wait_first_fix(dev, tracker, rec, q, st, tracker.url)
@@ -196,7 +192,6 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
             writer.update_meta(more)  # persisted now: a log cut short still has its target
             end_meta.update(more)
             _start(dev, rec, ta, target_tank, st)
-            range_note = trained_range_note(ta, info, policy)
             if range_note:  # once the board took the trial: a refused one says only why
                 warn(range_note)
                 rec.note(f"warning: {range_note}")
