@@ -134,11 +134,11 @@ def open_library(path: Path) -> ctypes.CDLL:
 def _check_constants(lib: ctypes.CDLL, path: Path) -> None:
     """The constants plant_step.c keeps must equal their Python sources: a change made in one
     place only is an error here, not a silent difference between the engines."""
-    from . import engine, flow, mjcf, wake
+    from . import engine, flow, wake
 
     want = [*wake.JONES_A, *wake.JONES_B, math.pi, engine.H_FLOW, flow.JET_RAMP_FRACTION,
-            *engine._ACC_X, engine._CUM[0], engine._CUM[1], mjcf.SENSOR_LAYOUT["te_vel"],
-            mjcf.SENSOR_LAYOUT["te_vel"] + 1, *engine._VEL_X, *engine._VEL_Y]
+            *engine._ACC_X, engine._CUM[0], engine._CUM[1], engine._TE_VX,
+            engine._TE_VY, *engine._VEL_X, *engine._VEL_Y]
     out = (ctypes.c_double * 64)()
     lib.plant_constants.argtypes = [_fp, ctypes.c_int]
     lib.plant_constants.restype = ctypes.c_int

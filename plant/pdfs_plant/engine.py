@@ -1,8 +1,9 @@
 """The engine that steps n fish of the reference plant, in one of two backends (`BACKENDS`):
 "c" (cstep.py, csrc/plant_step.c: the fast one, the default) and "python" (this module:
 `mujoco.rollout` on a thread pool and numpy over the fish, one fish or a batch alike: the
-oracle the C one is tested against, and the fallback without a compiler). `FishPlant` and `PlantBatch` (model.py) are its public faces; the timing
-within a physics step is in model.py's docstring.
+oracle the C one is tested against, and the fallback without a compiler). `FishPlant` and
+`PlantBatch` (model.py) are its public faces; the timing within a physics step is in model.py's
+docstring.
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ _ACC_X = [_L["acc"], _L["acc1"], _L["acc2"], _L["acc3"]]  # sensordata: axial (x
 _VEL_X = [_L["head_vel"], _L["vel1"], _L["vel2"], _L["vel3"]]  # sensordata: x velocity of head, link1..3 COM
 _VEL_Y = [i + 1 for i in _VEL_X]  # (y follows x)
 _CUM = [_L["gyro"] + 2, _L["head_vel"], _L["head_vel"] + 1]  # gyro z, head u, head v: integrated for the cycle statistics
-_TE_VX = SENSOR_LAYOUT["te_vel"]  # the fin's trailing edge, velocity in the fin frame (x, y)
+_TE_VX = _L["te_vel"]  # the fin's trailing edge, velocity in the fin frame (x, y)
 _TE_VY = _TE_VX + 1
 H_FLOW = 1e-3  # s: the central difference of the medium's velocity in the force update
 _G = 9.80665  # standard gravity for the IMU's specific force (the sensor sees true g)
