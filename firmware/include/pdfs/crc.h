@@ -9,7 +9,7 @@
  *
  * Both are incremental: the value returned for a prefix is passed back in for the
  * rest. Start CRC-32 with 0 (as zlib.crc32(data, 0)) and CRC-16 with PDFS_CRC16_INIT.
- * No tables in RAM, no allocation; a 16-entry (nibble) table lives in flash.
+ * No tables in RAM, no allocation; a 256-entry (byte) table of each lives in flash.
  */
 #ifndef PDFS_CRC_H
 #define PDFS_CRC_H

@@ -37,11 +37,21 @@ const pdfs_retry_slot_t *pdfs_retry_find(const pdfs_retry_cache_t *c, const pdfs
     if (!pdfs_retry_remembered_type(f->type)) {
         return NULL;
     }
-    const uint16_t key = pdfs_retry_key(f);
+    /* the key (a CRC of the whole body) only once a slot matches the cheap fields: a new
+     * command (a new seq) almost never does, so most frames pay no CRC here */
+    bool have_key = false;
+    uint16_t key = 0u;
     for (unsigned i = 0; i < PDFS_RETRY_SLOTS; i++) {
         const pdfs_retry_slot_t *s = &c->slot[i];
-        if (s->used && s->type == f->type && s->seq == f->seq && s->len == f->len &&
-            s->crc == key && (uint32_t)(now_us - s->t_us) <= PDFS_RETRY_WINDOW_US) {
+        if (!s->used || s->type != f->type || s->seq != f->seq || s->len != f->len ||
+            (uint32_t)(now_us - s->t_us) > PDFS_RETRY_WINDOW_US) {
+            continue;
+        }
+        if (!have_key) {
+            key = pdfs_retry_key(f);
+            have_key = true;
+        }
+        if (s->crc == key) {
             return s;
         }
     }

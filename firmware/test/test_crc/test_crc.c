@@ -77,6 +77,56 @@ static void test_incremental_equals_whole(void **state)
     }
 }
 
+/* Bitwise references, straight from the polynomials: the byte tables of crc.c must give
+ * the same register after every byte, for every byte value from every register state
+ * class (a ramp of starting registers and a pseudo-random stream of 4096 bytes). */
+static uint32_t crc32_bitwise(uint32_t crc, const uint8_t *p, size_t n)
+{
+    crc = ~crc;
+    while (n-- > 0u) {
+        crc ^= *p++;
+        for (int k = 0; k < 8; k++) {
+            crc = (crc & 1u) ? (crc >> 1) ^ 0xEDB88320u : crc >> 1;
+        }
+    }
+    return ~crc;
+}
+
+static uint16_t crc16_bitwise(uint16_t crc, const uint8_t *p, size_t n)
+{
+    while (n-- > 0u) {
+        crc = (uint16_t)(crc ^ ((uint16_t)*p++ << 8));
+        for (int k = 0; k < 8; k++) {
+            crc = (crc & 0x8000u) ? (uint16_t)((uint16_t)(crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
+        }
+    }
+    return crc;
+}
+
+static void test_tables_equal_bitwise(void **state)
+{
+    (void)state;
+    uint8_t buf[4096];
+    uint32_t x = 0x12345678u;
+    for (size_t i = 0; i < sizeof buf; i++) {
+        x = x * 1664525u + 1013904223u;
+        buf[i] = (uint8_t)(x >> 24);
+    }
+    for (unsigned b = 0; b < 256u; b++) {
+        const uint8_t one = (uint8_t)b;
+        for (uint32_t start = 0; start < 0x10000u; start += 0x1111u) {
+            const uint32_t s32 = start * 0x00010001u ^ 0xA5A5A5A5u;
+            assert_int_equal(pdfs_crc32_update(s32, &one, 1), crc32_bitwise(s32, &one, 1));
+            assert_int_equal(pdfs_crc16_ccitt_update((uint16_t)start, &one, 1),
+                             crc16_bitwise((uint16_t)start, &one, 1));
+        }
+    }
+    for (size_t n = 0; n <= sizeof buf; n += 97u) {
+        assert_int_equal(pdfs_crc32(buf, n), crc32_bitwise(0u, buf, n));
+        assert_int_equal(pdfs_crc16_ccitt(buf, n), crc16_bitwise(PDFS_CRC16_INIT, buf, n));
+    }
+}
+
 static void hex_digest(const uint8_t d[PDFS_SHA256_BYTES], char out[65])
 {
     static const char hex[] = "0123456789abcdef";
@@ -127,6 +177,7 @@ int main(void)
         cmocka_unit_test(test_empty_input),
         cmocka_unit_test(test_zlib_vectors),
         cmocka_unit_test(test_incremental_equals_whole),
+        cmocka_unit_test(test_tables_equal_bitwise),
         cmocka_unit_test(test_sha256_known_answers),
     };
     return cmocka_run_group_tests_name("crc", tests, NULL, NULL);
