@@ -13,6 +13,7 @@ import json
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -182,6 +183,132 @@ def test_ray_gives_the_same_seeds_and_dataset(shared, serial_run, tmp_path):
         assert curves(out, seed) == curves(ref, seed)
     assert rep["chosen"]["seed"] == ref_rep["chosen"]["seed"]
     assert rep["workers"]["pool"] == "ray"
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as so:
+        so.bind(("127.0.0.1", 0))
+        return so.getsockname()[1]
+
+
+def _driver(code: str, env: dict, timeout: float = 600) -> subprocess.CompletedProcess:
+    """A driver process of its own: Ray reads RAY_AUTH_MODE and the token when it is imported,
+    so a driver with other credentials than this test process's must be another process."""
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture
+def two_node_cluster(tmp_path):
+    """A Ray cluster as docs/training.md "On a cluster" builds one, on this machine: a head
+    (`ray start --head`, token authentication on, as Ray 2.60 does by default) and a second
+    node that joins it with `ray start --address` and the token, one CPU each, so that two
+    seeds must run on two different nodes (raylets, object stores, worker pools), as on two
+    machines. Yields the address and the environment of a driver that has the token. Torn
+    down by signalling the two `ray start --block` process groups, never `ray stop` (which
+    would stop every other Ray on the machine)."""
+    import os
+    import secrets
+    import signal
+    import time
+
+    ray_bin = str(Path(sys.executable).with_name("ray"))
+    port = _free_port()
+    env = dict(os.environ, RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(16),
+               RAY_USAGE_STATS_ENABLED="0")
+    env.pop("RAY_ADDRESS", None)
+    procs = []
+
+    def start(*args, log):
+        procs.append(subprocess.Popen([ray_bin, "start", *args, "--num-cpus=1", "--block"], env=env,
+                                      stdout=open(tmp_path / log, "wb"), stderr=subprocess.STDOUT,
+                                      start_new_session=True))
+
+    try:
+        start("--head", f"--port={port}", "--include-dashboard=false", "--disable-usage-stats", log="head.log")
+        address = f"127.0.0.1:{port}"
+        deadline = time.monotonic() + 90
+        while True:
+            try:
+                check_address(address, timeout_s=1.0)
+                break
+            except WorkersError:
+                if time.monotonic() > deadline or procs[0].poll() is not None:
+                    pytest.fail(f"the Ray head did not start: {(tmp_path / 'head.log').read_text()[-2000:]}")
+                time.sleep(0.5)
+        start(f"--address={address}", log="node.log")
+        wait = _driver(f"""
+import time, ray
+ray.init(address={address!r}, include_dashboard=False, log_to_driver=False)
+t = time.monotonic()
+while sum(1 for n in ray.nodes() if n["Alive"]) < 2 and time.monotonic() - t < 90:
+    time.sleep(0.5)
+print(sum(1 for n in ray.nodes() if n["Alive"]))
+""", env, timeout=150)
+        if wait.stdout.strip() != "2":
+            pytest.fail(f"the second node did not join ({wait.stdout.strip()} nodes alive): {wait.stderr[-1500:]}"
+                        f" {(tmp_path / 'node.log').read_text()[-1500:]}")
+        yield address, env
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
+
+
+@needs_ray
+@pytest.mark.slow
+def test_two_node_cluster_gives_the_same_seeds(shared, serial_run, tmp_path, two_node_cluster):
+    """`--ray ADDRESS` for real: a driver joins a running two-node cluster with the cluster's
+    token (make_pool, as `pdfs train all --ray` does), each seed runs on a node of its own,
+    and every checkpoint and curve is bitwise the serial run's."""
+    address, env = two_node_cluster
+    ref, ref_rep, _ = serial_run
+    out = with_shared(shared, tmp_path / "cluster")
+    r = _driver(f"""
+import json
+from pathlib import Path
+from pdfs_train.config import TrainConfig
+from pdfs_train.multiseed import train_seeds
+from pdfs_train.workers import make_pool
+cfg = TrainConfig.from_dict(json.loads({json.dumps(json.dumps(small_config().to_dict()))}))
+pool = make_pool(None, {address!r}, log=print)
+try:
+    rep = train_seeds(cfg, Path({str(out)!r}), {SEEDS!r}, pool, log=print, resume=True, stages_after=())
+finally:
+    pool.close()
+print("RESULT", json.dumps({{"chosen": rep["chosen"]["seed"], "workers": rep["workers"]}}))
+""", env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "workers: 2 Ray worker(s) on the cluster at " + address in r.stdout
+    result = json.loads(r.stdout.split("RESULT ", 1)[1])
+    nodes = set()
+    for seed in SEEDS:
+        assert_same_policy(policy(out, seed), policy(ref, seed))
+        assert curves(out, seed) == curves(ref, seed)
+        nodes.add(json.loads((out / "seeds" / f"seed_{seed}" / "report.json").read_text())["worker"]["node"])
+    assert len(nodes) == 2 and None not in nodes, nodes
+    assert result == {"chosen": ref_rep["chosen"]["seed"], "workers": {"pool": "ray", "workers": 2, "address": address}}
+
+
+@needs_ray
+def test_a_driver_without_the_token_is_refused_in_one_line(two_node_cluster, tmp_path):
+    """The cluster has token authentication and `pdfs train` runs without RAY_AUTH_MODE=token:
+    one line that names the token (docs/training.md), not Ray's traceback."""
+    address, env = two_node_cluster
+    env = {k: v for k, v in env.items() if k not in ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN")}
+    code = "import sys; from pdfs_host.cli import main; sys.exit(main(sys.argv[1:]))"
+    r = subprocess.run([sys.executable, "-c", code, "train", "all", "--seeds", "2", "--ray", address,
+                        "--out", str(tmp_path / "x")], env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1, r.stderr[-2000:]
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("pdfs: ")]
+    assert lines and lines[0].startswith(f"pdfs: error: the Ray cluster at {address} refused this driver's token"), r.stderr[-2000:]
 
 
 @needs_ray

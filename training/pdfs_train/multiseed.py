@@ -89,7 +89,16 @@ def train_seed(cfg_dict: dict, seed: int, surrogate: bytes) -> dict:
         report = run_stage("refine", cfg, d, log=log)
         files = {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*"))
                  if p.is_file() and p.name not in ("surrogate.pt", "report.json")}
-    return {"seed": seed, "report": report, "files": files, "host": socket.gethostname(), "pid": os.getpid()}
+    return {"seed": seed, "report": report, "files": files, "host": socket.gethostname(), "pid": os.getpid(),
+            "node": _ray_node_id()}
+
+
+def _ray_node_id() -> str | None:
+    """The Ray node this runs on (a cluster may have several per host), None outside Ray."""
+    ray = sys.modules.get("ray")
+    if ray is None or not ray.is_initialized():
+        return None
+    return ray.get_runtime_context().get_node_id()
 
 
 def seed_summary(rep: dict) -> dict:
@@ -140,7 +149,7 @@ def _keep(out: Path, res: dict, surrogate_sha: str) -> dict:
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_bytes(data)
     rep = res["report"]
-    rep["worker"] = {"host": res["host"], "pid": res["pid"]}
+    rep["worker"] = {"host": res["host"], "pid": res["pid"], "node": res.get("node")}
     rep["surrogate_sha256"] = surrogate_sha
     tmp = d / ".report.json.tmp"
     tmp.write_text(json.dumps(_jsonable(rep), indent=1, allow_nan=False))
