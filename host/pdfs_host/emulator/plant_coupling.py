@@ -10,11 +10,17 @@ firmware touches. Servo pulses in, sensor values out.
   plant's battery model (PowerModel.bus) -> bus voltage and current;
 - plant pose -> the plant's `Tracker` model (noise, latency, dropouts) -> fixes.
 
+Recording aid (for checking a log's replay, `pdfs plant fit`, docs/plant.md "Fitting"): with
+`PDFS_EMU_SERVO_RECORD=FILE` set, every step appends one CSV line to FILE: the plant time before
+the step, the pulses (us), the setpoints they became (rad), and the pose and body velocity after.
+
 The fish starts away from the tank origin (`START_POSE`, x 1.0 m, y 0.5 m, heading 0.3 rad)
 so that the host's trial-frame / tank-frame conversion is exercised on every run.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
@@ -67,6 +73,10 @@ class PlantCoupling:
         self._energy_prev = float(self.plant.energy_j)
         self._mean_power = float(self.plant.power_w())
         self.setpoints = np.zeros(3)
+        record = os.environ.get("PDFS_EMU_SERVO_RECORD")
+        self._record = open(record, "w", buffering=1) if record else None
+        if self._record is not None:
+            self._record.write("t,pulse0,pulse1,pulse2,sp0,sp1,sp2,x,y,yaw,u,v,r\n")
 
     def steps_for(self, us: int) -> int:
         n = round(us * 1e-6 / self.dt)
@@ -81,7 +91,11 @@ class PlantCoupling:
     def step(self, pulses_us, nsteps: int) -> None:
         """Holds the servo commands of these pulses for nsteps plant steps."""
         self.setpoints = self.servos.setpoints(pulses_us)
+        t_before = self.t
         self.plant.step(self.setpoints, nsteps)
+        if self._record is not None:
+            vals = [t_before, *pulses_us, *self.setpoints, *self.plant.pose(), *self.plant.velocity_body()]
+            self._record.write(",".join(f"{float(v):.9g}" for v in vals) + "\n")
         e = float(self.plant.energy_j)
         self._mean_power = (e - self._energy_prev) / (nsteps * self.dt)
         self._energy_prev = e
