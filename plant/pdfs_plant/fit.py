@@ -156,26 +156,48 @@ def _start_state(s: LogSeries, offset: float, t0: float) -> tuple[tuple, tuple]:
     return (float(x), float(y), yaw), (float(c * vx + sn * vy), float(-sn * vx + c * vy), r)
 
 
-def at_rest(s: LogSeries, offset: float, t0: float) -> bool:
-    """Whether the fish is at rest at t0: its setpoints are zero and the fixes from 0.3 s before
-    t0 until it starts to move show it still (under 2 cm/s and 0.05 rad/s; in a gentle current
-    a fish let go at the start drifts far slower). A fish at rest is replayed from rest exactly:
-    a velocity estimated from the fixes' noise would stir the tail and wake states of the plant,
-    which the real start does not. A moving fish carries hidden states (the joints' motion, the
-    Jones lag, the wake memory of its last gait) that the replay starts afresh: its first BURN_S
-    are left out of the comparison."""
-    if np.any(s.setpoints[s.t <= t0 + 1e-9][-1:] != 0):
-        return False
+def _rest_fixes(s: LogSeries, offset: float, t0: float) -> np.ndarray:
+    """The fixes from the log's first (at most 1 s before t0) until the setpoints first move."""
     moving = np.flatnonzero(np.any(s.setpoints != 0, axis=1) & (s.t > t0))
     t_move = float(s.t[moving[0]]) if len(moving) else float(s.t[-1])
     tb = s.fix_t - offset
-    sel = (tb >= t0 - 0.3) & (tb <= max(t_move, t0 + 0.1) + 0.02)
-    if sel.sum() < 4:
+    return np.flatnonzero((tb >= t0 - 1.0) & (tb <= max(t_move, t0 + 0.1) + 0.02))
+
+
+def at_rest(s: LogSeries, offset: float, t0: float) -> bool:
+    """Whether the fish is at rest at t0: its setpoints are zero and the fixes from up to 1 s
+    before t0 until it starts to move show it still: a line through them moves under 2 cm/s
+    and 0.05 rad/s, or under three standard errors of its slope where the fixes span too short
+    a time to tell those apart (a trial begun 0.1 s after the tracker's first fix: four fixes
+    with 2 mm / 0.01 rad of noise give a slope of +-0.03 m/s / 0.15 rad/s from noise alone); in
+    a gentle current a fish let go at the start drifts far slower. A fish at rest is replayed
+    from rest exactly: a velocity estimated from the fixes' noise would stir the tail and wake
+    states of the plant, which the real start does not. A moving fish carries hidden states (the
+    joints' motion, the Jones lag, the wake memory of its last gait) that the replay starts
+    afresh: its first BURN_S are left out of the comparison."""
+    if np.any(s.setpoints[s.t <= t0 + 1e-9][-1:] != 0):
         return False
-    tt = tb[sel] - t0
+    sel = _rest_fixes(s, offset, t0)
+    if len(sel) < 3:
+        return False
+    tt = s.fix_t[sel] - offset - t0
     A = np.stack([np.ones_like(tt), tt], 1)
-    coef, *_ = np.linalg.lstsq(A, np.column_stack([s.fix_xy[sel], s.fix_yaw[sel]]), rcond=None)
-    return math.hypot(coef[1, 0], coef[1, 1]) < 0.02 and abs(coef[1, 2]) < 0.05
+    Y = np.column_stack([s.fix_xy[sel], s.fix_yaw[sel]])
+    coef, *_ = np.linalg.lstsq(A, Y, rcond=None)
+    dof = max(len(sel) - 2, 1)
+    sigma = np.sqrt(np.sum((Y - A @ coef) ** 2, axis=0) / dof)      # per column: x, y, yaw
+    se = sigma / max(math.sqrt(float(np.sum((tt - tt.mean()) ** 2))), 1e-9)
+    speed_se = max(math.hypot(se[0], se[1]), 0.002 / max(float(np.ptp(tt)), 1e-3))
+    return math.hypot(coef[1, 0], coef[1, 1]) < max(0.02, 3 * speed_se) and abs(coef[1, 2]) < max(0.05, 3 * se[2])
+
+
+def rest_pose(s: LogSeries, offset: float, t0: float) -> tuple[float, float, float]:
+    """The pose of a fish at rest at t0: the mean of its fixes while it rests (`_rest_fixes`).
+    One fix's heading is 0.01 rad off on the emulator's tracker, which turns a replayed 1 m
+    of swimming 10 mm aside; the mean of n resting fixes is within 0.01 / sqrt(n)."""
+    sel = _rest_fixes(s, offset, t0)
+    x, y = s.fix_xy[sel].mean(axis=0)
+    return float(x), float(y), float(s.fix_yaw[sel].mean())
 
 
 def window_of(s: LogSeries, offset: float) -> tuple[float, float]:
@@ -195,9 +217,10 @@ def replay(params: PlantParams, s: LogSeries, offset: float = 0.0, flow=None, se
     starts = t0 + CHUNK_S * np.arange(n)
     spl = PchipInterpolator(s.t, s.setpoints, axis=0, extrapolate=True)
     sp = spl(np.clip(starts - SETPOINT_LAG_S, s.t[0], s.t[-1]))
-    pose0, vel0 = _start_state(s, offset, t0)
     if at_rest(s, offset, t0):
-        vel0 = (0.0, 0.0, 0.0)
+        pose0, vel0 = rest_pose(s, offset, t0), (0.0, 0.0, 0.0)
+    else:
+        pose0, vel0 = _start_state(s, offset, t0)
     plant = FishPlant(params=params, flow=flow, seed=seed)
     plant.reset(seed=seed, pose=pose0, velocity=vel0)
     nsteps = int(round(CHUNK_S / params.dt))
@@ -246,19 +269,18 @@ def prepare(s: LogSeries, offset: float, corr: float) -> Prepared:
     skip = lambda tt: (tt >= onset) & (tt < onset + ONSET_S)  # noqa: E731
     tel = np.flatnonzero((s.t >= t0) & (s.t <= t1) & ~skip(s.t))
     tb = s.fix_t - offset
-    bounds = np.arange(t0, t1 + 1e-9, WINDOW_S)
-    idx = []
-    for b in bounds:
-        j = int(np.argmin(np.abs(tb - b)))
-        if abs(tb[j] - b) <= 0.03 and t0 <= tb[j] <= t1:
-            idx.append(j)
-    idx = np.array(sorted(set(idx)), dtype=int)
-    if len(idx) < 3 or len(tel) < 100:
-        raise ValueError(f"{s.name}: too short to fit: {max(len(idx) - 1, 0)} windows of {WINDOW_S:g} s and "
+    # overlapping windows: one from every fix (WINDOW_S long, to the fix nearest its end), so
+    # that each fix's noise enters a few of many windows rather than two of a dozen
+    a = np.flatnonzero((tb >= t0) & (tb + WINDOW_S <= t1))
+    b = np.clip(np.searchsorted(tb, tb[a] + WINDOW_S), 1, len(tb) - 1)
+    b = np.where(np.abs(tb[b - 1] - tb[a] - WINDOW_S) < np.abs(tb[b] - tb[a] - WINDOW_S), b - 1, b)
+    near = np.abs(tb[b] - tb[a] - WINDOW_S) <= 0.03
+    a, b = a[near], b[near]
+    if len(a) < 50 or len(tel) < 100:
+        raise ValueError(f"{s.name}: too short to fit: {len(a)} windows of {WINDOW_S:g} s and "
                          f"{len(tel)} telemetry samples with fixes" + (f" after the first {burn:g} s (the fish "
                                                                        "was moving at the start)" if burn else ""))
-    a, b = idx[:-1], idx[1:]
-    keep = ((tb[b] - tb[a]) < 1.5 * WINDOW_S) & ~skip(tb[a]) & ~skip(tb[b]) & ~((tb[a] < onset) & (tb[b] > onset))
+    keep = ~skip(tb[a]) & ~skip(tb[b]) & ~((tb[a] < onset) & (tb[b] > onset))
     a, b = a[keep], b[keep]
     yaw_a = s.fix_yaw[a]
     d = s.fix_xy[b] - s.fix_xy[a]
