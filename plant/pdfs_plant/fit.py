@@ -68,6 +68,10 @@ BIAS_NAMES = ("accel_bias_m_s2", "gyro_bias_rad_s")
 INFORM_STEP = math.log(1.1)   # a parameter whose 10 % change moves the weighted residual by
 INFORM_MIN = 0.01             # less than 1 % of the channels' spread is not informed
 WEAK_REL_SIGMA = 0.10         # fitted, but with a relative uncertainty above this: "weak"
+TRACK_FLAG_RATIO = 1.5        # a log whose track misfit exceeds its fixes' noise by this is flagged
+#   (measured on emulator logs: 0.91-1.05 with the flow known, 1.09-1.20 under an unknown +-20 %
+#   gust of a known inflow, 3.4-4.5 under an unknown 0.2 Hz wave-maker, 5.6-6.1 under an unknown
+#   0.05 m/s inflow; docs/plant.md "Fitting", "Flows")
 
 
 @dataclass
@@ -308,6 +312,32 @@ def simulated(pr: Prepared, rp: Replay) -> dict:
             "power": np.interp(ts, rp.g, rp.power), "bias_accel": sf, "bias_gyro": w}
 
 
+def fix_noise(s: LogSeries) -> tuple[float, float]:
+    """(position m, heading rad) one-sigma noise of the fixes, from their second differences
+    over evenly spaced triples (a fish's motion bends a 50 Hz track far less than the noise:
+    a 4.5 Hz head sway of 5 mm adds 1.6 mm to a second difference whose noise is 4.9 mm)."""
+    dt = np.diff(s.fix_t)
+    even = np.flatnonzero(np.abs(dt[1:] - dt[:-1]) < 0.1 * np.median(dt))
+    if len(even) < 10:
+        return math.nan, math.nan
+    d2 = lambda v: v[even + 2] - 2 * v[even + 1] + v[even]  # noqa: E731
+    # median absolute deviation (robust to a turn's few large bends), as a Gaussian sigma
+    mad = lambda v: 1.4826 * float(np.median(np.abs(v - np.median(v)))) / math.sqrt(6.0)  # noqa: E731
+    return math.hypot(mad(d2(s.fix_xy[:, 0])), mad(d2(s.fix_xy[:, 1]))) / math.sqrt(2.0), mad(d2(s.fix_yaw))
+
+
+def track_misfit(pr: Prepared, sim: dict) -> tuple[float, float]:
+    """(RMS of the window displacement residual, m; what the fixes' own noise explains, m): a
+    ratio well above 1 means the replay cannot follow the fish's track (an unmodelled current,
+    a collision, a tracker error), not the noise of the fixes."""
+    sig_p, sig_y = fix_noise(pr.series)
+    rs = np.hypot(sim["surge"] - pr.meas["surge"], sim["sway"] - pr.meas["sway"])
+    d2 = pr.meas["surge"] ** 2 + pr.meas["sway"] ** 2
+    # each window: the noise of two fixes in x and y, and its frame's heading noise times its length
+    expect = np.sqrt(np.mean(4 * sig_p ** 2 + sig_y ** 2 * d2))
+    return float(np.sqrt(np.mean(rs ** 2))), float(expect)
+
+
 def biases(preps: list[Prepared], sims: list[dict]) -> dict:
     """Variable projection: the bias of each IMU axis, mean(measured - simulated) over every log,
     leaving out samples at the sensor's full scale (a saturated sample holds no bias)."""
@@ -357,6 +387,7 @@ class FitResult:
     prior: dict              # field -> starting value
     not_informed: dict       # field -> why (held at its prior)
     weak: tuple              # fitted fields whose relative uncertainty exceeds WEAK_REL_SIGMA
+    flagged: dict            # log name -> why its track is not the replay's (an unknown flow?)
     imu: dict                # BIAS_NAMES -> 3 values
     imu_sigma: dict
     rms_before: dict         # channel -> RMS residual (physical units) at the prior
@@ -464,11 +495,21 @@ def fit(series: list[LogSeries], names=FIT_DEFAULT, base: PlantParams | None = N
         imu_sigma[k] = [float(np.std(a) * math.sqrt(_autocorr_time(a) / len(a))) if len(a) else float("inf")
                         for a in arrs]
     rms = lambda r: {c: float(np.sqrt(np.mean(r[c] ** 2))) for c in used}  # noqa: E731
-    logs = [{"log": p.series.name, "clock_offset_s": round(p.offset, 4), "heading_corr": round(p.corr, 3),
-             "telemetry": int(len(p.tel)), "windows": int(len(p.win_a)), "mode": p.series.mode,
-             "skipped_s": p.burn,
-             "note": p.series.note} for p in preps]
+    logs, flagged = [], {}
+    for p, sim in zip(preps, sim1):
+        misfit, noise = track_misfit(p, sim)
+        ratio = misfit / noise if noise > 0 else math.inf
+        logs.append({"log": p.series.name, "clock_offset_s": round(p.offset, 4), "heading_corr": round(p.corr, 3),
+                     "telemetry": int(len(p.tel)), "windows": int(len(p.win_a)), "mode": p.series.mode,
+                     "skipped_s": p.burn, "track_misfit_m": round(misfit, 5), "fix_noise_m": round(noise, 5),
+                     "note": p.series.note})
+        if not ratio <= TRACK_FLAG_RATIO:
+            flagged[p.series.name] = (f"its track departs from the replay by {1000 * misfit:.1f} mm RMS per "
+                                      f"{WINDOW_S:g} s, {ratio:.1f}x what the fixes' noise explains: a current the "
+                                      "fit does not know (give it with --flow) or a disturbed trial; the fitted "
+                                      "values are biased while it is in")
     return FitResult(names=which, values={nm: values[nm] for nm in names}, sigma=sigma, prior=prior,
-                     not_informed=not_informed, weak=weak, imu=imu, imu_sigma=imu_sigma, rms_before=rms(r0),
+                     not_informed=not_informed, weak=weak, flagged=flagged, imu=imu, imu_sigma=imu_sigma,
+                     rms_before=rms(r0),
                      rms_after=rms(r1), logs=logs, nfev=nfev, cost_before=float(0.5 * w0 @ w0),
                      cost_after=float(0.5 * np.sum(weighted(sim1) ** 2)), message=str(message))

@@ -21,12 +21,13 @@ META = {"format": "pdfs-trial-log-1", "accel_lsb_per_g": 8192, "gyro_lsb_per_dps
 
 
 def synthetic(params: PlantParams, f_hz: float, amp_deg: float, seconds: float, seed: int,
-              tracker_lag_s: float = 0.0, emulator: bool = False, stop_s: float = math.inf) -> LogSeries:
+              tracker_lag_s: float = 0.0, emulator: bool = False, stop_s: float = math.inf, flow=None) -> LogSeries:
     """A log-like series from a FishPlant at `params` (5 ms servo frames, telemetry at 100 Hz,
     fixes at 50 Hz with 2 mm / 0.01 rad noise, IMU noise, tracker clock = board + lag); the gait
-    starts at board time 0.5 s and stops (0.3 s ramp, then coasting) at stop_s."""
+    starts at board time 0.5 s and stops (0.3 s ramp, then coasting) at stop_s; `flow` is the
+    tank's (FlowSpec)."""
     rng = np.random.default_rng(seed)
-    plant = FishPlant(params=params, seed=seed)
+    plant = FishPlant(params=params, seed=seed, flow=flow)
     plant.reset(seed=seed, pose=(1.0, 0.5, 0.3))
     a = math.radians(amp_deg)
 
@@ -143,3 +144,24 @@ def test_the_command_prints_and_writes_a_resting_fish(tmp_path, capsys):
     assert written.values["electronics_idle_w"] == pytest.approx(1.8, rel=0.01)
     assert written.imu["accel_bias_m_s2"] == pytest.approx([0.1, -0.05, 0.02], abs=0.01)
     assert "not informed by these logs (kept at the prior): drag_scale" in out.read_text()
+
+
+def test_a_log_under_a_flow_the_fit_does_not_know_is_flagged():
+    """The track of a fish swimming in a 0.05 m/s current departs from a still-water replay by
+    several times its fixes' noise: flagged, with what to do; replayed in that current it is not."""
+    from pdfs_plant import FlowSpec
+
+    flow = FlowSpec.parse("inflow=0.05")
+    s = synthetic(PlantParams(), 3.0, 20.0, 6.0, seed=3, emulator=True, flow=flow)
+    unknown = fit([s], names=("thrust_factor",), max_nfev=4)
+    assert list(unknown.flagged) == [s.name]
+    assert "a current the fit does not know (give it with --flow)" in unknown.flagged[s.name]
+    lg = unknown.logs[0]
+    assert lg["track_misfit_m"] > 2 * lg["fix_noise_m"], lg
+    known = fit([s], names=("thrust_factor",), max_nfev=4, flow=flow)
+    assert known.flagged == {} and known.logs[0]["track_misfit_m"] < 1.5 * known.logs[0]["fix_noise_m"]
+    # the fixes' own noise (2 mm, 0.01 rad in `synthetic`) comes back from their second differences
+    from pdfs_plant.fit import fix_noise
+
+    sig_p, sig_yaw = fix_noise(s)
+    assert sig_p == pytest.approx(0.002, rel=0.15) and sig_yaw == pytest.approx(0.01, rel=0.25)

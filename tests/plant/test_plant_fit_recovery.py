@@ -1,10 +1,11 @@
 """Recovery: trial logs from `pdfs emulate --plant hidden.toml` (five constants changed by 25-33 %
-at once, and the IMU biases) give the hidden constants back through `pdfs plant fit`: within
-10 % for the servo, added-mass and electronics constants, 15 % for drag_scale and thrust_factor
-(measured within 12 % over 7 runs, within 5 % in 6: docs/plant.md "Fitting the plant to a fish"),
-in still water and under a current (inflow 0.05 m/s). The logs come from real `pdfs trial` runs against `pdfs emulate` in fast mode, whose
-virtual timing depends on the host's, so a run's logs are not bitwise repeatable; the seeds are
-fixed. bench/plant_fit_recovery.py is the longer version."""
+at once, and the IMU biases) give the hidden constants back through `pdfs plant fit` within 10 %
+(measured within 1.5 % over 7 runs of 4 trials: docs/plant.md "Fitting the plant to a fish"), in
+still water and under a current given to the fit (inflow 0.05 m/s); under a flow the fit is not
+told of (a 0.2 Hz wave-maker) every log is flagged. The logs come from real `pdfs trial` runs
+against `pdfs emulate` in fast mode, whose virtual timing depends on the host's, so a run's logs
+are not bitwise repeatable; the seeds are fixed. bench/plant_fit_recovery.py is the longer
+version."""
 
 from __future__ import annotations
 
@@ -40,14 +41,10 @@ def test_hidden_constants_come_back(flow, tmp_path, capsys):
     argv = ["plant", "fit", *map(str, logs), "--out", str(out), "--json"] + (["--flow", flow] if flow else [])
     assert cli.main(argv) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["not_informed"] == {} and doc["weak"] == []
+    assert doc["not_informed"] == {} and doc["weak"] == [] and doc["flagged"] == {}
     for name, want in HIDDEN.items():
         got = doc["values"][name]
-        # drag_scale and thrust_factor: over 7 runs of the protocol (docs/plant.md, "How good the
-        # fit is"; the logs differ from run to run in fast mode) within 5 % in 6, 11.7 % at worst,
-        # from the onboard turn's replay; the others within 3.2 % in every run
-        tol = 0.15 if name in ("drag_scale", "thrust_factor") else 0.10
-        assert abs(got / want - 1) < tol, (name, got, want)
+        assert abs(got / want - 1) < 0.10, (name, got, want)
         assert 0 < doc["sigma"][name] < 0.1 * want
     for key, want in HIDDEN_IMU.items():
         assert doc["imu"][key] == pytest.approx(want, abs=0.01 if key == "accel_bias_m_s2" else 0.006), key
@@ -60,3 +57,20 @@ def test_hidden_constants_come_back(flow, tmp_path, capsys):
     for name in HIDDEN:
         assert written.values[name] == pytest.approx(doc["values"][name], rel=1e-5)
     assert written.imu["gyro_bias_rad_s"] == pytest.approx(doc["imu"]["gyro_bias_rad_s"], abs=1e-6)
+
+
+@pytest.mark.slow
+def test_a_flow_the_fit_is_not_told_of_flags_every_log(tmp_path, capsys):
+    """A 0.2 Hz wave-maker (lateral=0.2, random phase: it cannot be replayed) during the trials,
+    fitted as still water: every log is flagged, in the JSON, the warnings and the TOML."""
+    hidden = hidden_file(tmp_path / "hidden.toml")
+    logs = [run_trial(t, tmp_path, hidden, seed=50 + i, flow="lateral=0.2") for i, t in enumerate(PROTOCOL)]
+    out = tmp_path / "fitted.toml"
+    assert cli.main(["plant", "fit", *map(str, logs), "--out", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert sorted(doc["flagged"]) == sorted(map(str, logs))
+    for lg in doc["logs"]:
+        assert lg["track_misfit_m"] > 2 * lg["fix_noise_m"], lg
+        assert f"warning: {lg['log']}: its track departs from the replay" in captured.err
+    assert out.read_text().count("FLAGGED") == len(logs)

@@ -192,9 +192,12 @@ def run_fit(args) -> int:
     header += [f"  {lg['log']}" for lg in res.logs]
     header += [f"flow during the trials: {flow.to_string()}"]
     header += [f"not informed by these logs (kept at the prior): {n} ({why})" for n, why in res.not_informed.items()]
+    header += [f"FLAGGED {name}: {why}" for name, why in res.flagged.items()]
+    for name, why in res.flagged.items():
+        say(f"warning: {name}: {why}")
     args.out.write_text(format_overrides(fitted, imu, comments, header))
     doc = {"values": fitted, "sigma": res.sigma, "prior": res.prior, "not_informed": res.not_informed,
-           "weak": list(res.weak), "imu": res.imu, "imu_sigma": res.imu_sigma,
+           "weak": list(res.weak), "flagged": res.flagged, "imu": res.imu, "imu_sigma": res.imu_sigma,
            "residuals": {"before": res.rms_before, "after": res.rms_after, "units": UNITS},
            "cost": {"before": res.cost_before, "after": res.cost_after}, "logs": res.logs, "evaluations": res.nfev,
            "out": str(args.out)}
@@ -219,6 +222,7 @@ def run_fit(args) -> int:
         extra = f", first {lg['skipped_s']:g} s left out (moving at the start)" if lg["skipped_s"] else ""
         print(f"log {lg['log']}: clock offset {lg['clock_offset_s'] * 1000:+.1f} ms (heading correlation "
               f"{lg['heading_corr']:.3f}), {lg['telemetry']} samples, {lg['windows']} windows{extra}"
-              + (f"; {lg['note']}" if lg["note"] else ""))
+              + (f"; {lg['note']}" if lg["note"] else "")
+              + (f"; FLAGGED: {res.flagged[lg['log']]}" if lg["log"] in res.flagged else ""))
     print(f"wrote {args.out}")
     return 0
