@@ -3,7 +3,8 @@
 Each log (a `LogSeries`: pdfs_host.log_series reads one from a trial log) is replayed through
 a FishPlant: its logged joint setpoints, interpolated (PCHIP, which keeps a held zero zero)
 onto the 5 ms servo-frame grid, drive the plant from the pose and velocity the first fixes
-give (from rest exactly when the fish is still: `at_rest`); the plant's tracked pose,
+give (from rest exactly, at the mean of the resting fixes, when the fish is still: `at_rest`,
+`rest_pose`); the plant's tracked pose,
 IMU and bus power are compared with the log's, and `scipy.optimize.least_squares` (trust
 region reflective, log-parameters, bounded) minimises the mismatch over the chosen
 PlantParams fields (default `FIT_DEFAULT`).
@@ -11,8 +12,8 @@ PlantParams fields (default `FIT_DEFAULT`).
 Residual channels (each divided by a scale: its measured spread, at least a floor, and by
 the square root of its sample count, so that every channel weighs the same whatever its rate):
 
-- `surge`, `sway`: the fish's displacement over consecutive 0.5 s windows of tracker fixes,
-  in the body frame of the window's start (so that a heading error early in a replay does not
+- `surge`, `sway`: the fish's displacement over 0.5 s windows of tracker fixes (one from every
+  fix: they overlap), in the body frame of the window's start (so that a heading error early in a replay does not
   spoil every later comparison), and `turn`: the heading change over the same windows;
 - `accel_x`, `accel_y`, `gyro_z`: the IMU at every telemetry sample;
 - `power`: the bus power at every telemetry sample.
@@ -28,7 +29,9 @@ two clocks is the lag that best aligns the tracker's heading with the integrated
 (`clock_offset`), found per log. Uncertainties: the Gauss-Newton covariance at the optimum,
 each channel's samples weighted by its residual variance inflated by its residuals'
 autocorrelation time (so serially correlated model error does not count as independent
-evidence).
+evidence). After the fit, a log whose track the replay cannot follow (its window misfit over
+TRACK_FLAG_RATIO times what its fixes' own noise explains: an unknown current, a disturbed
+trial) is flagged (`track_misfit`, `FitResult.flagged`).
 """
 
 from __future__ import annotations
