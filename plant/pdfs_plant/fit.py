@@ -3,7 +3,8 @@
 Each log (a `LogSeries`: pdfs_host.log_series reads one from a trial log) is replayed through
 a FishPlant: its logged joint setpoints, interpolated (PCHIP, which keeps a held zero zero)
 onto the 5 ms servo-frame grid, drive the plant from the pose and velocity the first fixes
-give (from rest exactly when the fish is still: `at_rest`); the plant's tracked pose,
+give (from rest exactly, at the mean of the resting fixes, when the fish is still: `at_rest`,
+`rest_pose`); the plant's tracked pose,
 IMU and bus power are compared with the log's, and `scipy.optimize.least_squares` (trust
 region reflective, log-parameters, bounded) minimises the mismatch over the chosen
 PlantParams fields (default `FIT_DEFAULT`).
@@ -11,8 +12,8 @@ PlantParams fields (default `FIT_DEFAULT`).
 Residual channels (each divided by a scale: its measured spread, at least a floor, and by
 the square root of its sample count, so that every channel weighs the same whatever its rate):
 
-- `surge`, `sway`: the fish's displacement over consecutive 0.5 s windows of tracker fixes,
-  in the body frame of the window's start (so that a heading error early in a replay does not
+- `surge`, `sway`: the fish's displacement over 0.5 s windows of tracker fixes (one from every
+  fix: they overlap), in the body frame of the window's start (so that a heading error early in a replay does not
   spoil every later comparison), and `turn`: the heading change over the same windows;
 - `accel_x`, `accel_y`, `gyro_z`: the IMU at every telemetry sample;
 - `power`: the bus power at every telemetry sample.
@@ -28,7 +29,9 @@ two clocks is the lag that best aligns the tracker's heading with the integrated
 (`clock_offset`), found per log. Uncertainties: the Gauss-Newton covariance at the optimum,
 each channel's samples weighted by its residual variance inflated by its residuals'
 autocorrelation time (so serially correlated model error does not count as independent
-evidence).
+evidence). After the fit, a log whose track the replay cannot follow (its window misfit over
+TRACK_FLAG_RATIO times what its fixes' own noise explains: an unknown current, a disturbed
+trial) is flagged (`track_misfit`, `FitResult.flagged`).
 """
 
 from __future__ import annotations
@@ -68,6 +71,10 @@ BIAS_NAMES = ("accel_bias_m_s2", "gyro_bias_rad_s")
 INFORM_STEP = math.log(1.1)   # a parameter whose 10 % change moves the weighted residual by
 INFORM_MIN = 0.01             # less than 1 % of the channels' spread is not informed
 WEAK_REL_SIGMA = 0.10         # fitted, but with a relative uncertainty above this: "weak"
+TRACK_FLAG_RATIO = 1.5        # a log whose track misfit exceeds its fixes' noise by this is flagged
+#   (measured on emulator logs: 0.91-1.05 with the flow known, 1.09-1.20 under an unknown +-20 %
+#   gust of a known inflow, 3.4-4.5 under an unknown 0.2 Hz wave-maker, 5.6-6.1 under an unknown
+#   0.05 m/s inflow; docs/plant.md "Fitting", "Flows")
 
 
 @dataclass
@@ -156,26 +163,48 @@ def _start_state(s: LogSeries, offset: float, t0: float) -> tuple[tuple, tuple]:
     return (float(x), float(y), yaw), (float(c * vx + sn * vy), float(-sn * vx + c * vy), r)
 
 
-def at_rest(s: LogSeries, offset: float, t0: float) -> bool:
-    """Whether the fish is at rest at t0: its setpoints are zero and the fixes from 0.3 s before
-    t0 until it starts to move show it still (under 2 cm/s and 0.05 rad/s; in a gentle current
-    a fish let go at the start drifts far slower). A fish at rest is replayed from rest exactly:
-    a velocity estimated from the fixes' noise would stir the tail and wake states of the plant,
-    which the real start does not. A moving fish carries hidden states (the joints' motion, the
-    Jones lag, the wake memory of its last gait) that the replay starts afresh: its first BURN_S
-    are left out of the comparison."""
-    if np.any(s.setpoints[s.t <= t0 + 1e-9][-1:] != 0):
-        return False
+def _rest_fixes(s: LogSeries, offset: float, t0: float) -> np.ndarray:
+    """The fixes from the log's first (at most 1 s before t0) until the setpoints first move."""
     moving = np.flatnonzero(np.any(s.setpoints != 0, axis=1) & (s.t > t0))
     t_move = float(s.t[moving[0]]) if len(moving) else float(s.t[-1])
     tb = s.fix_t - offset
-    sel = (tb >= t0 - 0.3) & (tb <= max(t_move, t0 + 0.1) + 0.02)
-    if sel.sum() < 4:
+    return np.flatnonzero((tb >= t0 - 1.0) & (tb <= max(t_move, t0 + 0.1) + 0.02))
+
+
+def at_rest(s: LogSeries, offset: float, t0: float) -> bool:
+    """Whether the fish is at rest at t0: its setpoints are zero and the fixes from up to 1 s
+    before t0 until it starts to move show it still: a line through them moves under 2 cm/s
+    and 0.05 rad/s, or under three standard errors of its slope where the fixes span too short
+    a time to tell those apart (a trial begun 0.1 s after the tracker's first fix: four fixes
+    with 2 mm / 0.01 rad of noise give a slope of +-0.03 m/s / 0.15 rad/s from noise alone); in
+    a gentle current a fish let go at the start drifts far slower. A fish at rest is replayed
+    from rest exactly: a velocity estimated from the fixes' noise would stir the tail and wake
+    states of the plant, which the real start does not. A moving fish carries hidden states (the
+    joints' motion, the Jones lag, the wake memory of its last gait) that the replay starts
+    afresh: its first BURN_S are left out of the comparison."""
+    if np.any(s.setpoints[s.t <= t0 + 1e-9][-1:] != 0):
         return False
-    tt = tb[sel] - t0
+    sel = _rest_fixes(s, offset, t0)
+    if len(sel) < 3:
+        return False
+    tt = s.fix_t[sel] - offset - t0
     A = np.stack([np.ones_like(tt), tt], 1)
-    coef, *_ = np.linalg.lstsq(A, np.column_stack([s.fix_xy[sel], s.fix_yaw[sel]]), rcond=None)
-    return math.hypot(coef[1, 0], coef[1, 1]) < 0.02 and abs(coef[1, 2]) < 0.05
+    Y = np.column_stack([s.fix_xy[sel], s.fix_yaw[sel]])
+    coef, *_ = np.linalg.lstsq(A, Y, rcond=None)
+    dof = max(len(sel) - 2, 1)
+    sigma = np.sqrt(np.sum((Y - A @ coef) ** 2, axis=0) / dof)      # per column: x, y, yaw
+    se = sigma / max(math.sqrt(float(np.sum((tt - tt.mean()) ** 2))), 1e-9)
+    speed_se = max(math.hypot(se[0], se[1]), 0.002 / max(float(np.ptp(tt)), 1e-3))
+    return math.hypot(coef[1, 0], coef[1, 1]) < max(0.02, 3 * speed_se) and abs(coef[1, 2]) < max(0.05, 3 * se[2])
+
+
+def rest_pose(s: LogSeries, offset: float, t0: float) -> tuple[float, float, float]:
+    """The pose of a fish at rest at t0: the mean of its fixes while it rests (`_rest_fixes`).
+    One fix's heading is 0.01 rad off on the emulator's tracker, which turns a replayed 1 m
+    of swimming 10 mm aside; the mean of n resting fixes is within 0.01 / sqrt(n)."""
+    sel = _rest_fixes(s, offset, t0)
+    x, y = s.fix_xy[sel].mean(axis=0)
+    return float(x), float(y), float(s.fix_yaw[sel].mean())
 
 
 def window_of(s: LogSeries, offset: float) -> tuple[float, float]:
@@ -195,9 +224,10 @@ def replay(params: PlantParams, s: LogSeries, offset: float = 0.0, flow=None, se
     starts = t0 + CHUNK_S * np.arange(n)
     spl = PchipInterpolator(s.t, s.setpoints, axis=0, extrapolate=True)
     sp = spl(np.clip(starts - SETPOINT_LAG_S, s.t[0], s.t[-1]))
-    pose0, vel0 = _start_state(s, offset, t0)
     if at_rest(s, offset, t0):
-        vel0 = (0.0, 0.0, 0.0)
+        pose0, vel0 = rest_pose(s, offset, t0), (0.0, 0.0, 0.0)
+    else:
+        pose0, vel0 = _start_state(s, offset, t0)
     plant = FishPlant(params=params, flow=flow, seed=seed)
     plant.reset(seed=seed, pose=pose0, velocity=vel0)
     nsteps = int(round(CHUNK_S / params.dt))
@@ -246,19 +276,18 @@ def prepare(s: LogSeries, offset: float, corr: float) -> Prepared:
     skip = lambda tt: (tt >= onset) & (tt < onset + ONSET_S)  # noqa: E731
     tel = np.flatnonzero((s.t >= t0) & (s.t <= t1) & ~skip(s.t))
     tb = s.fix_t - offset
-    bounds = np.arange(t0, t1 + 1e-9, WINDOW_S)
-    idx = []
-    for b in bounds:
-        j = int(np.argmin(np.abs(tb - b)))
-        if abs(tb[j] - b) <= 0.03 and t0 <= tb[j] <= t1:
-            idx.append(j)
-    idx = np.array(sorted(set(idx)), dtype=int)
-    if len(idx) < 3 or len(tel) < 100:
-        raise ValueError(f"{s.name}: too short to fit: {max(len(idx) - 1, 0)} windows of {WINDOW_S:g} s and "
+    # overlapping windows: one from every fix (WINDOW_S long, to the fix nearest its end), so
+    # that each fix's noise enters a few of many windows rather than two of a dozen
+    a = np.flatnonzero((tb >= t0) & (tb + WINDOW_S <= t1))
+    b = np.clip(np.searchsorted(tb, tb[a] + WINDOW_S), 1, len(tb) - 1)
+    b = np.where(np.abs(tb[b - 1] - tb[a] - WINDOW_S) < np.abs(tb[b] - tb[a] - WINDOW_S), b - 1, b)
+    near = np.abs(tb[b] - tb[a] - WINDOW_S) <= 0.03
+    a, b = a[near], b[near]
+    if len(a) < 50 or len(tel) < 100:
+        raise ValueError(f"{s.name}: too short to fit: {len(a)} windows of {WINDOW_S:g} s and "
                          f"{len(tel)} telemetry samples with fixes" + (f" after the first {burn:g} s (the fish "
                                                                        "was moving at the start)" if burn else ""))
-    a, b = idx[:-1], idx[1:]
-    keep = ((tb[b] - tb[a]) < 1.5 * WINDOW_S) & ~skip(tb[a]) & ~skip(tb[b]) & ~((tb[a] < onset) & (tb[b] > onset))
+    keep = ~skip(tb[a]) & ~skip(tb[b]) & ~((tb[a] < onset) & (tb[b] > onset))
     a, b = a[keep], b[keep]
     yaw_a = s.fix_yaw[a]
     d = s.fix_xy[b] - s.fix_xy[a]
@@ -284,6 +313,32 @@ def simulated(pr: Prepared, rp: Replay) -> dict:
     return {"surge": c * d[:, 0] + sn * d[:, 1], "sway": -sn * d[:, 0] + c * d[:, 1], "turn": pb[:, 2] - pa[:, 2],
             "accel_x": sf[:, 0], "accel_y": sf[:, 1], "gyro_z": w[:, 2],
             "power": np.interp(ts, rp.g, rp.power), "bias_accel": sf, "bias_gyro": w}
+
+
+def fix_noise(s: LogSeries) -> tuple[float, float]:
+    """(position m, heading rad) one-sigma noise of the fixes, from their second differences
+    over evenly spaced triples (a fish's motion bends a 50 Hz track far less than the noise:
+    a 4.5 Hz head sway of 5 mm adds 1.6 mm to a second difference whose noise is 4.9 mm)."""
+    dt = np.diff(s.fix_t)
+    even = np.flatnonzero(np.abs(dt[1:] - dt[:-1]) < 0.1 * np.median(dt))
+    if len(even) < 10:
+        return math.nan, math.nan
+    d2 = lambda v: v[even + 2] - 2 * v[even + 1] + v[even]  # noqa: E731
+    # median absolute deviation (robust to a turn's few large bends), as a Gaussian sigma
+    mad = lambda v: 1.4826 * float(np.median(np.abs(v - np.median(v)))) / math.sqrt(6.0)  # noqa: E731
+    return math.hypot(mad(d2(s.fix_xy[:, 0])), mad(d2(s.fix_xy[:, 1]))) / math.sqrt(2.0), mad(d2(s.fix_yaw))
+
+
+def track_misfit(pr: Prepared, sim: dict) -> tuple[float, float]:
+    """(RMS of the window displacement residual, m; what the fixes' own noise explains, m): a
+    ratio well above 1 means the replay cannot follow the fish's track (an unmodelled current,
+    a collision, a tracker error), not the noise of the fixes."""
+    sig_p, sig_y = fix_noise(pr.series)
+    rs = np.hypot(sim["surge"] - pr.meas["surge"], sim["sway"] - pr.meas["sway"])
+    d2 = pr.meas["surge"] ** 2 + pr.meas["sway"] ** 2
+    # each window: the noise of two fixes in x and y, and its frame's heading noise times its length
+    expect = np.sqrt(np.mean(4 * sig_p ** 2 + sig_y ** 2 * d2))
+    return float(np.sqrt(np.mean(rs ** 2))), float(expect)
 
 
 def biases(preps: list[Prepared], sims: list[dict]) -> dict:
@@ -335,6 +390,7 @@ class FitResult:
     prior: dict              # field -> starting value
     not_informed: dict       # field -> why (held at its prior)
     weak: tuple              # fitted fields whose relative uncertainty exceeds WEAK_REL_SIGMA
+    flagged: dict            # log name -> why its track is not the replay's (an unknown flow?)
     imu: dict                # BIAS_NAMES -> 3 values
     imu_sigma: dict
     rms_before: dict         # channel -> RMS residual (physical units) at the prior
@@ -442,11 +498,21 @@ def fit(series: list[LogSeries], names=FIT_DEFAULT, base: PlantParams | None = N
         imu_sigma[k] = [float(np.std(a) * math.sqrt(_autocorr_time(a) / len(a))) if len(a) else float("inf")
                         for a in arrs]
     rms = lambda r: {c: float(np.sqrt(np.mean(r[c] ** 2))) for c in used}  # noqa: E731
-    logs = [{"log": p.series.name, "clock_offset_s": round(p.offset, 4), "heading_corr": round(p.corr, 3),
-             "telemetry": int(len(p.tel)), "windows": int(len(p.win_a)), "mode": p.series.mode,
-             "skipped_s": p.burn,
-             "note": p.series.note} for p in preps]
+    logs, flagged = [], {}
+    for p, sim in zip(preps, sim1):
+        misfit, noise = track_misfit(p, sim)
+        ratio = misfit / noise if noise > 0 else math.inf
+        logs.append({"log": p.series.name, "clock_offset_s": round(p.offset, 4), "heading_corr": round(p.corr, 3),
+                     "telemetry": int(len(p.tel)), "windows": int(len(p.win_a)), "mode": p.series.mode,
+                     "skipped_s": p.burn, "track_misfit_m": round(misfit, 5), "fix_noise_m": round(noise, 5),
+                     "note": p.series.note})
+        if not ratio <= TRACK_FLAG_RATIO:
+            flagged[p.series.name] = (f"its track departs from the replay by {1000 * misfit:.1f} mm RMS per "
+                                      f"{WINDOW_S:g} s, {ratio:.1f}x what the fixes' noise explains: a current the "
+                                      "fit does not know (give it with --flow) or a disturbed trial; the fitted "
+                                      "values are biased while it is in")
     return FitResult(names=which, values={nm: values[nm] for nm in names}, sigma=sigma, prior=prior,
-                     not_informed=not_informed, weak=weak, imu=imu, imu_sigma=imu_sigma, rms_before=rms(r0),
+                     not_informed=not_informed, weak=weak, flagged=flagged, imu=imu, imu_sigma=imu_sigma,
+                     rms_before=rms(r0),
                      rms_after=rms(r1), logs=logs, nfev=nfev, cost_before=float(0.5 * w0 @ w0),
                      cost_after=float(0.5 * np.sum(weighted(sim1) ** 2)), message=str(message))
