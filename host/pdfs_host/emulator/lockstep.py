@@ -19,10 +19,16 @@ One chunk (default 5 ms, one servo frame at the default 200 Hz):
 5. the bytes that left the board's TX pin (`pdfs_sim_uart_tx`) go through the link faults
    to the output;
 6. the tracker model produces the fixes that became available and sends them over UDP.
+
+Steps 2-5 run in C by default (fast_chunk.py, csrc/emu_chunk.c: one call per chunk, the same
+arithmetic); `EmulatorOptions.coupling = "python"` (or `PDFS_EMU_COUPLING=python`) runs them
+here in Python, the oracle the C path is tested against (tests/emulator/test_fast_chunk.py).
+Steps 1, 5's link faults and monitor, and 6 stay in Python on both paths.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +44,18 @@ from pdfs_host.emulator.plant_coupling import START_POSE, PlantCoupling, derive_
 from pdfs_host.errors import PdfsError
 
 DEFAULT_CHUNK_US = 5000
+COUPLINGS = ("c", "python")
+COUPLING_ENV = "PDFS_EMU_COUPLING"
+
+
+def resolve_coupling(name: str | None) -> str:
+    """The chunk's coupling: `name` if given, else $PDFS_EMU_COUPLING, else "c"."""
+    chosen = name if name is not None else (os.environ.get(COUPLING_ENV) or "c")
+    if chosen not in COUPLINGS:
+        where = "EmulatorOptions.coupling" if name is not None else COUPLING_ENV
+        raise PdfsError(f"{where}={chosen!r} is not an emulator coupling",
+                        hint=f"use one of {', '.join(COUPLINGS)} (c: the fast path, python: the oracle)")
+    return chosen
 
 
 @dataclass
@@ -56,6 +74,7 @@ class EmulatorOptions:
     start_pose: tuple[float, float, float] = START_POSE
     library: Path | None = None             # None: located/built by firmware_lib
     plant: Path | None = None               # PlantParams overrides TOML (pdfs_plant.overrides)
+    coupling: str | None = None             # "c" | "python" (the oracle); None: $PDFS_EMU_COUPLING, else "c"
 
 
 class Lockstep:
@@ -91,6 +110,16 @@ class Lockstep:
                                    imu_bias=overrides.imu if overrides else None)
         self.nsteps = self.plant.steps_for(options.chunk_us)
         self.chunk_us = options.chunk_us
+        self.coupling = resolve_coupling(options.coupling)
+        self.fast = None             # FastChunk when the C coupling runs
+        if self.coupling == "c":
+            from pdfs_host.emulator.fast_chunk import FastChunk, FastChunkUnavailable
+
+            try:
+                self.fast = FastChunk(self.fw, self.plant, self.chunk_us, self.nsteps)
+            except FastChunkUnavailable as exc:
+                self.coupling = "python"
+                self.on_event(f"the emulator's C coupling cannot run ({exc}): the Python coupling runs instead")
         self.monitor = LinkMonitor()
         self.faults = FaultInjector(options.faults, derive_seed(options.seed, "faults"), self.fw, self._event,
                                     self._board_reset)
@@ -147,7 +176,18 @@ class Lockstep:
     # ------------------------------------------------------------------ the lockstep chunk
     def step_chunk(self) -> None:
         self.faults.tick(self.v_us, self.monitor.trial_time(self.v_s), len(self._rx_pending))
+        if self.fast is not None:
+            n, tx = self.fast.chunk(bytes(self._rx_pending) if self._rx_pending and not self.link.stalled else None)
+            if n:
+                del self._rx_pending[:n]
+                self.link_stats["fed_rx_bytes"] += n
+            self.v_us += self.chunk_us
+        else:
+            tx = self._python_chunk()
+        self._after_chunk(tx)
 
+    def _python_chunk(self) -> bytes:
+        """Steps 2-5 of a chunk in Python (the oracle of fast_chunk.py): the board's TX bytes."""
         # the body moves first, under the pulses latched at the last servo frame (causal),
         # then the firmware runs the same interval seeing the sensors at its end: its 100 Hz
         # samples fall on chunk boundaries, so each reads the plant's state at its own instant
@@ -166,8 +206,10 @@ class Lockstep:
 
         self.fw.advance_us(self.chunk_us)
         self.v_us += self.chunk_us
+        return self.fw.uart_tx()
 
-        tx = self.fw.uart_tx()
+    def _after_chunk(self, tx: bytes) -> None:
+        """The board's bytes through the monitor and the link faults; the tracker's fixes."""
         if tx:
             self.link_stats["board_tx_bytes"] += len(tx)
             if self._capture is not None:
