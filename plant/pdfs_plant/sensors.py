@@ -116,6 +116,15 @@ class Tracker:
         self._next = math.ceil(t0 / self.period - 1e-9)
         self._pending.clear()
 
+    def next_due_t(self) -> float:
+        """The earliest time at which `update` does anything (measures a frame or releases a
+        fix): `update(t, pose)` with `t + 1e-12 < next_due_t()` returns [] and changes nothing,
+        so a caller may skip it (the emulator's lockstep does, once per chunk)."""
+        due = self._next * self.period
+        if self._pending:
+            due = min(due, self._pending[0][0] + self.latency)
+        return due
+
     def update(self, t: float, pose) -> list[tuple[float, float, float, float]]:
         t = float(t)
         if self._next * self.period <= t + 1e-12:
@@ -124,7 +133,9 @@ class Tracker:
             self._next = math.floor(t / self.period + 1e-9) + 1
             self.frames += 1
             r = self.rng
-            noise = r.normal(0.0, 1.0, 3)
+            # Python floats from here on: the same IEEE arithmetic as NumPy scalars, a fraction
+            # of the cost, and fixes whose numbers format and round as plain floats
+            noise = r.normal(0.0, 1.0, 3).tolist()
             keep = r.uniform() >= self.dropout
             if keep:
                 x, y, yaw = (float(v) for v in pose)

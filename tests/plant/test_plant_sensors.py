@@ -96,3 +96,22 @@ def test_tracker_rate_latency_noise_dropouts():
     assert len(slow.update(0.0, (0, 0, 0))) == 1 and len(slow.update(1.0, (0, 0, 0))) == 1
     with pytest.raises(ValueError):
         Tracker(dropout=1.0)
+
+
+def test_tracker_skipped_until_next_due_gives_the_same_fixes():
+    """A caller that skips update() while t + 1e-12 < next_due_t() (the emulator, per chunk)
+    gets the same fixes, the same draws and the same counts as one that calls it every step."""
+    def fixes(skip):
+        tr = Tracker(rate_hz=50.0, latency_s=0.03, dropout=0.2, seed=5)
+        out, calls = [], 0
+        for k in range(4000):
+            t = k * 0.005
+            if skip and t + 1e-12 < tr.next_due_t():
+                continue
+            calls += 1
+            out.extend(tr.update(t, (0.001 * k, -0.002 * k, 0.01 * k)))
+        return out, (tr.frames, tr.dropped), calls
+
+    every, skipped = fixes(False), fixes(True)
+    assert every[:2] == skipped[:2] and len(every[0]) > 700 and every[1][1] > 0
+    assert skipped[2] < every[2] / 2          # it did skip

@@ -221,9 +221,12 @@ class Lockstep:
             if delivered:
                 self._deliver(delivered)
 
-        if self.tracker is not None:
-            for fix in self.tracker.update(self.plant.t, self.plant.pose()):
-                self.monitor.fix_sent(fix[1], fix[2], self.v_s)
+        tracker = self.tracker
+        if tracker is not None:
+            t = self.plant.t
+            if tracker.due(t):           # between frames and releases the update does nothing
+                for fix in tracker.update(t, self.plant.pose()):
+                    self.monitor.fix_sent(fix[1], fix[2], self.v_s)
 
     def run_for(self, seconds: float) -> None:
         """Advances `seconds` of virtual time without any pacing (in-process use)."""

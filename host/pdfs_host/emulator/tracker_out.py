@@ -50,6 +50,11 @@ class TrackerOut:
         self.sent = 0
         self.send_errors = 0
         self.last_fix: tuple[float, float, float, float] | None = None
+        self._due = model.next_due_t()   # this object is the model's only caller: kept fresh by update
+
+    def due(self, t: float) -> bool:
+        """Whether `update(t, ...)` would measure or send anything (else it may be skipped)."""
+        return t + 1e-12 >= self._due
 
     def update(self, t: float, pose) -> list[tuple[float, float, float, float]]:
         """Advances the tracker model to virtual time t; sends and returns the fixes that
@@ -65,6 +70,7 @@ class TrackerOut:
             sent = (round(fix[0], 4), round(fix[1], 5), round(fix[2], 5), fix[3])   # as the line says
             self.last_fix = sent
             out.append(sent)
+        self._due = self.model.next_due_t()
         return out
 
     def close(self) -> None:
