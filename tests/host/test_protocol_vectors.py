@@ -57,6 +57,33 @@ def test_cobs_vectors(v):
     assert 0 not in enc
 
 
+def _decoded(fn, data):
+    try:
+        return fn(data)
+    except cobs.CobsError as exc:
+        return f"CobsError: {exc}"
+
+
+def test_cobs_decode_equals_its_block_by_block_definition():
+    """decode's fast path (code bytes only) against decode_blocks, over valid encodings of
+    every length class (254-byte runs included) and damaged ones (same bytes, same errors)."""
+    rng = random.Random(15)
+    damaged = 0
+    for _ in range(3000):
+        raw = bytes(rng.choice([0, 1, rng.randrange(256)]) for _ in range(rng.randrange(0, 700)))
+        enc = cobs.encode(raw)
+        assert cobs.decode(enc) == cobs.decode_blocks(enc) == raw
+        bad = bytearray(enc)
+        bad[rng.randrange(len(bad))] = rng.randrange(256)
+        if rng.random() < 0.3:
+            del bad[rng.randrange(len(bad)):]
+        got = _decoded(cobs.decode, bytes(bad))
+        assert got == _decoded(cobs.decode_blocks, bytes(bad))
+        damaged += isinstance(got, str)
+    assert damaged > 300
+    assert _decoded(cobs.decode, b"") == "CobsError: empty COBS block"
+
+
 def test_every_message_type_has_a_vector():
     assert {v["type"] for v in VECTORS["frames"]} == set(m.MESSAGES)
 

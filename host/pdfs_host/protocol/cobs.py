@@ -37,6 +37,30 @@ def encode(data: bytes) -> bytes:
 
 
 def decode(data: bytes) -> bytes:
+    """The inverse of `encode`. The common case (no zero byte, no 255 code: every frame of
+    this protocol, whose bodies are <= 245 bytes) walks the code bytes only, each but the first
+    becoming the zero it stands for; anything else, errors included, is `decode_blocks`
+    (the block-by-block definition, with its messages)."""
+    n = len(data)
+    if n and 0 not in data:
+        out = bytearray(data)
+        i = 0
+        while True:
+            code = data[i]
+            if code == 255:
+                break
+            i += code
+            if i >= n:
+                break
+            out[i] = 0
+        if i == n and code != 255:
+            del out[0]
+            return bytes(out)
+    return decode_blocks(data)
+
+
+def decode_blocks(data: bytes) -> bytes:
+    """`decode`, block by block (the reference; tests hold the two equal)."""
     out = bytearray()
     i = 0
     n = len(data)
