@@ -7,7 +7,11 @@ Measures (medians over --runs repeats of --seconds of virtual time each):
 - x_realtime: one fish, the emulator's lockstep loop (firmware library + reference plant +
   sensor models + link monitor + tracker to UDP) during an open-loop trial, in process
   (pdfs_host.emulator.inprocess: a scripted host relays the pose at 50 Hz), no pacing:
-  virtual seconds per wall second. Target >= 20.
+  virtual seconds per wall second, with the chunk's coupling in C (the default, fast_chunk.py).
+  Target >= 60 (issue 15).
+- x_realtime_python: the same loop with the Python coupling (coupling="python", the oracle
+  and the old path), interleaved with the C runs; fast_vs_python = median of the per-pair
+  ratios.
 - baselines, same process, same chunking (5 ms), interleaved with the emulator runs:
   plant_alone_x (FishPlant.step with a 3 Hz travelling wave, nothing else), firmware_alone_x
   (the firmware library running an open-loop trial with the same fake sensor values every
@@ -16,14 +20,17 @@ Measures (medians over --runs repeats of --seconds of virtual time each):
 - end to end: `pdfs emulate` and `pdfs trial --mode open-loop` as two processes on this
   machine (the host's latencies bound the emulator: docs/emulator.md, co-simulation):
   x_realtime_e2e = the trial's virtual duration / its wall duration (the emulator records
-  both clocks and the bytes written to each port at each trial's start and end), link_utilisation = bytes the emulator actually wrote to the pty per second
+  both clocks and the bytes written to each port at each trial's start and end), the median of
+  --e2e-runs trials (target >= 30), and x_realtime_e2e_python, the same with
+  PDFS_EMU_COUPLING=python, run alternately with them; link_utilisation = bytes the emulator actually wrote to the pty per second
   of virtual time during the trial / (baud / 10) (8N1: 10 bit times per byte), and
   link_utilisation_idle = the same with no trial (telemetry only, no CYCLE frames).
 
-- with --parts, chunk_parts: the in-process loop's wall us per chunk and what each part of it
-  costs (the loop's time less its time with that part replaced by a no-op: the plant step, the
-  IMU read, the tracker, the firmware's advance, the link monitor, the scripted host's fix
-  relay, the fault layer).
+- with --parts, chunk_parts for each coupling: the in-process loop's wall us per chunk and what
+  each part of it costs (the loop's time less its time with that part replaced by a no-op: for
+  the Python coupling the plant step, the IMU read and the firmware's advance; for the C one
+  its whole C call; for both the tracker, the link monitor, the scripted host's fix relay and
+  the fault layer).
 
 The machine is shared: the JSON records the CPU count and the load average before and after.
 """
@@ -48,6 +55,7 @@ for sub in ("core", "plant", "host", "training"):
     if str(ROOT / sub) not in sys.path:
         sys.path.insert(0, str(ROOT / sub))
 
+from pdfs_core.cpu_features import cpu_model  # noqa: E402
 from pdfs_host.emulator import firmware_lib as fwl  # noqa: E402
 from pdfs_host.emulator.inprocess import InProcessHost  # noqa: E402
 from pdfs_host.emulator.runner import Emulator, EmulatorOptions  # noqa: E402
@@ -101,8 +109,10 @@ def firmware_alone(lib: Path, seconds: float) -> float:
     return seconds / dt
 
 
-def emulator_inprocess(lib: Path, seconds: float) -> float:
-    emu = Emulator(EmulatorOptions(volatile_flash=True, library=lib, chunk_us=CHUNK_US))
+def emulator_inprocess(lib: Path, seconds: float, coupling: str = "c") -> float:
+    emu = Emulator(EmulatorOptions(volatile_flash=True, library=lib, chunk_us=CHUNK_US, coupling=coupling))
+    if emu.coupling != coupling:
+        raise SystemExit(f"bench: the emulator runs the {emu.coupling} coupling, not {coupling}")
     emu.attach_tracker(TrackerOut(emu.plant.tracker, f"udp://127.0.0.1:{free_udp_port()}"))
     host = InProcessHost(emu, decode=False)
     host.run(0.2)
@@ -116,9 +126,9 @@ def emulator_inprocess(lib: Path, seconds: float) -> float:
     return seconds / dt
 
 
-def _inprocess_loop(lib: Path):
+def _inprocess_loop(lib: Path, coupling: str = "c"):
     """An emulator in an open-loop trial with its scripted host, warmed up (for --parts)."""
-    emu = Emulator(EmulatorOptions(volatile_flash=True, library=lib, chunk_us=CHUNK_US))
+    emu = Emulator(EmulatorOptions(volatile_flash=True, library=lib, chunk_us=CHUNK_US, coupling=coupling))
     emu.attach_tracker(TrackerOut(emu.plant.tracker, f"udp://127.0.0.1:{free_udp_port()}"))
     host = InProcessHost(emu, decode=False)
     host.run(0.2)
@@ -127,26 +137,33 @@ def _inprocess_loop(lib: Path):
     return emu, host
 
 
-# the parts of a chunk --parts replaces with a no-op, one at a time: (name, owner, attribute, stand-in)
-PARTS = [
-    ("plant_step", lambda emu, host: emu.plant.plant, "step", lambda orig: (lambda sp, n: None)),
-    ("read_imu", lambda emu, host: emu.plant, "read_imu", lambda orig: (lambda r: (lambda: r))(orig())),
+# the parts of a chunk --parts replaces with a no-op, one at a time: (name, owner, attribute, stand-in),
+# for each coupling
+_SHARED_PARTS = [
     ("tracker", lambda emu, host: emu.tracker, "update", lambda orig: (lambda t, pose: [])),
-    ("firmware_advance", lambda emu, host: emu.fw, "advance_us", lambda orig: (lambda us: None)),
     ("link_monitor", lambda emu, host: emu.monitor, "on_tx", lambda orig: (lambda data, v: [])),
     ("host_fix_relay", lambda emu, host: host, "send", lambda orig: (lambda msg: None)),
     ("fault_layer", lambda emu, host: emu.link, "process", lambda orig: (lambda d, data, t: data)),
 ]
+PARTS = {
+    "python": [
+        ("plant_step", lambda emu, host: emu.plant.plant, "step", lambda orig: (lambda sp, n: None)),
+        ("read_imu", lambda emu, host: emu.plant, "read_imu", lambda orig: (lambda r: (lambda: r))(orig())),
+        ("firmware_advance", lambda emu, host: emu.fw, "advance_us", lambda orig: (lambda us: None)),
+        *_SHARED_PARTS],
+    # the C chunk as one part: plant, sensors, RX, firmware advance and TX
+    "c": [("c_chunk", lambda emu, host: emu.fast, "chunk", lambda orig: (lambda rx: (0, b""))), *_SHARED_PARTS],
+}
 
 
-def chunk_parts(lib: Path, seconds: float, runs: int) -> dict:
+def chunk_parts(lib: Path, seconds: float, runs: int, coupling: str) -> dict:
     """Wall us per 5 ms chunk of the in-process loop, and what each part costs: the loop's time
     less its time with that part replaced by a no-op (best of `runs`; the parts overlap through
     the caches, so the savings do not add up to the whole)."""
     def per_chunk(stub=None) -> float:
         best = math.inf
         for _ in range(runs):
-            emu, host = _inprocess_loop(lib)
+            emu, host = _inprocess_loop(lib, coupling)
             if stub is not None:
                 _, owner, attr, make = stub
                 obj = owner(emu, host)
@@ -158,7 +175,7 @@ def chunk_parts(lib: Path, seconds: float, runs: int) -> dict:
         return best
 
     full = per_chunk()
-    return {"chunk_us": round(full, 1), "part_us": {p[0]: round(full - per_chunk(p), 1) for p in PARTS}}
+    return {"chunk_us": round(full, 1), "part_us": {p[0]: round(full - per_chunk(p), 1) for p in PARTS[coupling]}}
 
 
 def _status(path: Path) -> dict:
@@ -170,8 +187,8 @@ def _status(path: Path) -> dict:
     raise SystemExit(f"bench: no status file {path}")
 
 
-def end_to_end(lib: Path, horizon: float, tmp: Path) -> dict:
-    env = dict(os.environ, PDFS_FW_LIB=str(lib), OMP_NUM_THREADS="1")
+def end_to_end(lib: Path, horizon: float, tmp: Path, coupling: str = "c") -> dict:
+    env = dict(os.environ, PDFS_FW_LIB=str(lib), OMP_NUM_THREADS="1", PDFS_EMU_COUPLING=coupling)
     env["PYTHONPATH"] = os.pathsep.join([*(str(ROOT / d) for d in ("core", "plant", "host", "training")), env.get("PYTHONPATH", "")])
     port_file, status = tmp / "port", tmp / "status.json"
     emu = subprocess.Popen([sys.executable, "-m", "pdfs_host", "emulate", "--port-file", str(port_file),
@@ -238,27 +255,44 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=5, help="repeats of each measurement (median), default 5")
     ap.add_argument("--seconds", type=float, default=4.0, help="virtual seconds per run, default 4")
     ap.add_argument("--horizon", type=float, default=10.0, help="end-to-end trial horizon, s (default 10)")
+    ap.add_argument("--e2e-runs", type=int, default=3,
+                    help="end-to-end trials per coupling (median), alternating C and Python, default 3")
     ap.add_argument("--parts", action="store_true",
                     help="also measure what each part of a chunk costs (each replaced by a no-op in turn)")
     args = ap.parse_args(argv)
     load_before = os.getloadavg()
     lib = fwl.locate_library(quiet=False)
     # interleaved, so that each emulator run has its plant baseline under the same load
-    plant, firmware, emulator = [], [], []
+    plant, firmware, emulator, emulator_py = [], [], [], []
     for _ in range(args.runs):
         plant.append(plant_alone(args.seconds))
         emulator.append(emulator_inprocess(lib, args.seconds))
+        emulator_py.append(emulator_inprocess(lib, args.seconds, "python"))
         firmware.append(firmware_alone(lib, args.seconds))
     ratios = [e / p for e, p in zip(emulator, plant)]
     # wall time per 5 ms chunk that the coupling adds on top of the plant (firmware, sensors,
     # link monitor, tracker, ctypes), from the same pairs
     overhead_us = [(1.0 / e - 1.0 / p) * CHUNK_US for e, p in zip(emulator, plant)]
-    with tempfile.TemporaryDirectory(prefix="pdfs-bench-") as tmp:
-        e2e = end_to_end(lib, args.horizon, Path(tmp))
+    e2e_c, e2e_py = [], []
+    for _ in range(args.e2e_runs):
+        for coupling, runs in (("c", e2e_c), ("python", e2e_py)):
+            with tempfile.TemporaryDirectory(prefix="pdfs-bench-") as tmp:
+                runs.append(end_to_end(lib, args.horizon, Path(tmp), coupling))
+    xs = [r["x_realtime_e2e"] for r in e2e_c]
+    e2e = dict(sorted(e2e_c, key=lambda r: r["x_realtime_e2e"])[len(e2e_c) // 2])   # the median run's figures
+    e2e["x_realtime_e2e"] = round(statistics.median(xs), 2)
+    e2e["x_realtime_e2e_runs"] = xs
+    e2e["x_realtime_e2e_python"] = round(statistics.median(r["x_realtime_e2e"] for r in e2e_py), 2)
+    e2e["x_realtime_e2e_python_runs"] = [r["x_realtime_e2e"] for r in e2e_py]
+    e2e["e2e_fast_vs_python"] = round(statistics.median(c["x_realtime_e2e"] / p["x_realtime_e2e"]
+                                                        for c, p in zip(e2e_c, e2e_py)), 3)
     x = statistics.median(emulator)
     doc = {
         "x_realtime": round(x, 2),
         "x_realtime_runs": [round(v, 2) for v in emulator],
+        "x_realtime_python": round(statistics.median(emulator_py), 2),
+        "x_realtime_python_runs": [round(v, 2) for v in emulator_py],
+        "fast_vs_python": round(statistics.median(c / p for c, p in zip(emulator, emulator_py)), 3),
         "plant_alone_x": round(statistics.median(plant), 2),
         "firmware_alone_x": round(statistics.median(firmware), 1),
         "emulator_vs_plant": round(statistics.median(ratios), 3),
@@ -266,28 +300,32 @@ def main(argv=None) -> int:
         **e2e,
         "protocol_md_telemetry_utilisation": round(55 * 100 / (e2e["baud"] / 10), 4),
         "runs": args.runs, "seconds_per_run": args.seconds, "chunk_ms": CHUNK_US / 1000,
-        "cpus": os.cpu_count(), "loadavg_before": [round(v, 2) for v in load_before],
+        "cpu": cpu_model(), "cpus": os.cpu_count(), "loadavg_before": [round(v, 2) for v in load_before],
         "loadavg_after": [round(v, 2) for v in os.getloadavg()],
         "command": "bench/emulator_speed.py " + " ".join(argv if argv is not None else sys.argv[1:]),
     }
     if args.parts:
-        doc["chunk_parts"] = chunk_parts(lib, min(args.seconds, 3.0), 3)
+        doc["chunk_parts"] = {c: chunk_parts(lib, min(args.seconds, 3.0), 3, c) for c in ("c", "python")}
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
         print(f"x_realtime (one fish, in process)  {doc['x_realtime']:8.2f}   runs {doc['x_realtime_runs']}")
+        print(f"  the Python coupling (old path)   {doc['x_realtime_python']:8.2f}   runs {doc['x_realtime_python_runs']}; "
+              f"C / Python {doc['fast_vs_python']:.3f}")
         print(f"plant alone                        {doc['plant_alone_x']:8.2f}   (emulator/plant {doc['emulator_vs_plant']:.3f}, "
               f"coupling {doc['coupling_overhead_us_per_chunk']:.0f} us per 5 ms chunk)")
         print(f"firmware alone                     {doc['firmware_alone_x']:8.1f}")
-        print(f"x_realtime end to end (+ pdfs trial){doc['x_realtime_e2e']:8.2f}")
+        print(f"x_realtime end to end (+ pdfs trial){doc['x_realtime_e2e']:8.2f}   runs {doc['x_realtime_e2e_runs']}")
+        print(f"  the Python coupling (old path)   {doc['x_realtime_e2e_python']:8.2f}   runs "
+              f"{doc['x_realtime_e2e_python_runs']}; C / Python {doc['e2e_fast_vs_python']:.3f}")
         print(f"link_utilisation in a trial        {doc['link_utilisation']:8.4f}   "
               f"({doc['pty_bytes_per_virtual_s']} B per virtual s at {doc['baud']} baud)")
         print(f"link_utilisation idle (telemetry)  {doc['link_utilisation_idle']:8.4f}   "
               f"(protocol.md: {doc['protocol_md_telemetry_utilisation']:.4f})")
         if "chunk_parts" in doc:
-            cp = doc["chunk_parts"]
-            print(f"in-process chunk                   {cp['chunk_us']:8.1f} us; each part: " +
-                  ", ".join(f"{k} {v:.1f}" for k, v in cp["part_us"].items()))
+            for c, cp in doc["chunk_parts"].items():
+                print(f"in-process chunk, {c:6s} coupling  {cp['chunk_us']:8.1f} us; each part: " +
+                      ", ".join(f"{k} {v:.1f}" for k, v in cp["part_us"].items()))
         print(f"load average before/after          {doc['loadavg_before']} / {doc['loadavg_after']} on {doc['cpus']} CPUs")
         print(f"command: .venv/bin/python {doc['command']}")
     return 0
