@@ -70,7 +70,32 @@ class _Capture(InProcessHost):
                     self.rec.frame(msg, f.seq, emu.v_s)
 
 
-def _trial(library, tmp_path, coupling, *, flow=None, faults="", seed=7, seconds=2.5):
+class _BurstCapture(InProcessHost):
+    """The scripted host as it is (its run() lets the emulator run the chunks between two fixes
+    as one C burst where it may), keeping the delivered bytes, the decoded messages and the
+    plant's truth at each fix it relays."""
+
+    def __init__(self, emu, log_path):
+        super().__init__(emu, decode=True)
+        self.delivered = bytearray()
+        self.truth: list = []
+        self.log_path = log_path
+        take = emu.take_output
+
+        def take_output():
+            out = take()
+            self.delivered += out
+            return out
+
+        emu.take_output = take_output
+
+    def send(self, msg):
+        p = self.emu.plant.plant
+        self.truth.append((self.emu.v_us, p.t, *p.pose().tolist(), p.energy_j, *p.joint_angles().tolist()))
+        super().send(msg)
+
+
+def _trial(library, tmp_path, coupling, *, flow=None, faults="", seed=7, seconds=2.5, bursts=False):
     cap_file = tmp_path / f"{coupling}.tx"
     events: list[str] = []
     emu = Emulator(EmulatorOptions(seed=seed, faults=FaultSpec.parse(faults), volatile_flash=True, library=library,
@@ -87,18 +112,22 @@ def _trial(library, tmp_path, coupling, *, flow=None, faults="", seed=7, seconds
         return out
 
     tracker.update = update
-    host = _Capture(emu, tmp_path / f"{coupling}.csv")
+    host = (_BurstCapture if bursts else _Capture)(emu, tmp_path / f"{coupling}.csv")
     host.run(0.2)
     host.start_open_loop(horizon_s=seconds)
     host.run(seconds + 0.3, relay_fixes=True)
-    host.writer.close()
+    if bursts:
+        log = [repr(m) for m in host.messages]
+    else:
+        host.writer.close()
+        log = (tmp_path / f"{coupling}.csv").read_text()
     # the snapshots without their wall clock
     snap = [{**tt, "start": {**tt["start"], "wall_s": None}, "end": tt["end"] and {**tt["end"], "wall_s": None}}
             for tt in emu.trial_truth]
     monitor = (emu.monitor.trial.started, emu.monitor.trial.ended, emu.monitor.stats.tx_frames)
     emu.close()                          # flushes the TX capture
     return {"tx": cap_file.read_bytes(), "delivered": bytes(host.delivered),
-            "log": (tmp_path / f"{coupling}.csv").read_text(), "truth": host.truth, "fixes": fixes,
+            "log": log, "truth": host.truth, "fixes": fixes,
             "events": events, "counts": emu.counts.as_dict(), "link_stats": emu.link_stats, "trial_truth": snap,
             "monitor": monitor}
 
@@ -111,6 +140,33 @@ def _same(library, tmp_path, **kw):
     for key in a:
         assert a[key] == b[key], f"the C coupling differs from the Python oracle in {key}"
     return a
+
+
+@pytest.mark.parametrize("flow,faults", [(None, ""), ("inflow=0.05,gust=0.2:0.5", ""),
+                                         ("lateral=0.2:0.05", "corrupt=2e-3,drop=1e-3")])
+def test_bursts_of_chunks_are_bitwise_the_oracles(library, tmp_path, flow, faults):
+    """The scripted host as it is: the C coupling runs the chunks between two fixes as one
+    burst (Lockstep.step_chunks), the Python oracle one by one."""
+    doc = _same(library, tmp_path, flow=flow, faults=faults, bursts=True)
+    assert len(doc["truth"]) > 100 and len(doc["log"]) > 200
+
+
+def test_step_chunks_runs_bursts_only_where_nothing_is_timed(library):
+    emu = Emulator(EmulatorOptions(volatile_flash=True, library=library, coupling="c"))
+    assert emu.bursts_allowed()
+    calls = []
+    run = emu.fast.chunks
+    emu.fast.chunks = lambda rx, n: calls.append(n) or run(rx, n)
+    emu.step_chunks(40)
+    assert emu.v_us == 40 * emu.chunk_us and calls and max(calls) > 1 and sum(calls) >= 40
+    emu.close()
+    emu = Emulator(EmulatorOptions(volatile_flash=True, library=library, coupling="c",
+                                   faults=FaultSpec.parse("reset=1.0")))
+    assert not emu.bursts_allowed()
+    emu.fast.chunks = lambda rx, n: pytest.fail("a burst with a timed fault configured")
+    emu.step_chunks(10)
+    assert emu.v_us == 10 * emu.chunk_us
+    emu.close()
 
 
 def test_still_water_trial_is_bitwise_the_oracles(library, tmp_path):

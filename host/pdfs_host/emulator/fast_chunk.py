@@ -36,11 +36,13 @@ import numpy as np
 from pdfs_core import cbuild
 
 SOURCE = Path(__file__).resolve().parent / "csrc" / "emu_chunk.c"
-ABI = 1
+ABI = 2
 FLAGS = ["-O2", "-fno-fast-math", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared"]
 ENEED_Z = -1000            # EMU_ENEED_Z
 Z_BLOCK = 1024             # IMU samples' worth of normals drawn at a time (10 s at 100 Hz)
 TX_CAP = 1 << 16
+BURST_MAX = 16             # chunks one emu_chunks call may run (the record's rows)
+REC_TX_END, REC_RX_TAKEN, REC_STEPS, REC_X, REC_Y, REC_YAW, REC_Q1, REC_Q2, REC_Q3, REC_ENERGY, REC_N = range(11)
 
 _lock = threading.Lock()
 _lib: ctypes.CDLL | None = None
@@ -59,7 +61,7 @@ _f = ctypes.c_float
 class _Ctx(ctypes.Structure):
     """emu_ctx (emu_chunk.c)."""
     _fields_ = ([(k, _fp) for k in ("plant_ctx", "plant_step1", "servo_us", "set_imu", "set_power", "uart_rx",
-                                    "advance", "uart_tx", "sens", "energy", "ctrl")]
+                                    "advance", "uart_tx", "sens", "energy", "ctrl", "state", "steps")]
                 + [("nsteps", _i64), ("chunk_us", _i64)]
                 + [(k, _d) for k in ("dt", "joint_limit", "slew_dt")] + [("has_slew", _i64)]
                 + [(k, _d * 3) for k in ("center_us", "us_per_deg", "accept_min_us", "accept_max_us", "angle_rad",
@@ -70,7 +72,8 @@ class _Ctx(ctypes.Structure):
                 + [("z", _fp), ("z_len", _i64), ("z_pos", _i64)]
                 + [(k, _d) for k in ("energy_prev", "mean_power", "v_oc", "r_bat")]
                 + [("tx_buf", _fp), ("tx_cap", _i64), ("tx_len", _i64)]
-                + [("setpoints", _d * 3), ("imu_sf", _f * 3), ("imu_w", _f * 3), ("bus_v", _f), ("current_a", _f)])
+                + [("setpoints", _d * 3), ("imu_sf", _f * 3), ("imu_w", _f * 3), ("bus_v", _f), ("current_a", _f)]
+                + [("status", _i64)])
 
 
 def build(root: Path | None = None) -> Path:
@@ -95,8 +98,13 @@ def load() -> ctypes.CDLL:
             if lib.emu_ctx_size() != ctypes.sizeof(_Ctx):
                 raise FastChunkUnavailable(f"{path}: emu_ctx is {lib.emu_ctx_size()} bytes, fast_chunk.py's "
                                            f"{ctypes.sizeof(_Ctx)}")
+            lib.emu_rec_len.restype = ctypes.c_long
+            if lib.emu_rec_len() != REC_N:
+                raise FastChunkUnavailable(f"{path}: a chunk record has {lib.emu_rec_len()} values, fast_chunk.py's {REC_N}")
             lib.emu_chunk.argtypes = [_fp, ctypes.c_char_p, _i64]
             lib.emu_chunk.restype = _i64
+            lib.emu_chunks.argtypes = [_fp, ctypes.c_char_p, _i64, _i64, _fp]
+            lib.emu_chunks.restype = _i64
             _lib = lib
         return _lib
 
@@ -128,10 +136,11 @@ class FastChunk:
                             ("set_power", "pdfs_sim_set_power"), ("uart_rx", "pdfs_sim_uart_rx"),
                             ("advance", "pdfs_sim_advance_us"), ("uart_tx", "pdfs_sim_uart_tx")):
             setattr(c, field, _addr(getattr(flib, name)))
-        for k in ("sens", "energy", "ctrl"):
+        for k, dtype in (("sens", np.float64), ("energy", np.float64), ("ctrl", np.float64),
+                         ("state", np.float64), ("steps", np.int64)):
             a = getattr(eng, k)
-            if not (a.flags.c_contiguous and a.dtype == np.float64):
-                raise FastChunkUnavailable(f"the plant's {k} array is not C-contiguous float64")
+            if not (a.flags.c_contiguous and a.dtype == dtype):
+                raise FastChunkUnavailable(f"the plant's {k} array is not C-contiguous {np.dtype(dtype).name}")
             setattr(c, k, a.ctypes.data)
         c.nsteps, c.chunk_us = int(nsteps), int(chunk_us)
         p = eng.p
@@ -169,6 +178,9 @@ class FastChunk:
         self.ctx = c
         self._cp = ctypes.addressof(c)
         self._run = self.lib.emu_chunk
+        self._runs = self.lib.emu_chunks
+        self.rec = np.zeros((BURST_MAX, REC_N))
+        self._recp = self.rec.ctypes.data
         self._gusts = bool(clink._gust_fields)
         self._nsteps = int(nsteps)
 
@@ -200,6 +212,27 @@ class FastChunk:
         if k == TX_CAP:
             tx += self.fw.uart_tx()
         return n, tx
+
+    def chunks(self, rx: bytes | None, n: int) -> tuple[int, bytes]:
+        """Up to n (<= BURST_MAX) chunks in a row; returns (chunks run, their TX bytes), each
+        chunk's row in `self.rec` (REC_*: where its TX bytes end, the RX bytes taken so far,
+        the plant's truth at its end). Runs fewer only where the TX buffer nears its end."""
+        if not 1 <= n <= BURST_MAX:
+            raise ValueError(f"a burst of {n} chunks: 1..{BURST_MAX}")
+        if self._gusts:
+            cl = self.clink
+            cl._ensure_gusts(cl._t_max(float(self.eng.steps[0] + n * self._nsteps)))
+        rx_len = len(rx) if rx else 0
+        k = self._runs(self._cp, rx, rx_len, n, self._recp)
+        status = self.ctx.status
+        if status == ENEED_Z:
+            self._refill()
+        elif status:
+            raise RuntimeError(f"the C plant kernel failed ({status}) inside the emulator's chunk")
+        tx = ctypes.string_at(self._txp, self.ctx.tx_len) if self.ctx.tx_len else b""
+        if k == 0 and status == ENEED_Z:
+            return self.chunks(rx, n)
+        return k, tx
 
     # -- what the chunk gave the firmware (tests, inspection) ------------------------------
     @property

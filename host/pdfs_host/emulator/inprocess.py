@@ -32,7 +32,14 @@ class InProcessHost:
         end = emu.v_us + round(seconds * 1e6)
         last_fix = -math.inf
         while emu.v_us < end:
-            emu.step_chunk()
+            # the chunks up to the next fix or the end run as one call (in C bursts where the
+            # emulator allows them: Lockstep.step_chunks)
+            n = 1
+            if emu.bursts_allowed():
+                while (emu.v_us + n * emu.chunk_us < end
+                       and not (relay_fixes and (emu.v_us + n * emu.chunk_us) * 1e-6 - last_fix >= 0.02 - 1e-9)):
+                    n += 1
+            emu.step_chunks(n)
             if relay_fixes and emu.v_s - last_fix >= 0.02 - 1e-9:
                 x, y, yaw = emu.plant.pose()
                 self.send(PosFix(x_0p1mm=round(x * 1e4), y_0p1mm=round(y * 1e4),

@@ -125,6 +125,7 @@ class Lockstep:
                                     self._board_reset)
         self.counts, self.link, self.timed = self.faults.counts, self.faults.link, self.faults.timed
         self.v_us = 0
+        self._burst_row: list | None = None   # the chunk's plant truth while a C burst is replayed
         self._rx_pending = bytearray()
         self._inproc_out = bytearray()
         self.tracker = None          # TrackerOut, attached by attach_tracker
@@ -208,6 +209,54 @@ class Lockstep:
         self.v_us += self.chunk_us
         return self.fw.uart_tx()
 
+    # ------------------------------------------------------------------ bursts of chunks
+    def bursts_allowed(self) -> bool:
+        """Whether chunks may run in C bursts: the C coupling runs and nothing is timed (no
+        timed faults: then between two chunks only the host's bytes could need Python, and
+        those arrive between calls)."""
+        return self.fast is not None and not self.opt.faults.timed and not self.link.stalled
+
+    def step_chunks(self, n: int) -> None:
+        """n chunks, the same as n `step_chunk` calls: where `bursts_allowed`, run by the C
+        coupling in bursts (fast_chunk.FastChunk.chunks) and then, chunk by chunk at each
+        chunk's virtual time and plant truth, through the monitor, the link faults and the
+        tracker, as step_chunk does after each chunk."""
+        if n <= 1 or not self.bursts_allowed():
+            for _ in range(n):
+                self.step_chunk()
+            return
+        from pdfs_host.emulator.fast_chunk import BURST_MAX, REC_RX_TAKEN, REC_STEPS
+
+        left = n
+        while left > 0:
+            rx = bytes(self._rx_pending) if self._rx_pending else None
+            v0 = self.v_us
+            k, tx = self.fast.chunks(rx, min(left, BURST_MAX))
+            rows = self.fast.rec[:k].tolist()
+            start = 0
+            for i, row in enumerate(rows):
+                self.v_us = v0 + (i + 1) * self.chunk_us
+                self._burst_row = row[REC_STEPS:]
+                end = int(row[0])
+                self._after_chunk(tx[start:end])
+                start = end
+            self._burst_row = None
+            taken = int(rows[-1][REC_RX_TAKEN]) if rows else 0
+            if taken:
+                del self._rx_pending[:taken]
+                self.link_stats["fed_rx_bytes"] += taken
+            left -= k
+
+    def _plant_t_pose(self):
+        row = self._burst_row
+        if row is None:
+            return self.plant.t, self.plant.pose()
+        return self.plant.t_from(row[0]), self.plant.pose_from(row[1], row[2], row[3])
+
+    def _plant_truth(self) -> dict:
+        row = self._burst_row
+        return self.plant.truth() if row is None else self.plant.truth_from(*row)
+
     def _after_chunk(self, tx: bytes) -> None:
         """The board's bytes through the monitor and the link faults; the tracker's fixes."""
         if tx:
@@ -223,16 +272,16 @@ class Lockstep:
 
         tracker = self.tracker
         if tracker is not None:
-            t = self.plant.t
+            row = self._burst_row
+            t = self.plant.t if row is None else self.plant.t_from(row[0])
             if tracker.due(t):           # between frames and releases the update does nothing
-                for fix in tracker.update(t, self.plant.pose()):
+                for fix in tracker.update(t, self._plant_t_pose()[1]):
                     self.monitor.fix_sent(fix[1], fix[2], self.v_s)
 
     def run_for(self, seconds: float) -> None:
         """Advances `seconds` of virtual time without any pacing (in-process use)."""
         end = self.v_us + round(seconds * 1e6)
-        while self.v_us < end:
-            self.step_chunk()
+        self.step_chunks(-(-(end - self.v_us) // self.chunk_us))
 
     # ------------------------------------------------------------------ events and notices
     def _event(self, text: str) -> None:
@@ -263,7 +312,7 @@ class Lockstep:
     def _snapshot(self) -> dict:
         """The plant's truth now, with the wall clock and the bytes written to each port
         (trial speed and link use are measured between a trial's two snapshots)."""
-        return {**self.plant.truth(), "virtual_s": round(self.v_s, 6),
+        return {**self._plant_truth(), "virtual_s": round(self.v_s, 6),
                 "wall_s": round(time.monotonic() - self.wall_started, 4),
                 "port_written_bytes": self.port_written_bytes(),
                 "board_tx_bytes": self.link_stats["board_tx_bytes"]}

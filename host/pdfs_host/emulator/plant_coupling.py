@@ -16,6 +16,8 @@ so that the host's trial-frame / tank-frame conversion is exercised on every run
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pdfs_host.emulator.devices import ImuMount, ServoBank
@@ -112,6 +114,19 @@ class PlantCoupling:
         x, y, yaw = self.pose()
         return {"t": self.t, "x": x, "y": y, "yaw": yaw, "energy_j": float(self.plant.energy_j),
                 "joint_angles": [float(a) for a in self.plant.joint_angles()]}
+
+    # the same read-outs from a C burst's record of one chunk (fast_chunk.py REC_*: plant steps,
+    # x, y, yaw unwrapped, q1..q3, energy), formula for formula FishPlant's t and pose
+    def t_from(self, steps: float) -> float:
+        return int(steps) * self.plant._e.dt
+
+    @staticmethod
+    def pose_from(x: float, y: float, yaw: float) -> tuple[float, float, float]:
+        return x, y, math.pi - (math.pi - yaw) % (2.0 * math.pi)
+
+    def truth_from(self, steps, x, y, yaw, q1, q2, q3, energy) -> dict:
+        x, y, yaw = self.pose_from(x, y, yaw)
+        return {"t": self.t_from(steps), "x": x, "y": y, "yaw": yaw, "energy_j": energy, "joint_angles": [q1, q2, q3]}
 
 
 def load_plant_overrides(path):

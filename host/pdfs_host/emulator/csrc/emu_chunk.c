@@ -33,7 +33,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define EMU_CHUNK_ABI 1
+#define EMU_CHUNK_ABI 2
 #define EMU_ENEED_Z (-1000)   /* an IMU sample is due and the normals are used up: refill, call again */
 
 typedef int (*plant_step1_fn)(const void *ctx, int i, int64_t nsteps, double s0, double s1, double s2);
@@ -54,10 +54,13 @@ typedef struct {
     uart_rx_fn uart_rx;
     advance_fn advance;
     uart_tx_fn uart_tx;
-    /* the plant's arrays, fish 0 (engine.py: sens (n, nsens), energy (n,), ctrl (n, 3)) */
+    /* the plant's arrays, fish 0 (engine.py: sens (n, nsens), energy (n,), ctrl (n, 3),
+     * state (n, nstate), steps (n,)) */
     const double *sens;
     const double *energy;
     const double *ctrl;
+    const double *state;
+    const int64_t *steps;
     int64_t nsteps;          /* plant steps per chunk */
     int64_t chunk_us;
     double dt, joint_limit, slew_dt;   /* slew_dt: servo_slew_rad_s * dt; has_slew 0: none */
@@ -78,7 +81,14 @@ typedef struct {
     /* what the chunk gave the firmware (for tests and status) */
     double setpoints[3];
     float imu_sf[3], imu_w[3], bus_v, current_a;
+    /* emu_chunks: why the last run stopped (0: all done, EMU_ENEED_Z, a plant error) */
+    int64_t status;
 } emu_ctx;
+
+/* emu_chunks' record of each chunk: where its TX bytes end in tx_buf, the RX bytes taken so
+ * far, and the plant's truth at its end (steps, x, y, yaw unwrapped, q1..q3, energy) */
+enum { REC_TX_END, REC_RX_TAKEN, REC_STEPS, REC_X, REC_Y, REC_YAW, REC_Q1, REC_Q2, REC_Q3, REC_ENERGY, REC_N };
+long emu_rec_len(void) { return REC_N; }
 
 int emu_chunk_abi(void) { return EMU_CHUNK_ABI; }
 long emu_ctx_size(void) { return (long)sizeof(emu_ctx); }
@@ -126,7 +136,7 @@ static int64_t normals_per_sample(const emu_ctx *c) {
  * chunk_us -> its TX bytes into tx_buf (tx_len; a full buffer leaves the rest in the sim
  * UART for the caller to drain). Returns the RX bytes the line took (>= 0), EMU_ENEED_Z
  * before doing anything when normals are needed, or the plant's negative error. */
-int64_t emu_chunk(emu_ctx *c, const uint8_t *rx, int64_t rx_len) {
+static int64_t chunk1(emu_ctx *c, const uint8_t *rx, int64_t rx_len) {
     int draw = c->imu_calls % c->imu_every == 0;
     if (draw && c->z_len - c->z_pos < normals_per_sample(c)) return EMU_ENEED_Z;
 
@@ -192,8 +202,7 @@ int64_t emu_chunk(emu_ctx *c, const uint8_t *rx, int64_t rx_len) {
 
     c->advance((uint32_t)c->chunk_us);
 
-    /* FirmwareLib.uart_tx: read until the UART gives less than asked */
-    c->tx_len = 0;
+    /* FirmwareLib.uart_tx: read until the UART gives less than asked (appended at tx_len) */
     for (;;) {
         int64_t room = c->tx_cap - c->tx_len;
         if (room <= 0) break;
@@ -202,4 +211,39 @@ int64_t emu_chunk(emu_ctx *c, const uint8_t *rx, int64_t rx_len) {
         if (n < room) break;
     }
     return taken;
+}
+
+/* One chunk, its TX bytes alone in tx_buf. */
+int64_t emu_chunk(emu_ctx *c, const uint8_t *rx, int64_t rx_len) {
+    c->tx_len = 0;
+    return chunk1(c, rx, rx_len);
+}
+
+/* Up to n chunks in a row (the lockstep's bursts, while nothing needs Python between chunks):
+ * the host's bytes rx[0..rx_len) are offered chunk after chunk as the lockstep offers them
+ * (what the line did not take yet, rx NULL: none), the TX bytes collect in tx_buf from 0,
+ * rec gets REC_N doubles per chunk. Stops early (status EMU_ENEED_Z or the plant's error)
+ * before a chunk that cannot run, or when tx_buf has less than 4 KiB left. Returns the
+ * chunks done. */
+int64_t emu_chunks(emu_ctx *c, const uint8_t *rx, int64_t rx_len, int64_t n, double *rec) {
+    int64_t taken = 0, k = 0;
+    c->tx_len = 0;
+    c->status = 0;
+    for (; k < n; k++) {
+        if (c->tx_cap - c->tx_len < 4096) break;
+        int64_t left = rx_len - taken;
+        int64_t got = chunk1(c, left > 0 ? rx + taken : NULL, left > 0 ? left : 0);
+        if (got < 0) {
+            c->status = got;
+            break;
+        }
+        taken += got;
+        double *r = rec + REC_N * k;
+        r[REC_TX_END] = (double)c->tx_len;
+        r[REC_RX_TAKEN] = (double)taken;
+        r[REC_STEPS] = (double)c->steps[0];
+        for (int j = 0; j < 6; j++) r[REC_X + j] = c->state[1 + j];
+        r[REC_ENERGY] = c->energy[0];
+    }
+    return k;
 }
