@@ -218,3 +218,14 @@ def test_the_coupling_is_chosen_by_option_or_environment(library, monkeypatch):
     with pytest.raises(PdfsError, match=r"PDFS_EMU_COUPLING='cuda' is not an emulator coupling") as exc:
         Emulator(EmulatorOptions(volatile_flash=True, library=library))
     assert "python" in exc.value.hint
+
+
+def test_without_the_c_plant_the_python_coupling_runs_and_says_so(library, monkeypatch):
+    monkeypatch.setenv("PDFS_PLANT_BACKEND", "python")
+    events: list[str] = []
+    emu = Emulator(EmulatorOptions(volatile_flash=True, library=library, coupling="c"), on_event=events.append)
+    assert emu.coupling == "python" and emu.fast is None and not emu.bursts_allowed()
+    assert len(events) == 1 and "C coupling cannot run" in events[0] and "Python backend" in events[0]
+    emu.run_for(0.1)
+    assert emu.v_us == 100_000
+    emu.close()

@@ -3,7 +3,8 @@ paced against the wall clock (pacing.py).
 
 Each turn of the loop reads what the host sent (at most RX_PENDING_MAX bytes ahead of the
 board's line), asks the pacer how far virtual time may run now, writes what the ports take
-(port_output.py), and then either runs one lockstep chunk or, where the pacing or the host's
+(port_output.py), and then either runs lockstep chunks (one, or in the fast regime outside a
+host-mode trial a burst of RUNNER_BURST_CHUNKS: Lockstep.step_chunks) or, where the pacing or the host's
 backpressure holds it back, waits in select() on the ports until the next chunk is due or a
 port is ready. The status (status.py) is written every STATUS_EVERY_S of wall time and at exit.
 """
@@ -21,8 +22,11 @@ from pdfs_host.emulator.lockstep import DEFAULT_CHUNK_US, EmulatorOptions, Locks
 from pdfs_host.emulator.pacing import Pacer
 from pdfs_host.emulator.port_output import RX_PENDING_MAX, PortOutput, port_name
 from pdfs_host.emulator.status import STATUS_EVERY_S, status_doc, write_status_file
+from pdfs_host.protocol import Mode
 
 __all__ = ["DEFAULT_CHUNK_US", "Emulator", "EmulatorOptions", "print_event"]
+
+RUNNER_BURST_CHUNKS = 4      # 20 ms of virtual time between two turns of the port loop (fast regime)
 
 
 class Emulator(Lockstep):
@@ -110,7 +114,7 @@ class Emulator(Lockstep):
             self._flush_output(paced)
             if self.v_us + self.chunk_us <= limit and (paced or not self._backpressured()):
                 t0 = time.monotonic()
-                self.step_chunk()
+                self.step_chunks(self._burst_len(limit, paced))
                 self._flush_output(paced)
                 self.busy_wall_s += time.monotonic() - t0
             else:
@@ -130,6 +134,19 @@ class Emulator(Lockstep):
                 if status_cb is not None:
                     status_cb()
         self.wall_running_s = time.monotonic() - start
+
+    def _burst_len(self, limit: float, paced: bool) -> int:
+        """Chunks to run before the ports are served again: RUNNER_BURST_CHUNKS in the fast
+        regime (the host's bytes then wait at most that much virtual time, a fraction of a
+        millisecond of wall time, for the line), one where the pacing holds virtual time to
+        the wall clock or a host-mode trial runs (its CYCLE frames are sync points that must
+        stop virtual time at once)."""
+        if paced or not math.isinf(limit):
+            return 1
+        trial = self.monitor.trial
+        if trial.running and trial.mode == Mode.HOST:
+            return 1
+        return RUNNER_BURST_CHUNKS
 
     # ------------------------------------------------------------------ status
     def status(self) -> dict:
