@@ -136,7 +136,7 @@ class Tracker:
             # Python floats from here on: the same IEEE arithmetic as NumPy scalars, a fraction
             # of the cost, and fixes whose numbers format and round as plain floats
             noise = r.normal(0.0, 1.0, 3).tolist()
-            keep = r.uniform() >= self.dropout
+            keep = r.random() >= self.dropout     # uniform()'s value (0 + 1 * u, the same draw) at a tenth of its cost
             if keep:
                 x, y, yaw = (float(v) for v in pose)
                 yaw = yaw + self.noise_yaw * noise[2]

@@ -115,3 +115,13 @@ def test_tracker_skipped_until_next_due_gives_the_same_fixes():
     every, skipped = fixes(False), fixes(True)
     assert every[:2] == skipped[:2] and len(every[0]) > 700 and every[1][1] > 0
     assert skipped[2] < every[2] / 2          # it did skip
+
+
+def test_tracker_dropout_draw_is_uniforms():
+    """The tracker draws its dropout with Generator.random(), which is uniform()'s draw
+    (0 + 1 * u from the same 64 bits), interleaved with the normals as before."""
+    for seed in range(20):
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        for _ in range(200):
+            assert a.normal(0.0, 1.0, 3).tolist() == b.normal(0.0, 1.0, 3).tolist()
+            assert a.uniform() == b.random()

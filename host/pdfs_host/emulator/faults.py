@@ -316,6 +316,11 @@ class LinkFaults:
         self._alters = {d: any(k[1] == d for k in self._rates) for d in DIRECTIONS}
         self._alters["tx"] = self._alters["tx"] or any(t.kind == "stall" for t in spec.timed)
 
+    def alters(self, direction: str) -> bool:
+        """Whether any fault may change the bytes sent in `direction` (else `process` returns
+        them as they are and counts nothing)."""
+        return self._alters[direction]
+
     def process(self, direction: str, data: bytes, trial_time: float | None) -> bytes:
         """The bytes that reach the other end of the line for `data` sent in `direction`."""
         if not data or not self._alters[direction]:

@@ -228,30 +228,40 @@ class Lockstep:
         from pdfs_host.emulator.fast_chunk import BURST_MAX, REC_RX_TAKEN, REC_STEPS
 
         left = n
+        grouped = not self.link.alters("tx")
         while left > 0:
             rx = bytes(self._rx_pending) if self._rx_pending else None
             v0 = self.v_us
             k, tx = self.fast.chunks(rx, min(left, BURST_MAX))
             rows = self.fast.rec[:k].tolist()
-            start = 0
+            start = held = 0
             for i, row in enumerate(rows):
                 self.v_us = v0 + (i + 1) * self.chunk_us
                 self._burst_row = row[REC_STEPS:]
                 end = int(row[0])
-                self._after_chunk(tx[start:end])
+                if not grouped:
+                    self._after_chunk(tx[start:end])
+                    start = end
+                    continue
+                # no link fault alters the board's bytes: the monitor gets them when a frame
+                # ends (a 0x00 in this chunk), at this chunk's time, as if fed chunk by chunk
+                # (its decoder is byte-fed; frames and notices come at the same bytes)
+                if end > start and tx.find(b"\x00", start, end) >= 0:
+                    self._board_bytes_seen(tx[held:end])
+                    held = end
                 start = end
+                self._tracker_step()
+            if grouped and tx:
+                if held < len(tx):
+                    self._board_bytes_seen(tx[held:])
+                self.link_stats["delivered_tx_bytes"] += len(tx)     # link.process("tx") is the identity
+                self._deliver(tx)
             self._burst_row = None
             taken = int(rows[-1][REC_RX_TAKEN]) if rows else 0
             if taken:
                 del self._rx_pending[:taken]
                 self.link_stats["fed_rx_bytes"] += taken
             left -= k
-
-    def _plant_t_pose(self):
-        row = self._burst_row
-        if row is None:
-            return self.plant.t, self.plant.pose()
-        return self.plant.t_from(row[0]), self.plant.pose_from(row[1], row[2], row[3])
 
     def _plant_truth(self) -> dict:
         row = self._burst_row
@@ -260,23 +270,31 @@ class Lockstep:
     def _after_chunk(self, tx: bytes) -> None:
         """The board's bytes through the monitor and the link faults; the tracker's fixes."""
         if tx:
-            self.link_stats["board_tx_bytes"] += len(tx)
-            if self._capture is not None:
-                self._capture.write(tx)
-            for notice in self.monitor.on_tx(tx, self.v_s):
-                self._notice(notice)
+            self._board_bytes_seen(tx)
             delivered = self.link.process("tx", tx, self.monitor.trial_time(self.v_s))
             self.link_stats["delivered_tx_bytes"] += len(delivered)
             if delivered:
                 self._deliver(delivered)
+        self._tracker_step()
 
+    def _board_bytes_seen(self, tx: bytes) -> None:
+        """The board sent tx (counted, captured, read by the link monitor at v_s)."""
+        self.link_stats["board_tx_bytes"] += len(tx)
+        if self._capture is not None:
+            self._capture.write(tx)
+        for notice in self.monitor.on_tx(tx, self.v_s):
+            self._notice(notice)
+
+    def _tracker_step(self) -> None:
         tracker = self.tracker
-        if tracker is not None:
-            row = self._burst_row
-            t = self.plant.t if row is None else self.plant.t_from(row[0])
-            if tracker.due(t):           # between frames and releases the update does nothing
-                for fix in tracker.update(t, self._plant_t_pose()[1]):
-                    self.monitor.fix_sent(fix[1], fix[2], self.v_s)
+        if tracker is None:
+            return
+        row = self._burst_row
+        t = self.plant.t if row is None else self.plant.t_from(row[0])
+        if tracker.due(t):           # between frames and releases the update does nothing
+            pose = self.plant.pose() if row is None else self.plant.pose_from(row[1], row[2], row[3])
+            for fix in tracker.update(t, pose):
+                self.monitor.fix_sent(fix[1], fix[2], self.v_s)
 
     def run_for(self, seconds: float) -> None:
         """Advances `seconds` of virtual time without any pacing (in-process use)."""
