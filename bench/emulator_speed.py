@@ -29,7 +29,7 @@ Measures (medians over --runs repeats of --seconds of virtual time each):
 - with --parts, chunk_parts for each coupling: the in-process loop's wall us per chunk and what
   each part of it costs (the loop's time less its time with that part replaced by a no-op: for
   the Python coupling the plant step, the IMU read and the firmware's advance; for the C one
-  its whole C call; for both the tracker, the link monitor, the scripted host's fix relay and
+  its whole C call (a burst of chunks); for both the tracker, the link monitor, the scripted host's fix relay and
   the fault layer).
 
 The machine is shared: the JSON records the CPU count and the load average before and after.
@@ -151,8 +151,9 @@ PARTS = {
         ("read_imu", lambda emu, host: emu.plant, "read_imu", lambda orig: (lambda r: (lambda: r))(orig())),
         ("firmware_advance", lambda emu, host: emu.fw, "advance_us", lambda orig: (lambda us: None)),
         *_SHARED_PARTS],
-    # the C chunk as one part: plant, sensors, RX, firmware advance and TX
-    "c": [("c_chunk", lambda emu, host: emu.fast, "chunk", lambda orig: (lambda rx: (0, b""))), *_SHARED_PARTS],
+    # the C call as one part (plant, sensors, RX, firmware advance and TX of a burst of chunks;
+    # the stand-in leaves the burst's record as it was: no bytes, the plant at rest)
+    "c": [("c_chunks", lambda emu, host: emu.fast, "chunks", lambda orig: (lambda rx, n: (n, b""))), *_SHARED_PARTS],
 }
 
 
