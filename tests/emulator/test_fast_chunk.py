@@ -229,3 +229,21 @@ def test_without_the_c_plant_the_python_coupling_runs_and_says_so(library, monke
     emu.run_for(0.1)
     assert emu.v_us == 100_000
     emu.close()
+
+
+def test_the_port_loop_bursts_only_in_the_fast_regime_and_never_past_the_lookahead(library):
+    import math as _m
+
+    from pdfs_host.emulator.runner import RUNNER_BURST_CHUNKS
+    from pdfs_host.protocol import Mode
+
+    emu = Emulator(EmulatorOptions(volatile_flash=True, library=library, coupling="c"))
+    emu.pacer.last_rx_us = 0
+    assert emu._burst_len(_m.inf, paced=False) == RUNNER_BURST_CHUNKS == 4
+    emu.v_us = 240_000                      # lookahead 250 ms: chunks may start at 240 and 245 ms
+    assert emu._burst_len(_m.inf, paced=False) == 2
+    assert emu._burst_len(_m.inf, paced=True) == 1 and emu._burst_len(1e6, paced=False) == 1
+    emu.v_us = 0
+    emu.monitor.trial.running, emu.monitor.trial.mode = True, int(Mode.HOST)
+    assert emu._burst_len(_m.inf, paced=False) == 1   # CYCLE frames are sync points
+    emu.close()

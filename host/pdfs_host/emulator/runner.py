@@ -138,7 +138,7 @@ class Emulator(Lockstep):
     def _burst_len(self, limit: float, paced: bool) -> int:
         """Chunks to run before the ports are served again: RUNNER_BURST_CHUNKS in the fast
         regime (the host's bytes then wait at most that much virtual time, a fraction of a
-        millisecond of wall time, for the line), one where the pacing holds virtual time to
+        millisecond of wall time, for the line) up to the lookahead's bound, one where the pacing holds virtual time to
         the wall clock or a host-mode trial runs (its CYCLE frames are sync points that must
         stop virtual time at once)."""
         if paced or not math.isinf(limit):
@@ -146,7 +146,13 @@ class Emulator(Lockstep):
         trial = self.monitor.trial
         if trial.running and trial.mode == Mode.HOST:
             return 1
-        return RUNNER_BURST_CHUNKS
+        # never past the lookahead's bound: each chunk of the burst starts where the pacer
+        # (Pacer.limit_us, the same expression) would still let it run fast
+        pacer, n = self.pacer, 1
+        while (n < RUNNER_BURST_CHUNKS
+               and (self.v_us + n * self.chunk_us) - pacer.last_rx_us < pacer.lookahead_s * 1e6):
+            n += 1
+        return n
 
     # ------------------------------------------------------------------ status
     def status(self) -> dict:
