@@ -19,10 +19,16 @@ One chunk (default 5 ms, one servo frame at the default 200 Hz):
 5. the bytes that left the board's TX pin (`pdfs_sim_uart_tx`) go through the link faults
    to the output;
 6. the tracker model produces the fixes that became available and sends them over UDP.
+
+Steps 2-5 run in C by default (fast_chunk.py, csrc/emu_chunk.c: one call per chunk, the same
+arithmetic); `EmulatorOptions.coupling = "python"` (or `PDFS_EMU_COUPLING=python`) runs them
+here in Python, the oracle the C path is tested against (tests/emulator/test_fast_chunk.py).
+Steps 1, 5's link faults and monitor, and 6 stay in Python on both paths.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +44,18 @@ from pdfs_host.emulator.plant_coupling import START_POSE, PlantCoupling, derive_
 from pdfs_host.errors import PdfsError
 
 DEFAULT_CHUNK_US = 5000
+COUPLINGS = ("c", "python")
+COUPLING_ENV = "PDFS_EMU_COUPLING"
+
+
+def resolve_coupling(name: str | None) -> str:
+    """The chunk's coupling: `name` if given, else $PDFS_EMU_COUPLING, else "c"."""
+    chosen = name if name is not None else (os.environ.get(COUPLING_ENV) or "c")
+    if chosen not in COUPLINGS:
+        where = "EmulatorOptions.coupling" if name is not None else COUPLING_ENV
+        raise PdfsError(f"{where}={chosen!r} is not an emulator coupling",
+                        hint=f"use one of {', '.join(COUPLINGS)} (c: the fast path, python: the oracle)")
+    return chosen
 
 
 @dataclass
@@ -56,6 +74,7 @@ class EmulatorOptions:
     start_pose: tuple[float, float, float] = START_POSE
     library: Path | None = None             # None: located/built by firmware_lib
     plant: Path | None = None               # PlantParams overrides TOML (pdfs_plant.overrides)
+    coupling: str | None = None             # "c" | "python" (the oracle); None: $PDFS_EMU_COUPLING, else "c"
 
 
 class Lockstep:
@@ -91,11 +110,26 @@ class Lockstep:
                                    imu_bias=overrides.imu if overrides else None)
         self.nsteps = self.plant.steps_for(options.chunk_us)
         self.chunk_us = options.chunk_us
+        self.coupling = resolve_coupling(options.coupling)
+        self.fast = None             # FastChunk when the C coupling runs
+        if self.coupling == "c" and self.plant.recording:
+            # the servo record is written by the Python coupling's plant step
+            self.coupling = "python"
+            self.on_event("PDFS_EMU_SERVO_RECORD is set: the Python coupling runs, so that every plant step is recorded")
+        if self.coupling == "c":
+            from pdfs_host.emulator.fast_chunk import FastChunk, FastChunkUnavailable
+
+            try:
+                self.fast = FastChunk(self.fw, self.plant, self.chunk_us, self.nsteps)
+            except FastChunkUnavailable as exc:
+                self.coupling = "python"
+                self.on_event(f"the emulator's C coupling cannot run ({exc}): the Python coupling runs instead")
         self.monitor = LinkMonitor()
         self.faults = FaultInjector(options.faults, derive_seed(options.seed, "faults"), self.fw, self._event,
                                     self._board_reset)
         self.counts, self.link, self.timed = self.faults.counts, self.faults.link, self.faults.timed
         self.v_us = 0
+        self._burst_row: list | None = None   # the chunk's plant truth while a C burst is replayed
         self._rx_pending = bytearray()
         self._inproc_out = bytearray()
         self.tracker = None          # TrackerOut, attached by attach_tracker
@@ -147,7 +181,18 @@ class Lockstep:
     # ------------------------------------------------------------------ the lockstep chunk
     def step_chunk(self) -> None:
         self.faults.tick(self.v_us, self.monitor.trial_time(self.v_s), len(self._rx_pending))
+        if self.fast is not None:
+            n, tx = self.fast.chunk(bytes(self._rx_pending) if self._rx_pending and not self.link.stalled else None)
+            if n:
+                del self._rx_pending[:n]
+                self.link_stats["fed_rx_bytes"] += n
+            self.v_us += self.chunk_us
+        else:
+            tx = self._python_chunk()
+        self._after_chunk(tx)
 
+    def _python_chunk(self) -> bytes:
+        """Steps 2-5 of a chunk in Python (the oracle of fast_chunk.py): the board's TX bytes."""
         # the body moves first, under the pulses latched at the last servo frame (causal),
         # then the firmware runs the same interval seeing the sensors at its end: its 100 Hz
         # samples fall on chunk boundaries, so each reads the plant's state at its own instant
@@ -166,28 +211,99 @@ class Lockstep:
 
         self.fw.advance_us(self.chunk_us)
         self.v_us += self.chunk_us
+        return self.fw.uart_tx()
 
-        tx = self.fw.uart_tx()
+    # ------------------------------------------------------------------ bursts of chunks
+    def bursts_allowed(self) -> bool:
+        """Whether chunks may run in C bursts: the C coupling runs and nothing is timed (no
+        timed faults: then between two chunks only the host's bytes could need Python, and
+        those arrive between calls)."""
+        return self.fast is not None and not self.opt.faults.timed and not self.link.stalled
+
+    def step_chunks(self, n: int) -> None:
+        """n chunks, the same as n `step_chunk` calls: where `bursts_allowed`, run by the C
+        coupling in bursts (fast_chunk.FastChunk.chunks) and then, chunk by chunk at each
+        chunk's virtual time and plant truth, through the monitor, the link faults and the
+        tracker, as step_chunk does after each chunk."""
+        if n <= 1 or not self.bursts_allowed():
+            for _ in range(n):
+                self.step_chunk()
+            return
+        from pdfs_host.emulator.fast_chunk import BURST_MAX, REC_RX_TAKEN, REC_STEPS
+
+        left = n
+        grouped = not self.link.alters("tx")
+        while left > 0:
+            rx = bytes(self._rx_pending) if self._rx_pending else None
+            v0 = self.v_us
+            k, tx = self.fast.chunks(rx, min(left, BURST_MAX))
+            rows = self.fast.rec[:k].tolist()
+            start = held = 0
+            for i, row in enumerate(rows):
+                self.v_us = v0 + (i + 1) * self.chunk_us
+                self._burst_row = row[REC_STEPS:]
+                end = int(row[0])
+                if not grouped:
+                    self._after_chunk(tx[start:end])
+                    start = end
+                    continue
+                # no link fault alters the board's bytes: the monitor gets them when a frame
+                # ends (a 0x00 in this chunk), at this chunk's time, as if fed chunk by chunk
+                # (its decoder is byte-fed; frames and notices come at the same bytes)
+                if end > start and tx.find(b"\x00", start, end) >= 0:
+                    self._board_bytes_seen(tx[held:end])
+                    held = end
+                start = end
+                self._tracker_step()
+            if grouped and tx:
+                if held < len(tx):
+                    self._board_bytes_seen(tx[held:])
+                self.link_stats["delivered_tx_bytes"] += len(tx)     # link.process("tx") is the identity
+                self._deliver(tx)
+            self._burst_row = None
+            taken = int(rows[-1][REC_RX_TAKEN]) if rows else 0
+            if taken:
+                del self._rx_pending[:taken]
+                self.link_stats["fed_rx_bytes"] += taken
+            left -= k
+
+    def _plant_truth(self) -> dict:
+        row = self._burst_row
+        return self.plant.truth() if row is None else self.plant.truth_from(*row)
+
+    def _after_chunk(self, tx: bytes) -> None:
+        """The board's bytes through the monitor and the link faults; the tracker's fixes."""
         if tx:
-            self.link_stats["board_tx_bytes"] += len(tx)
-            if self._capture is not None:
-                self._capture.write(tx)
-            for notice in self.monitor.on_tx(tx, self.v_s):
-                self._notice(notice)
+            self._board_bytes_seen(tx)
             delivered = self.link.process("tx", tx, self.monitor.trial_time(self.v_s))
             self.link_stats["delivered_tx_bytes"] += len(delivered)
             if delivered:
                 self._deliver(delivered)
+        self._tracker_step()
 
-        if self.tracker is not None:
-            for fix in self.tracker.update(self.plant.t, self.plant.pose()):
+    def _board_bytes_seen(self, tx: bytes) -> None:
+        """The board sent tx (counted, captured, read by the link monitor at v_s)."""
+        self.link_stats["board_tx_bytes"] += len(tx)
+        if self._capture is not None:
+            self._capture.write(tx)
+        for notice in self.monitor.on_tx(tx, self.v_s):
+            self._notice(notice)
+
+    def _tracker_step(self) -> None:
+        tracker = self.tracker
+        if tracker is None:
+            return
+        row = self._burst_row
+        t = self.plant.t if row is None else self.plant.t_from(row[0])
+        if tracker.due(t):           # between frames and releases the update does nothing
+            pose = self.plant.pose() if row is None else self.plant.pose_from(row[1], row[2], row[3])
+            for fix in tracker.update(t, pose):
                 self.monitor.fix_sent(fix[1], fix[2], self.v_s)
 
     def run_for(self, seconds: float) -> None:
         """Advances `seconds` of virtual time without any pacing (in-process use)."""
         end = self.v_us + round(seconds * 1e6)
-        while self.v_us < end:
-            self.step_chunk()
+        self.step_chunks(-(-(end - self.v_us) // self.chunk_us))
 
     # ------------------------------------------------------------------ events and notices
     def _event(self, text: str) -> None:
@@ -218,7 +334,7 @@ class Lockstep:
     def _snapshot(self) -> dict:
         """The plant's truth now, with the wall clock and the bytes written to each port
         (trial speed and link use are measured between a trial's two snapshots)."""
-        return {**self.plant.truth(), "virtual_s": round(self.v_s, 6),
+        return {**self._plant_truth(), "virtual_s": round(self.v_s, 6),
                 "wall_s": round(time.monotonic() - self.wall_started, 4),
                 "port_written_bytes": self.port_written_bytes(),
                 "board_tx_bytes": self.link_stats["board_tx_bytes"]}

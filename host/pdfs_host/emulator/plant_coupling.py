@@ -12,7 +12,8 @@ firmware touches. Servo pulses in, sensor values out.
 
 Recording aid (for checking a log's replay, `pdfs plant fit`, docs/plant.md "Fitting"): with
 `PDFS_EMU_SERVO_RECORD=FILE` set, every step appends one CSV line to FILE: the plant time before
-the step, the pulses (us), the setpoints they became (rad), and the pose and body velocity after.
+the step, the pulses (us), the setpoints they became (rad), and the pose and body velocity after
+(the Python coupling then runs: lockstep.py turns the C coupling off while it records).
 
 The fish starts away from the tank origin (`START_POSE`, x 1.0 m, y 0.5 m, heading 0.3 rad)
 so that the host's trial-frame / tank-frame conversion is exercised on every run.
@@ -20,6 +21,7 @@ so that the host's trial-frame / tank-frame conversion is exercised on every run
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
@@ -78,6 +80,11 @@ class PlantCoupling:
         if self._record is not None:
             self._record.write("t,pulse0,pulse1,pulse2,sp0,sp1,sp2,x,y,yaw,u,v,r\n")
 
+    @property
+    def recording(self) -> bool:
+        """Whether PDFS_EMU_SERVO_RECORD records this plant's steps."""
+        return self._record is not None
+
     def steps_for(self, us: int) -> int:
         n = round(us * 1e-6 / self.dt)
         if n < 1 or abs(n * self.dt - us * 1e-6) > 1e-9:
@@ -126,6 +133,19 @@ class PlantCoupling:
         x, y, yaw = self.pose()
         return {"t": self.t, "x": x, "y": y, "yaw": yaw, "energy_j": float(self.plant.energy_j),
                 "joint_angles": [float(a) for a in self.plant.joint_angles()]}
+
+    # the same read-outs from a C burst's record of one chunk (fast_chunk.py REC_*: plant steps,
+    # x, y, yaw unwrapped, q1..q3, energy), formula for formula FishPlant's t and pose
+    def t_from(self, steps: float) -> float:
+        return int(steps) * self.plant._e.dt
+
+    @staticmethod
+    def pose_from(x: float, y: float, yaw: float) -> tuple[float, float, float]:
+        return x, y, math.pi - (math.pi - yaw) % (2.0 * math.pi)
+
+    def truth_from(self, steps, x, y, yaw, q1, q2, q3, energy) -> dict:
+        x, y, yaw = self.pose_from(x, y, yaw)
+        return {"t": self.t_from(steps), "x": x, "y": y, "yaw": yaw, "energy_j": energy, "joint_angles": [q1, q2, q3]}
 
 
 def load_plant_overrides(path):
