@@ -143,9 +143,61 @@ class PPOConfig:
         return cls(**base)
 
 
+TASK_CLASSES = ("ahead", "beside", "behind", "near_slow", "station")
+"""The whole tank's task classes (`task.distribution = "tank"`, envs/tank_tasks.py), in the
+order their integer index follows (an episode record's `task_class`)."""
+
+
+@dataclass
+class TankConfig:
+    """The whole-tank task distribution (`task.distribution = "tank"`; envs/tank_tasks.py).
+
+    The tank is a rectangle, its frame's origin at its centre, +x along its length. A task is
+    a start pose inside the tank (a margin from every wall), a target in the start's trial
+    frame (bearing and distance) that is inside the tank too, and a horizon. Classes, by the
+    target's bearing b from the start heading and its distance D: `ahead` |b| <= 45 deg,
+    `beside` 45 < |b| <= 135 deg, `behind` |b| > 135 deg (each D in [dist_near, dist_max]),
+    `near_slow` (any bearing, D in [near_min, dist_near], horizons long enough that the mean
+    speed needed is below the slowest cruise), `station` (D = 0: the target is the start
+    pose)."""
+
+    size: tuple[float, float] = (4.0, 3.0)
+    """tank length (x) and width (y), m"""
+    margin: float = 0.3
+    """the start pose and the target are at least this far from every wall, m"""
+    dist_near: float = 0.5
+    """near_slow targets lie within this distance, the far classes beyond it, m"""
+    dist_max: float = 2.5
+    """the far classes' largest target distance, m"""
+    near_min: float = 0.05
+    """near_slow's smallest target distance, m"""
+    horizon_min: float = 5.0
+    horizon_max: float = 30.0
+    """horizons, s (every class)"""
+    class_weights: dict[str, float] = field(
+        default_factory=lambda: {"ahead": 0.2, "beside": 0.2, "behind": 0.2, "near_slow": 0.2, "station": 0.2})
+    """draw probability of each class (normalised; 0 leaves a class out); the keys are
+    TASK_CLASSES"""
+    turn_rate: float = 0.5
+    """rad/s: a far task's horizon is at least D / feasible_speed[1] + |b| / turn_rate (time to
+    turn to the bearing, then swim at the top of the feasible speeds)"""
+    wall_penalty: float = 1.0
+    """subtracted from r_goal when an episode ends because the fish left the tank"""
+
+
 @dataclass
 class TaskConfig:
     """Time-constrained point-to-point task and reward (paper eq. 11)."""
+
+    distribution: str = "ahead"
+    """`ahead`: the fields below (targets dist_min..dist_max ahead, within lateral_max, the
+    shipped policy's tasks); `tank`: the whole tank (`tank`, envs/tank_tasks.py)"""
+    tank: TankConfig = field(default_factory=TankConfig)
+    """the whole-tank distribution's settings (read when distribution = "tank")"""
+    d_ref_min: float = 0.2
+    """the progress reward and the terminal error are divided by max(D0, d_ref_min) (D0 the
+    start distance; 0 when holding station); below every `ahead` distance, so those tasks'
+    reward is D0's"""
 
     dist_min: float = 0.5
     """target distance ahead of the start, m (trial frame +x)"""
@@ -246,6 +298,13 @@ class EvalConfig:
     """conditions: still water and the paper's three perturbations"""
     seed_offset: int = 10_000
     """evaluation tasks use seed + seed_offset (never the training draws)"""
+    tasks: str = "train"
+    """`train`: the training config's own task distribution (`episodes` draws per condition);
+    `tank`: the whole tank (task.tank's settings), `episodes_per_class` trials of each class
+    per condition, with the figures per class and the deployment figures (docs/results.md)"""
+    episodes_per_class: int = 52
+    """tank evaluation: trials per task class and condition (52: a success rate's standard
+    error is at most 0.5 / sqrt(52) = 0.069)"""
     controllers: tuple[str, ...] = ("policy", "policy_int8", "fixed_gait", "pid")
     """which controllers to evaluate (policy_int8 needs the export stage's policy.bin, run by the
     int8 reference: the board's arithmetic)"""
@@ -348,7 +407,7 @@ def _build(cls: type, d: dict[str, Any], where: str):
 def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     out = dict(base)
     for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict) and k != "swim_modes":
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and k not in ("swim_modes", "class_weights"):
             out[k] = _merge(out[k], v)
         else:
             out[k] = v
@@ -393,12 +452,17 @@ def _check(c: TrainConfig) -> None:
     hi = min(t.horizon_max, math.hypot(t.dist_max, t.lateral_max) / t.feasible_speed[0])
     need(lo <= hi, "task: no horizon satisfies both the horizon range and feasible_speed")
     t.alpha_beta  # noqa: B018 - validates swim_mode
+    need(t.distribution in ("ahead", "tank"), f"task.distribution must be 'ahead' or 'tank', got '{t.distribution}'")
+    need(t.d_ref_min > 0, "task.d_ref_min must be > 0")
+    _check_tank(t.tank, need)
     need(t.u_min > 0 and t.ceff_max > 0 and t.max_cycles >= 1, "task.u_min, ceff_max > 0 and max_cycles >= 1")
     need(c.refine.rounds >= 0 and c.refine.k_surrogate_iters >= 0 and c.refine.plant_steps >= 0,
          "refine.rounds, k_surrogate_iters and plant_steps must be >= 0")
     need(1 <= c.refine.plant_shards <= c.ppo_refine.num_envs,
          f"refine.plant_shards must be in [1, ppo_refine.num_envs = {c.ppo_refine.num_envs}]")
     need(c.torch_threads >= 1, "torch_threads must be >= 1")
+    need(c.eval.tasks in ("train", "tank"), f"eval.tasks must be 'train' or 'tank', got '{c.eval.tasks}'")
+    need(c.eval.episodes >= 1 and c.eval.episodes_per_class >= 1, "eval.episodes and eval.episodes_per_class must be >= 1")
     from pdfs_plant.flow import FlowSpec, FlowSpecError
 
     need(1 <= len(c.refine.flows) <= c.ppo_refine.num_envs,
@@ -417,6 +481,23 @@ def _check(c: TrainConfig) -> None:
         c.task.plant_params()
     except OverridesError as exc:
         raise ConfigError(f"task.plant_file: {exc}") from None
+
+
+def _check_tank(k: TankConfig, need) -> None:
+    need(len(k.size) == 2 and min(k.size) > 2 * k.margin and k.margin >= 0,
+         f"task.tank.size must be (length, width) m, each > 2 * margin = {2 * k.margin:g}")
+    inner = max(k.size) - 2 * k.margin
+    need(0 <= k.near_min <= k.dist_near <= k.dist_max,
+         "task.tank: need 0 <= near_min <= dist_near <= dist_max")
+    need(k.dist_max <= inner, f"task.tank.dist_max {k.dist_max:g} m does not fit the tank: at most "
+         f"{inner:g} m (the longer side less two margins); make the tank larger or dist_max smaller")
+    need(0 < k.horizon_min <= k.horizon_max, "task.tank.horizon_min must be in (0, horizon_max]")
+    unknown = sorted(set(k.class_weights) - set(TASK_CLASSES))
+    need(not unknown, f"task.tank.class_weights: unknown class(es) {', '.join(unknown)}; "
+         f"known: {', '.join(TASK_CLASSES)}")
+    w = [k.class_weights.get(c, 0.0) for c in TASK_CLASSES]
+    need(all(x >= 0 for x in w) and sum(w) > 0, "task.tank.class_weights must be >= 0 with a positive sum")
+    need(k.turn_rate > 0 and k.wall_penalty >= 0, "task.tank.turn_rate must be > 0, wall_penalty >= 0")
 
 
 # ---- presets ---------------------------------------------------------------------------

@@ -9,6 +9,14 @@ PID baselines.
 
 Each condition runs `eval.episodes` fish at once, one trial each, with tasks drawn from a
 seed the training never used (seed + eval.seed_offset); every controller sees the same tasks.
+
+`eval.tasks = "tank"` evaluates on the whole tank instead (envs/tank_tasks.py, the config's
+`task.tank` settings, whatever distribution the policy was trained on): `eval.episodes_per_class`
+tasks of each class (drawn from `np_rng(seed + seed_offset, "eval-tank-tasks")`, the same in
+every condition and for every controller), run in batches of TANK_BATCH fish sorted by horizon
+(so that few fish wait for the longest trial), traced; each condition and controller then has
+its figures overall and per class (`by_class`), the abnormal-episode rates, the gust recovery
+times and, against still water, the COT change (pdfs_train.deployment, docs/results.md 8).
 """
 
 from __future__ import annotations
@@ -18,9 +26,14 @@ import time
 import numpy as np
 import torch
 
+from pdfs_train import deployment
 from pdfs_train.baselines import PID, FixedGait, SpeedMap
-from pdfs_train.config import TrainConfig
+from pdfs_train.config import TASK_CLASSES, TrainConfig
 from pdfs_train.envs.plant_env import PlantVecEnv
+from pdfs_train.seeding import derive_seed, np_rng
+
+TANK_BATCH = 65
+"""fish per plant batch in the whole-tank evaluation"""
 
 
 class PolicyController:
@@ -60,7 +73,45 @@ class Int8BoardController:
 
 def run_trials(controller, cfg: TrainConfig, flow: str, n: int, seed: int) -> list[dict]:
     """One trial per fish; returns the n episode records."""
-    env = PlantVecEnv(n, cfg.task, seed=seed, flow=flow)
+    return _first_episodes(controller, PlantVecEnv(n, cfg.task, seed=seed, flow=flow), n)
+
+
+def tank_eval_tasks(cfg: TrainConfig):
+    """(the whole-tank TaskConfig, its stratified evaluation tasks sorted by horizon)."""
+    from dataclasses import replace
+
+    from pdfs_train.envs.task import sample_tasks
+
+    task = replace(cfg.task, distribution="tank")
+    classes = np.repeat(np.arange(len(TASK_CLASSES)), cfg.eval.episodes_per_class)
+    tk = sample_tasks(len(classes), task, np_rng(cfg.seed + cfg.eval.seed_offset, "eval-tank-tasks"), classes=classes)
+    order = np.argsort(tk["horizon"], kind="stable")
+    return task, {k: v[order] for k, v in tk.items()}
+
+
+def run_tank_trials(controller, task, tasks: dict, flow: str, seed: int, batch: int = TANK_BATCH) -> list[dict]:
+    """The tasks' trials (one each, in their order) with the deployment flags and gust
+    recoveries added; the traces are dropped once used."""
+    from pdfs_plant.flow import FlowSpec
+
+    spec = FlowSpec.parse(flow)
+    out = []
+    n = len(tasks["horizon"])
+    for b0 in range(0, n, batch):
+        part = {k: v[b0:b0 + batch] for k, v in tasks.items()}
+        m = len(part["horizon"])
+        env = PlantVecEnv(m, task, seed=derive_seed(seed, f"eval-tank-batch-{b0}"), flow=flow, trace=True)
+        env.queue_tasks(part)
+        for r in _first_episodes(controller, env, m):
+            r["flags"] = deployment.flags(r, task.success_radius)
+            r["gust_recovery"] = deployment.gust_recoveries(r, spec)
+            for k in ("trace", "speed"):
+                r.pop(k, None)
+            out.append(r)
+    return out
+
+
+def _first_episodes(controller, env: PlantVecEnv, n: int) -> list[dict]:
     obs, _ = env.reset()
     controller.reset(n)
     new = np.ones(n, bool)
@@ -91,8 +142,25 @@ def summarize(recs: list[dict], cfg: TrainConfig) -> dict:
             "return_mean": float(np.mean([r["return"] for r in recs]))}
 
 
+def summarize_tank(recs: list[dict], cfg: TrainConfig) -> dict:
+    """`summarize` overall and per class, with the deployment figures."""
+    s = summarize(recs, cfg)
+    s.update(deployment.summarize_flags(recs))
+    s["by_class"] = {}
+    for i, name in enumerate(TASK_CLASSES):
+        part = [r for r in recs if r.get("task_class") == i]
+        if part:
+            c = summarize(part, cfg)
+            c.update(deployment.summarize_flags(part))
+            c["success_se"] = float(np.sqrt(c["success_rate"] * (1 - c["success_rate"]) / len(part)))
+            s["by_class"][name] = c
+    return s
+
+
 def evaluate_all(ppo, cfg: TrainConfig, dataset_path=None, log=print, controllers=None, int8_blob=None) -> dict:
-    """int8_blob: the exported policy.bin, evaluated as `policy_int8` (Int8BoardController)."""
+    """int8_blob: the exported policy.bin, evaluated as `policy_int8` (Int8BoardController).
+    `cfg.eval.tasks = "tank"`: the whole-tank evaluation (module docstring)."""
+    tank = cfg.eval.tasks == "tank"
     ctrls = [PolicyController(ppo)] if ppo is not None else []
     if int8_blob is not None:
         ctrls.append(Int8BoardController(int8_blob, "policy_int8"))
@@ -101,25 +169,55 @@ def evaluate_all(ppo, cfg: TrainConfig, dataset_path=None, log=print, controller
         from pdfs_train.dataset import Dataset
 
         sm = SpeedMap.fit(Dataset.load(dataset_path))
-        ctrls += [FixedGait(sm), PID(sm)]
+        ctrls += [FixedGait(sm, tank=tank), PID(sm, tank=tank)]
     if controllers:
         ctrls += controllers
     wanted = set(cfg.eval.controllers)
     ctrls = [c for c in ctrls if c.name in wanted]
+    seed = cfg.seed + cfg.eval.seed_offset
     out = {"conditions": {}, "speed_map": sm.to_dict() if sm else None, "episodes": cfg.eval.episodes,
-           "seed": cfg.seed + cfg.eval.seed_offset}
+           "seed": seed, "tasks": cfg.eval.tasks}
+    if tank:
+        task, tasks = tank_eval_tasks(cfg)
+        out["episodes"] = int(len(tasks["horizon"]))
+        out["episodes_per_class"] = cfg.eval.episodes_per_class
+        out["tank"] = {"size": list(task.tank.size), "margin": task.tank.margin, "classes": list(TASK_CLASSES)}
+    kept: dict[tuple[str, str], list[dict]] = {}
     for flow in cfg.eval.flows:
         name = flow or "still"
         out["conditions"][name] = {}
         for c in ctrls:
             t0 = time.perf_counter()
-            recs = run_trials(c, cfg, flow, cfg.eval.episodes, cfg.seed + cfg.eval.seed_offset)
-            s = summarize(recs, cfg)
+            if tank:
+                recs = run_tank_trials(c, task, tasks, flow, seed)
+                s = summarize_tank(recs, cfg)
+                kept[(name, c.name)] = recs
+            else:
+                recs = run_trials(c, cfg, flow, cfg.eval.episodes, seed)
+                s = summarize(recs, cfg)
             s["seconds"] = round(time.perf_counter() - t0, 2)
             out["conditions"][name][c.name] = s
+            extra = f", abnormal {s['abnormal_rate']:.2f}" if tank else ""
             log(f"evaluate [{name}] {c.name}: e_pos {s['e_pos_mean']:.3f} m, success {s['success_rate']:.2f}, "
-                f"COT {s['cot_mean']}")
+                f"COT {s['cot_mean']}{extra}")
+    if tank and "" in cfg.eval.flows:
+        _cot_changes(out, kept, cfg)
     return out
+
+
+def _cot_changes(out: dict, kept: dict, cfg: TrainConfig) -> None:
+    """Each perturbed condition's COT change against still water, overall and per class."""
+    for (cond, ctrl), recs in kept.items():
+        if cond == "still":
+            continue
+        still = kept[("still", ctrl)]
+        s = out["conditions"][cond][ctrl]
+        s["cot_change_vs_still"], s["cot_pairs"] = deployment.cot_change(recs, still)
+        for i, name in enumerate(TASK_CLASSES):
+            a = [r for r in recs if r.get("task_class") == i]
+            b = [r for r in still if r.get("task_class") == i]
+            if name in s["by_class"]:
+                s["by_class"][name]["cot_change_vs_still"], s["by_class"][name]["cot_pairs"] = deployment.cot_change(a, b)
 
 
 class CheckpointController:
@@ -148,15 +246,21 @@ def main(argv=None) -> int:
     import argparse
     import json
     import sys
+    from pathlib import Path
 
     from pdfs_core.errors import PdfsError
-    from pdfs_train.config import load_config
+    from pdfs_train.config import ConfigError, load_config
 
     parser = argparse.ArgumentParser(prog="python -m pdfs_train.evaluate", description=main.__doc__)
     parser.add_argument("--config", default="full", help="quick, full or a TOML file (its eval section is used)")
     parser.add_argument("--checkpoint", help="an export checkpoint, evaluated as 'policy' (float)")
     parser.add_argument("--blob", action="append", default=[], metavar="NAME=FILE",
                         help="a policy.bin, evaluated through the int8 reference as NAME (repeatable)")
+    parser.add_argument("--dataset", help="a run's dataset.npz: also evaluate the fixed-gait and PID baselines "
+                                          "(their speed map is fitted on it)")
+    parser.add_argument("--tasks", choices=("train", "tank"), help="override eval.tasks (tank: the whole tank, per class)")
+    parser.add_argument("--episodes-per-class", type=int, help="override eval.episodes_per_class")
+    parser.add_argument("--flows", help="override eval.flows: FlowSpec strings separated by ';' ('' = still water)")
     parser.add_argument("--json", action="store_true", help="the result document on stdout")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
@@ -168,16 +272,29 @@ def main(argv=None) -> int:
             if not sep or not name or not path:
                 raise PdfsError(f"--blob {item!r} is not NAME=FILE", hint="e.g. --blob policy_int8=models/policy.bin")
             ctrls.append(Int8BoardController(path, name))
-        if not ctrls:
-            raise PdfsError("nothing to evaluate", hint="pass --checkpoint and/or --blob NAME=FILE")
+        if not ctrls and not args.dataset:
+            raise PdfsError("nothing to evaluate", hint="pass --checkpoint, --blob NAME=FILE and/or --dataset FILE")
         from dataclasses import replace
 
-        cfg = replace(cfg, eval=replace(cfg.eval, controllers=tuple(c.name for c in ctrls)))
+        names = tuple(c.name for c in ctrls) + (("fixed_gait", "pid") if args.dataset else ())
+        ev = replace(cfg.eval, controllers=names)
+        if args.tasks:
+            ev = replace(ev, tasks=args.tasks)
+        if args.episodes_per_class is not None:
+            ev = replace(ev, episodes_per_class=args.episodes_per_class)
+        if args.flows is not None:
+            ev = replace(ev, flows=tuple(f.strip() for f in args.flows.split(";")))
+        cfg = replace(cfg, eval=ev).validate()
+        if args.dataset and not Path(args.dataset).is_file():
+            raise PdfsError(f"--dataset {args.dataset} does not exist", hint="a run's dataset.npz (pdfs train dataset)")
         log = (lambda line: print(line, file=sys.stderr)) if args.json else print
-        res = evaluate_all(None, cfg, log=log, controllers=ctrls)
+        res = evaluate_all(None, cfg, dataset_path=args.dataset, log=log, controllers=ctrls)
     except PdfsError as exc:
         print(exc.render("evaluate"), file=sys.stderr)
         return exc.exit_code
+    except ConfigError as exc:
+        print(f"evaluate: {exc}", file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(res, indent=2, sort_keys=True))
     return 0

@@ -60,6 +60,19 @@ class CycleSim:
         self.max_cycle_ms = int(max_cycle_s * 1000)
         self.pending: list[list[tuple[float, float, float, float]]] = [[] for _ in range(self.n)]
         self.state = np.zeros((self.n, len(STATE_FIELDS)))
+        self.speed_log: list[list[tuple[float, float, float]]] | None = None
+        """None, or per fish the 100 Hz samples (t, forward body speed over ground m/s, the water's
+        x velocity m/s) since `clear_speed_log`: set by `log_speed()` (the evaluation's gust
+        recovery, pdfs_train.deployment)"""
+
+    def log_speed(self) -> None:
+        """Record 100 Hz forward speed and water velocity samples from now on (`speed_log`)."""
+        self.speed_log = [[] for _ in range(self.n)]
+
+    def clear_speed_log(self, idx) -> None:
+        if self.speed_log is not None:
+            for i in np.asarray(idx).tolist():
+                self.speed_log[i] = []
 
     # ---- accessors --------------------------------------------------------------------
     def pose(self) -> np.ndarray:
@@ -145,6 +158,8 @@ class CycleSim:
             vel_cnt[ix] += took[ix]
             if self.sensors and board is not None:
                 self._sense(ix, board)
+            if self.speed_log is not None:
+                self._log_speed(ix, v)
             runaway = ms >= self.max_cycle_ms
             if runaway.any():
                 active &= ~runaway
@@ -163,6 +178,14 @@ class CycleSim:
         self.state = st
         del th_sum, steps0
         return CycleResult(st.astype(np.float32), start_pose, end_pose, t_end, dur, energy, p_mean, mean_v[:, 0])
+
+    def _log_speed(self, ix: np.ndarray, v: np.ndarray) -> None:
+        b = self.batch
+        due = ix[b.steps[ix] % SAMPLE_MS == 0]
+        if len(due):
+            t, w = b.t, b.medium_velocity()
+            for i in due.tolist():
+                self.speed_log[i].append((float(t[i]), float(v[i, 0]), float(w[i, 0])))
 
     def _sense(self, ix: np.ndarray, board) -> None:
         """After a chunk: the 100 Hz samples and the tracker fixes that fall due."""

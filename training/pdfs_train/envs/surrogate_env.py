@@ -16,6 +16,10 @@ ends, `step` returns the first observation of its next episode and puts the last
 `infos["final_obs"]` (rows valid where `infos["_final_obs"]`). `step_tensor` is the same step
 on torch tensors, used by the PPO loop. Episodes end with `terminated` at the horizon (t_left
 is in the observation, so the end is part of the MDP) and with `truncated` at task.max_cycles.
+
+Whole-tank tasks (`task.distribution = "tank"`): drawn by `pdfs_train.envs.task.sample_tasks`
+(the plant environment's draw, from `np_rng(seed, "surrogate-env-tasks")`); an episode whose
+fish crosses a tank wall ends there, terminated (`left_tank`), as on the plant.
 """
 
 from __future__ import annotations
@@ -27,8 +31,9 @@ from gymnasium.vector import AutoresetMode
 
 from pdfs_train.config import ObsNoiseConfig, TaskConfig
 from pdfs_train.envs import obs as O
-from pdfs_train.envs.task import c_eff, horizon_bounds, terminal_goal
-from pdfs_train.seeding import torch_gen
+from pdfs_train.envs import tank_tasks
+from pdfs_train.envs.task import c_eff, d_ref, horizon_bounds, sample_tasks, terminal_goal
+from pdfs_train.seeding import np_rng, torch_gen
 from pdfs_train.surrogate.partitioned import Surrogate, integrate_pose
 
 T_CYC_RANGE = (0.15, 1.5)
@@ -65,6 +70,8 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         self.horizon = torch.ones(n)
         self.target = torch.zeros(n, 2)
         self.d0 = torch.ones(n)
+        self.dref = torch.ones(n)
+        self.start_tank = np.zeros((n, 3))
         self.dist = torch.ones(n)
         self.fix = torch.zeros(n, 3)
         self.fix_t = torch.zeros(n)
@@ -77,6 +84,7 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
 
     def _seed(self, seed: int) -> None:
         self.gen = torch_gen(seed, "surrogate-env")
+        self.task_rng = np_rng(seed, "surrogate-env-tasks")
 
     # ---- tasks ------------------------------------------------------------------------------
     def _new_tasks(self, idx: torch.Tensor) -> None:
@@ -84,14 +92,23 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         if k == 0:
             return
         c, g = self.task, self.gen
-        d = c.dist_min + (c.dist_max - c.dist_min) * torch.rand(k, generator=g)
-        lat = (2 * torch.rand(k, generator=g) - 1) * c.lateral_max
-        D = torch.hypot(d, lat)
-        lo, hi = horizon_bounds(D.numpy().astype(np.float64), c)
-        lo, hi = torch.as_tensor(lo, dtype=torch.float32), torch.as_tensor(hi, dtype=torch.float32)
-        self.horizon[idx] = lo + (hi - lo) * torch.rand(k, generator=g)
+        if c.distribution == "tank":
+            tk = sample_tasks(k, c, self.task_rng)
+            d = torch.as_tensor(tk["target_x"], dtype=torch.float32)
+            lat = torch.as_tensor(tk["target_y"], dtype=torch.float32)
+            D = torch.hypot(d, lat)
+            self.horizon[idx] = torch.as_tensor(tk["horizon"], dtype=torch.float32)
+            self.start_tank[idx.numpy()] = tk["start"]
+        else:   # the `ahead` draw, from the torch generator as ever (the shipped policy's stage 1)
+            d = c.dist_min + (c.dist_max - c.dist_min) * torch.rand(k, generator=g)
+            lat = (2 * torch.rand(k, generator=g) - 1) * c.lateral_max
+            D = torch.hypot(d, lat)
+            lo, hi = horizon_bounds(D.numpy().astype(np.float64), c)
+            lo, hi = torch.as_tensor(lo, dtype=torch.float32), torch.as_tensor(hi, dtype=torch.float32)
+            self.horizon[idx] = lo + (hi - lo) * torch.rand(k, generator=g)
         self.target[idx] = torch.stack([d, lat], 1)
         self.d0[idx] = D
+        self.dref[idx] = d_ref(D, c, xp=torch)
         self.dist[idx] = D
         self.s[idx] = self.s0
         self.a_prev[idx] = 0.0
@@ -153,12 +170,18 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         t_new = t_old + t_cyc
         # reward
         dist_new = torch.hypot(self.target[:, 0] - pose_new[:, 0], self.target[:, 1] - pose_new[:, 1])
-        r_goal = (self.dist - dist_new) / self.d0
+        r_goal = (self.dist - dist_new) / self.dref
         p_mean = s_new[:, self.i_p]
         ce = c_eff(p_mean, s_new[:, self.i_u], c, xp=torch)
         self.ep_len += 1
         term = t_new >= self.horizon
-        trunc = (self.ep_len >= c.max_cycles) & ~term
+        left = torch.zeros(n, dtype=torch.bool)
+        if c.distribution == "tank":
+            pos = tank_tasks.to_tank(pose_new[:, :2].numpy().astype(np.float64), np.zeros((n, 3)), self.start_tank)
+            left = torch.as_tensor(tank_tasks.outside(pos, c)) & ~term
+            r_goal = r_goal + torch.where(left, terminal_goal(dist_new, self.dref, c, xp=torch) - c.tank.wall_penalty,
+                                          torch.zeros(n))
+        trunc = (self.ep_len >= c.max_cycles) & ~term & ~left
         e_pos = dist_new
         if bool(term.any()):
             frac = ((self.horizon - t_old) / (t_new - t_old)).clamp(0.0, 1.0)
@@ -166,7 +189,8 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
             yT = pose_old[:, 1] + frac * (pose_new[:, 1] - pose_old[:, 1])
             e_T = torch.hypot(self.target[:, 0] - xT, self.target[:, 1] - yT)
             e_pos = torch.where(term, e_T, dist_new)
-            r_goal = r_goal + torch.where(term, terminal_goal(e_T, self.d0, c, xp=torch), torch.zeros(n))
+            r_goal = r_goal + torch.where(term, terminal_goal(e_T, self.dref, c, xp=torch), torch.zeros(n))
+        term = term | left
         rew = self.alpha * r_goal - self.beta * ce
         self.ep_ret += rew
         self.ep_energy += p_mean * t_cyc
@@ -192,11 +216,11 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         if bool(done.any()):
             idx = done.nonzero(as_tuple=True)[0]
             cols = torch.stack([self.ep_ret[idx], self.ep_len[idx].float(), e_pos[idx], term[idx].float(),
-                                self.ep_energy[idx], self.horizon[idx], self.d0[idx]], 1).tolist()
-            for ret, ln, ep, te, en, hz, d0 in cols:
+                                self.ep_energy[idx], self.horizon[idx], self.d0[idx], left[idx].float()], 1).tolist()
+            for ret, ln, ep, te, en, hz, d0, lt in cols:
                 self.episodes.append({"return": ret, "length": int(ln), "e_pos": ep,
-                                      "success": bool(te and ep < c.success_radius), "terminated": bool(te),
-                                      "energy_j": en, "horizon": hz, "d0": d0})
+                                      "success": bool(te and not lt and ep < c.success_radius), "terminated": bool(te),
+                                      "energy_j": en, "horizon": hz, "d0": d0, "left_tank": bool(lt)})
             final_obs = obs.clone()
             self._new_tasks(idx)
             obs[idx] = self._first_obs(idx)

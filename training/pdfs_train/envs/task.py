@@ -5,13 +5,17 @@ Task draw (trial frame: start pose at the origin, heading +x): distance d ~ U(di
 dist_max) ahead, lateral offset ~ U(-lateral_max, lateral_max) (to the left positive), horizon
 T ~ U over [max(horizon_min, D / v_hi), min(horizon_max, D / v_lo)] with D the straight-line
 distance and (v_lo, v_hi) = task.feasible_speed: only horizons the fish can meet by swimming
-at a speed it has are drawn.
+at a speed it has are drawn. That is `task.distribution = "ahead"` (the shipped policy's
+tasks); `"tank"` draws over the whole tank instead (envs/tank_tasks.py).
 
 Reward per cycle (decision k -> k+1), r = alpha r_goal - beta c_eff:
-- r_goal = (D_k - D_k+1) / D_0 (progress towards the target, D the true distance), and at the
-  horizon additionally + terminal_bonus * max(0, 1 - e_pos / (2 success_radius))
-  - terminal_error_weight * e_pos / D_0, with e_pos the distance at exactly T (the pose
-  interpolated linearly inside the last cycle).
+- r_goal = (D_k - D_k+1) / D_ref (progress towards the target, D the true distance, D_ref =
+  max(D_0, d_ref_min): D_0 for every `ahead` task, and never 0 when holding station), and at
+  the horizon additionally + terminal_bonus * max(0, 1 - e_pos / (2 success_radius))
+  - terminal_error_weight * e_pos / D_ref, with e_pos the distance at exactly T (the pose
+  interpolated linearly inside the last cycle). An episode that leaves the tank (whole-tank
+  tasks) ends there, terminal, with the same terminal terms at its distance then, less
+  `tank.wall_penalty`.
 - c_eff = P / (m g max(U, u_min)), P the cycle-mean electrical power, U the cycle-mean forward
   speed; clipped to ceff_max. u_min guards the division for a slow, stalled or backing fish.
 """
@@ -30,14 +34,27 @@ def horizon_bounds(dist, cfg: TaskConfig):
     return lo, np.maximum(hi, lo)
 
 
-def sample_tasks(n: int, cfg: TaskConfig, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """n tasks: target_x, target_y (trial frame, m), horizon (s)."""
+def sample_tasks(n: int, cfg: TaskConfig, rng: np.random.Generator, classes=None) -> dict[str, np.ndarray]:
+    """n tasks: target_x, target_y (trial frame, m), horizon (s); for the whole tank
+    (`cfg.distribution == "tank"`, envs/tank_tasks.py) also task_class and the tank-frame
+    start pose (classes: optional given class indices)."""
+    if cfg.distribution == "tank":
+        from pdfs_train.envs.tank_tasks import sample_tank_tasks
+
+        return sample_tank_tasks(n, cfg, rng, classes)
+    if classes is not None:
+        raise ValueError("task classes exist only for task.distribution = 'tank'")
     d = rng.uniform(cfg.dist_min, cfg.dist_max, n)
     lat = rng.uniform(-cfg.lateral_max, cfg.lateral_max, n) if cfg.lateral_max > 0 else np.zeros(n)
     D = np.hypot(d, lat)
     lo, hi = horizon_bounds(D, cfg)
     T = lo + (hi - lo) * rng.uniform(0.0, 1.0, n)
     return {"target_x": d, "target_y": lat, "horizon": T}
+
+
+def d_ref(d0, cfg: TaskConfig, xp=np):
+    """The distance the progress and the terminal error are divided by: max(D_0, d_ref_min)."""
+    return xp.clamp(d0, min=cfg.d_ref_min) if xp is not np else np.maximum(d0, cfg.d_ref_min)
 
 
 def c_eff(p_mean, u_mean, cfg: TaskConfig, xp=np):
