@@ -92,3 +92,17 @@ def test_the_manifest_beside_a_host_policy_counts_only_when_it_lists_that_file(t
     shutil.copy(repo_root / "models" / "manifest.json", tmp_path / "manifest.json")
     assert policy_registry.manifest_beside(other, hashlib.sha256(other.read_bytes()).hexdigest()) is None
     assert policy_registry.manifest_beside(tmp_path / "lone.onnx", sha) is None
+
+
+def test_a_whole_tank_policy_is_checked_by_distance_not_side():
+    from pdfs_train.config import TaskConfig, TrainConfig
+
+    task = TrainConfig.from_dict({"task": {"distribution": "tank"}}).task
+    assert isinstance(task, TaskConfig)
+    tasks = from_task_config(TrainConfig(task=task).to_dict()["task"])
+    assert tasks["distribution"] == "tank" and set(KEYS) <= set(tasks)
+    assert tasks["dist_max_m"] == 2.5 and tasks["horizon_max_s"] == 30.0 and tasks["speed_min_m_s"] == 0.0
+    assert outside((-1.0, 0.9), 20.0, tasks) == []                 # behind and aside: trained
+    assert outside((0.0, 0.0), 8.0, tasks) == []                   # holding station: trained
+    assert outside((-2.4, 1.0), 40.0, tasks) == ["the target is 2.6 m away (trained: within 2.5 m)",
+                                                 "the horizon is 40 s (trained: 5-30 s)"]

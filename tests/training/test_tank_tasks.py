@@ -158,3 +158,26 @@ def test_a_fish_that_swims_into_a_wall_ends_its_episode_on_the_surrogate(random_
     eps = env.pop_episodes()
     assert eps and all(e["left_tank"] and e["terminated"] and not e["success"] for e in eps)
     assert all(e["length"] <= 28 for e in eps)
+
+
+def test_obs_v1_expresses_the_whole_tank_within_its_tank_ranges():
+    """obs_v1 is kept (contracts.md 5): the first observation of every whole-tank task, by the
+    obs_v1 formulas, lies in RANGES_TANK; the calibration fallback and the parity inputs of a
+    whole-tank checkpoint are drawn over those ranges."""
+    from pdfs_core.spec.obs_v1 import NAMES, RANGES, RANGES_TANK, ranges_for
+    from pdfs_train.envs import obs as O
+    from pdfs_train.export import calibration
+
+    tk = draw()
+    fwd, lat = O.target_body(tk["target_x"], tk["target_y"], np.zeros(len(tk["horizon"])), 0.0, 0.0)
+    lo = {r[0]: r[1] for r in RANGES_TANK}
+    hi = {r[0]: r[2] for r in RANGES_TANK}
+    for name, v in (("tgt_fwd", fwd), ("tgt_lat", lat), ("t_left", tk["horizon"])):
+        assert lo[name] <= v.min() and v.max() <= hi[name], name
+    assert ranges_for("ahead") is RANGES and ranges_for("tank") is RANGES_TANK
+    assert [r[0] for r in RANGES_TANK] == list(NAMES)
+    with pytest.raises(ValueError, match="unknown task distribution"):
+        ranges_for("pool")
+    assert calibration.task_ranges({"distribution": "tank"}) is RANGES_TANK and calibration.task_ranges(None) is RANGES
+    obs = calibration.sample_obs_v1(4000, np_rng(0, "t"), RANGES_TANK)
+    assert obs[:, 0].min() < -2.5 and obs[:, 5].max() > 25.0

@@ -30,3 +30,22 @@ RANGES = (
     ("fix_age", 0.0, 0.2, "s", "50 Hz tracker with 30 ms latency (2 s before the first fix)"),
 )
 assert tuple(r[0] for r in RANGES) == NAMES
+
+_TANK_WIDER = {
+    "tgt_fwd": (-2.8, 2.8, "targets up to 2.5 m in any direction (task.tank), approach and overshoot"),
+    "tgt_lat": (-2.8, 2.8, "targets up to 2.5 m in any direction, plus drift"),
+    "r_cyc": (-1.5, 1.5, "turning with a +-10 deg steering bias"),
+    "t_left": (0.0, 30.0, "horizons 5-30 s"),
+}
+RANGES_TANK = tuple((n, *_TANK_WIDER[n][:2], u, _TANK_WIDER[n][2]) if n in _TANK_WIDER else (n, lo, hi, u, why)
+                    for n, lo, hi, u, why in RANGES)
+"""The same features' ranges under the whole-tank task distribution (`task.distribution =
+"tank"`): the formulas are the same, only these documented ranges (and so a policy's own
+normalisation and int8 calibration) widen; contracts.md 5, "Tasks over the whole tank"."""
+
+
+def ranges_for(distribution: str = "ahead") -> tuple:
+    """The documented ranges of a training task distribution (`ahead` or `tank`)."""
+    if distribution not in ("ahead", "tank"):
+        raise ValueError(f"unknown task distribution {distribution!r}; known: ahead, tank")
+    return RANGES_TANK if distribution == "tank" else RANGES

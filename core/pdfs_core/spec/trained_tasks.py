@@ -9,6 +9,11 @@ the training's task distribution (training/pdfs_train/config.py `TaskConfig`): t
 `dist_min_m`..`dist_max_m` ahead of the start (trial frame +x), within `lateral_max_m` to
 either side, horizons `horizon_min_s`..`horizon_max_s`, and a mean speed needed (straight-line
 distance / horizon) in `speed_min_m_s`..`speed_max_m_s`.
+
+A policy trained on the whole tank (`task.distribution = "tank"`, TankConfig) carries
+`distribution: "tank"` and: targets at any bearing up to `dist_max_m` away (`dist_min_m` 0,
+`lateral_max_m` = `dist_max_m`), its horizons, mean speeds from 0 (holding station) to the top
+of the feasible speeds; `outside` then checks the distance, not the side.
 """
 
 from __future__ import annotations
@@ -22,6 +27,15 @@ KEYS = ("dist_min_m", "dist_max_m", "lateral_max_m", "horizon_min_s", "horizon_m
 def from_task_config(task: dict) -> dict:
     """The manifest's `trained_tasks` from a training config's `task` table (TaskConfig as a
     plain dict); ValueError naming the key when one is missing."""
+    if task.get("distribution", "ahead") == "tank":
+        try:
+            k, (_, hi) = task["tank"], task["feasible_speed"]
+            out = {"dist_min_m": 0.0, "dist_max_m": k["dist_max"], "lateral_max_m": k["dist_max"],
+                   "horizon_min_s": k["horizon_min"], "horizon_max_s": k["horizon_max"],
+                   "speed_min_m_s": 0.0, "speed_max_m_s": hi}
+        except KeyError as exc:
+            raise ValueError(f"the training config's task table has no {exc.args[0]!r}") from None
+        return {"distribution": "tank", **{k: float(v) for k, v in out.items()}}
     try:
         lo, hi = task["feasible_speed"]
         out = {"dist_min_m": task["dist_min"], "dist_max_m": task["dist_max"], "lateral_max_m": task["lateral_max"],
@@ -40,6 +54,15 @@ def outside(target_xy: tuple[float, float], horizon_s: float, tasks: dict) -> li
     x, y = float(target_xy[0]), float(target_xy[1])
     t = tasks
     out = []
+    if t.get("distribution") == "tank":
+        d = math.hypot(x, y)
+        if d > t["dist_max_m"]:
+            out.append(f"the target is {d:g} m away (trained: within {t['dist_max_m']:g} m)")
+        if not t["horizon_min_s"] <= horizon_s <= t["horizon_max_s"]:
+            out.append(f"the horizon is {horizon_s:g} s (trained: {t['horizon_min_s']:g}-{t['horizon_max_s']:g} s)")
+        if horizon_s > 0 and d / horizon_s > t["speed_max_m_s"]:
+            out.append(f"it needs a mean speed of {d / horizon_s:.3f} m/s (trained: up to {t['speed_max_m_s']:g} m/s)")
+        return out
     if not t["dist_min_m"] <= x <= t["dist_max_m"]:
         out.append(f"the target is {x:g} m ahead (trained: {t['dist_min_m']:g}-{t['dist_max_m']:g} m)")
     if abs(y) > t["lateral_max_m"]:

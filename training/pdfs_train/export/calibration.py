@@ -6,10 +6,10 @@ order of preference:
 1. a `.npy` file given by the user (`pdfs export --calibration FILE`): float array [N, 12]
    of raw obs_v1 features, e.g. observations logged from policy rollouts;
 2. rollouts of the policy on the reference plant: `pdfs_train.envs.rollout_observations
-   (policy, n, seed)` (trials of the default task distribution, still water);
-3. the documented obs_v1 distribution below (`OBS_V1_RANGES`): each feature uniform over
-   the range a trial produces, with a fraction of trial-start rows (cycle features 0,
-   `fix_age` 2 s or fresh).
+   (policy, n, seed, task=...)` (trials of the checkpoint's own task distribution, still water);
+3. the documented obs_v1 distribution below (`OBS_V1_RANGES`, or `RANGES_TANK` for a policy
+   trained on the whole tank): each feature uniform over the range a trial produces, with a
+   fraction of trial-start rows (cycle features 0, `fix_age` 2 s or fresh).
 
 Parity inputs (`parity_observations`) are a different draw of the same distribution plus
 a tenth of "wide" rows far outside it (up to 8 standard deviations, so every clip and
@@ -29,6 +29,7 @@ import numpy as np
 
 from pdfs_core.errors import PdfsError
 from pdfs_core.spec.obs_v1 import CYCLE_FEATURES, OBS_DIM, RANGES as OBS_V1_RANGES  # noqa: F401 (checkpoint.py reads them here)
+from pdfs_core.spec.obs_v1 import ranges_for
 
 TRIAL_START_FRACTION = 0.05
 WIDE_FRACTION = 0.1
@@ -42,28 +43,33 @@ def uniform_moments(ranges=OBS_V1_RANGES) -> tuple[np.ndarray, np.ndarray]:
     return (lo + hi) / 2.0, (hi - lo) ** 2 / 12.0
 
 
-def sample_obs_v1(n: int, rng: np.random.Generator) -> np.ndarray:
+def task_ranges(task: dict | None):
+    """The documented ranges of a training config's task table (plain dict; None: the default)."""
+    return ranges_for((task or {}).get("distribution", "ahead"))
+
+
+def sample_obs_v1(n: int, rng: np.random.Generator, ranges=OBS_V1_RANGES) -> np.ndarray:
     """n raw observations [n, 12] float32 from the documented obs_v1 distribution."""
-    lo = np.array([r[1] for r in OBS_V1_RANGES])
-    hi = np.array([r[2] for r in OBS_V1_RANGES])
+    lo = np.array([r[1] for r in ranges])
+    hi = np.array([r[2] for r in ranges])
     obs = rng.uniform(lo, hi, size=(n, OBS_DIM))
     start = rng.random(n) < TRIAL_START_FRACTION
     k = int(start.sum())
     if k:
         rows = obs[start]
         rows[:, list(CYCLE_FEATURES)] = 0.0
-        rows[:, 5] = rng.uniform(5.0, 20.0, size=k)  # t_left = the horizon
+        rows[:, 5] = rng.uniform(5.0, hi[5], size=k)  # t_left = the horizon
         rows[:, 11] = np.where(rng.random(k) < 0.5, 2.0, rows[:, 11])  # no fix yet: 2 s
         obs[start] = rows
     return obs.astype(np.float32)
 
 
-def parity_observations(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def parity_observations(n: int, rng: np.random.Generator, ranges=OBS_V1_RANGES) -> tuple[np.ndarray, np.ndarray]:
     """n parity inputs [n, 12] float32 and a bool mask of the in-distribution rows (the
     rest are wide rows: the distribution's mean + up to WIDE_SIGMAS standard deviations)."""
     n_wide = int(round(n * WIDE_FRACTION))
-    inside = sample_obs_v1(n - n_wide, rng)
-    mean, var = uniform_moments()
+    inside = sample_obs_v1(n - n_wide, rng, ranges)
+    mean, var = uniform_moments(ranges)
     wide = mean + np.sqrt(var) * rng.uniform(-WIDE_SIGMAS, WIDE_SIGMAS, size=(n_wide, OBS_DIM))
     obs = np.concatenate([inside, wide.astype(np.float32)])
     mask = np.zeros(n, dtype=bool)
@@ -108,11 +114,12 @@ def rollout_source():
     return fn, ("" if fn is not None else "pdfs_train.envs has no rollout_observations")
 
 
-def calibration_observations(policy, n: int, seed: int, npy=None) -> tuple[np.ndarray, str]:
+def calibration_observations(policy, n: int, seed: int, npy=None, task: dict | None = None) -> tuple[np.ndarray, str]:
     """(observations [N, 12] float32, a description of where they came from).
 
     policy: a callable raw obs [B, 12] float32 -> action [B, 3] (the float policy), used
-    for rollouts when the environments support them.
+    for rollouts when the environments support them. task: the checkpoint's training task
+    table (plain dict): the rollouts' task distribution and the fallback's ranges.
     """
     from pdfs_train.seeding import np_rng
 
@@ -129,15 +136,19 @@ def calibration_observations(policy, n: int, seed: int, npy=None) -> tuple[np.nd
     rollout, why_not = rollout_source() if policy is not None else (None, "no policy to roll out")
     if rollout is not None:
         try:
-            obs = np.asarray(rollout(policy, n, seed), dtype=np.float32)
+            obs = np.asarray(rollout(policy, n, seed, task=task), dtype=np.float32)
         except ImportError as exc:  # e.g. the plant's MuJoCo missing: fall back, and say so
             rollout, why_not = None, f"rollouts unavailable ({exc})"
     if rollout is not None:
         if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
             raise PdfsError(f"pdfs_train.envs.rollout_observations returned shape {list(obs.shape)}, expected [N, 12]")
-        return obs, f"policy rollouts on the reference plant (pdfs_train.envs.rollout_observations, {len(obs)} observations, seed {seed})"
-    return sample_obs_v1(n, np_rng(seed, "export-calibration")), (
-        f"obs_v1 documented distribution (OBS_V1_RANGES, {n} samples, seed {seed}); "
+        dist = (task or {}).get("distribution", "ahead")
+        return obs, (f"policy rollouts on the reference plant (pdfs_train.envs.rollout_observations, {len(obs)} "
+                     f"observations, seed {seed}" + (", whole-tank tasks)" if dist == "tank" else ")"))
+    ranges = task_ranges(task)
+    return sample_obs_v1(n, np_rng(seed, "export-calibration"), ranges), (
+        f"obs_v1 documented distribution ({'RANGES_TANK' if ranges is not OBS_V1_RANGES else 'OBS_V1_RANGES'}, "
+        f"{n} samples, seed {seed}); "
         f"no rollouts: {why_not}"
     )
 
@@ -154,7 +165,7 @@ def write_calibration(checkpoint, out, n: int, seed: int) -> str:
 
     ck = load_checkpoint(checkpoint)
     sess = quantize.session(onnx_export.export_onnx(ck))
-    obs, source = calibration_observations(lambda o: quantize.run(sess, o), n, seed)
+    obs, source = calibration_observations(lambda o: quantize.run(sess, o), n, seed, task=ck.config.get("task"))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     np.save(out, obs)

@@ -109,7 +109,9 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
 
     # 1. torch -> ONNX
     float_onnx = onnx_export.export_onnx(ck)
-    obs, inside = calibration.parity_observations(opts.n_parity, np_rng(opts.seed, "export-parity"))
+    task = ck.config.get("task") if isinstance(ck.config, dict) else None
+    obs, inside = calibration.parity_observations(opts.n_parity, np_rng(opts.seed, "export-parity"),
+                                                  calibration.task_ranges(task))
     float_sess = quant.session(float_onnx)
     float_out = quant.run(float_sess, obs)
     torch_out = onnx_export.torch_actions(ck, obs)
@@ -129,7 +131,7 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
 
     # 2. calibration and quantization
     cal, cal_source = calibration.calibration_observations(
-        lambda o: quant.run(float_sess, o), opts.n_calibration, opts.seed, npy=opts.calibration
+        lambda o: quant.run(float_sess, o), opts.n_calibration, opts.seed, npy=opts.calibration, task=task
     )
     log(f"calibration: {cal_source}")
     # the int8 checks run on the parity inputs plus the calibration observations (policy
