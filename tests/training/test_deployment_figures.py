@@ -150,3 +150,9 @@ def test_the_whole_tank_evaluation_reports_every_class(tmp_path):
     assert set(s["by_class"]) == set(TASK_CLASSES) and all(c["n"] == 1 for c in s["by_class"].values())
     for key in ("abnormal_rate", "left_tank_rate", "chatter_rate", "stall_rate", "nonfinite_rate"):
         assert 0.0 <= s[key] <= 1.0
+    from pdfs_train.report_md import tank_tables
+
+    md = tank_tables(res)
+    for name in TASK_CLASSES:
+        assert f"**{name}**" in md
+    assert md.count("| still | policy |") == len(TASK_CLASSES) + 1     # a row per class and the figures' row

@@ -2,6 +2,7 @@
 (`pdfs train all --seeds`) starts with its per-seed table.
 
     python -m pdfs_train.report_md runs/full [--plant-only runs/full_plant_only]
+    python -m pdfs_train.report_md --evaluation EVAL.json   # `python -m pdfs_train.evaluate --json`'s document
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ def surrogate_tables(rep: dict) -> str:
 
 
 def eval_table(rep: dict) -> str:
+    if rep["stages"]["evaluate"].get("tasks") == "tank":
+        return tank_tables(rep["stages"]["evaluate"])
     ev = rep["stages"]["evaluate"]["conditions"]
     out = ["| condition | controller | e_pos mean m | e_pos median m | success | COT mean |", "|---|---|---|---|---|---|"]
     for cond, ctrls in ev.items():
@@ -43,6 +46,46 @@ def eval_table(rep: dict) -> str:
             out.append(f"| {cond} | {name} | {_f(m['e_pos_mean'])} | {_f(m['e_pos_median'])} | "
                        f"{_f(m['success_rate'], 2)} ({m['n']}) | {_f(m['cot_mean'], 2)} |")
     return "\n".join(out)
+
+
+def tank_tables(ev: dict) -> str:
+    """A whole-tank evaluation (`eval.tasks = "tank"`): one table per task class (conditions x
+    controllers), then the deployment figures per condition and controller."""
+    conds = dict(sorted(ev["conditions"].items(), key=lambda kv: kv[0] != "still"))   # still water first
+    classes = ev.get("tank", {}).get("classes") or list(next(iter(next(iter(conds.values())).values()))["by_class"])
+    out = []
+    for cls in classes:
+        out += [f"**{cls}** ({ev.get('episodes_per_class')} tasks per condition)", "",
+                "| condition | controller | success (se) | e_pos mean m | e_pos median m | COT mean | abnormal | COT change vs still |",
+                "|---|---|---|---|---|---|---|---|"]
+        for cond, ctrls in conds.items():
+            for name, m in ctrls.items():
+                c = m["by_class"].get(cls)
+                if c is None:
+                    continue
+                out.append(f"| {cond} | {name} | {_f(c['success_rate'], 2)} ({_f(c.get('success_se'), 2)}) | "
+                           f"{_f(c['e_pos_mean'])} | {_f(c['e_pos_median'])} | {_f(c['cot_mean'], 2)} | "
+                           f"{_f(c.get('abnormal_rate'), 2)} | {_pct(c.get('cot_change_vs_still'))} |")
+        out.append("")
+    out += ["**deployment figures** (all classes together)", "",
+            "| condition | controller | success | abnormal (count / n) | left tank | chatter | stall | non-finite | "
+            "gust recovery median s (affected only) | within 0.4 s | not recovered | COT change vs still |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for cond, ctrls in conds.items():
+        for name, m in ctrls.items():
+            ge = m.get("gust_events")
+            gust = (f"{_f(m.get('gust_recovery_s_median'), 2)} ({_f(m.get('gust_recovery_s_median_affected'), 2)}), "
+                    f"{ge} events" if ge else "")
+            within = _f(m.get("gust_within_0_4_s_rate"), 2) if ge else ""
+            notrec = _f(1 - m["gust_recovered_rate"], 2) if ge else ""
+            out.append(f"| {cond} | {name} | {_f(m['success_rate'], 2)} | {m.get('abnormal_count')} / {m['n']} | "
+                       f"{_f(m.get('left_tank_rate'), 2)} | {_f(m.get('chatter_rate'), 2)} | {_f(m.get('stall_rate'), 2)} | "
+                       f"{_f(m.get('nonfinite_rate'), 2)} | {gust} | {within} | {notrec} | {_pct(m.get('cot_change_vs_still'))} |")
+    return "\n".join(out)
+
+
+def _pct(x):
+    return "" if x is None else f"{100 * x:+.1f} %"
 
 
 def transfer_table(rep: dict) -> str:
@@ -73,11 +116,30 @@ def seeds_table(rep: dict) -> str:
     return "\n".join(out)
 
 
+def _merge_evaluations(docs: list[dict]) -> dict:
+    """Several evaluation documents of the same tasks (e.g. the policies and the baselines run
+    apart) as one: their conditions' controllers side by side."""
+    out = dict(docs[0])
+    out["conditions"] = {}
+    for d in docs:
+        for cond, ctrls in d["conditions"].items():
+            out["conditions"].setdefault(cond, {}).update(ctrls)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("run", type=Path)
+    ap.add_argument("run", type=Path, nargs="?")
     ap.add_argument("--plant-only", type=Path, default=None)
+    ap.add_argument("--evaluation", type=Path, action="append", default=[],
+                    help="an evaluation document (python -m pdfs_train.evaluate --json); repeatable, merged by condition")
     a = ap.parse_args(argv)
+    if a.evaluation:
+        ev = _merge_evaluations([json.loads(p.read_text()) for p in a.evaluation])
+        print(tank_tables(ev) if ev.get("tasks") == "tank" else eval_table({"stages": {"evaluate": ev}}))
+        return 0
+    if a.run is None:
+        ap.error("give a run directory or --evaluation FILE")
     rep = json.loads((a.run / "report.json").read_text())
     st = rep["stages"]
     if "seeds" in rep:

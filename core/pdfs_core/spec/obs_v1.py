@@ -34,7 +34,6 @@ assert tuple(r[0] for r in RANGES) == NAMES
 _TANK_WIDER = {
     "tgt_fwd": (-2.8, 2.8, "targets up to 2.5 m in any direction (task.tank), approach and overshoot"),
     "tgt_lat": (-2.8, 2.8, "targets up to 2.5 m in any direction, plus drift"),
-    "r_cyc": (-1.5, 1.5, "turning with a +-10 deg steering bias"),
     "t_left": (0.0, 30.0, "horizons 5-30 s"),
 }
 RANGES_TANK = tuple((n, *_TANK_WIDER[n][:2], u, _TANK_WIDER[n][2]) if n in _TANK_WIDER else (n, lo, hi, u, why)
