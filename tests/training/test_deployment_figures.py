@@ -156,3 +156,14 @@ def test_the_whole_tank_evaluation_reports_every_class(tmp_path):
     for name in TASK_CLASSES:
         assert f"**{name}**" in md
     assert md.count("| still | policy |") == len(TASK_CLASSES) + 1     # a row per class and the figures' row
+
+
+def test_evaluate_cli_refuses_a_controller_it_does_not_run(capsys):
+    from pathlib import Path
+
+    from pdfs_train.evaluate import main
+
+    blob = Path(__file__).resolve().parents[2] / "models" / "policy.bin"
+    assert main(["--config", "quick", "--blob", f"policy_int8={blob}", "--controllers", "pid", "--tasks", "tank"]) != 0
+    err = capsys.readouterr().err
+    assert "pid" in err and "policy_int8" in err and len(err.strip().splitlines()) <= 2

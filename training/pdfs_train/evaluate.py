@@ -157,9 +157,11 @@ def summarize_tank(recs: list[dict], cfg: TrainConfig) -> dict:
     return s
 
 
-def evaluate_all(ppo, cfg: TrainConfig, dataset_path=None, log=print, controllers=None, int8_blob=None) -> dict:
+def evaluate_all(ppo, cfg: TrainConfig, dataset_path=None, log=print, controllers=None, int8_blob=None,
+                 progress=None) -> dict:
     """int8_blob: the exported policy.bin, evaluated as `policy_int8` (Int8BoardController).
-    `cfg.eval.tasks = "tank"`: the whole-tank evaluation (module docstring)."""
+    `cfg.eval.tasks = "tank"`: the whole-tank evaluation (module docstring). progress: called
+    with the document so far after each condition and controller (e.g. to save it)."""
     tank = cfg.eval.tasks == "tank"
     ctrls = [PolicyController(ppo)] if ppo is not None else []
     if int8_blob is not None:
@@ -200,6 +202,8 @@ def evaluate_all(ppo, cfg: TrainConfig, dataset_path=None, log=print, controller
             extra = f", abnormal {s['abnormal_rate']:.2f}" if tank else ""
             log(f"evaluate [{name}] {c.name}: e_pos {s['e_pos_mean']:.3f} m, success {s['success_rate']:.2f}, "
                 f"COT {s['cot_mean']}{extra}")
+            if progress is not None:
+                progress(out)
     if tank and "" in cfg.eval.flows:
         _cot_changes(out, kept, cfg)
     return out
@@ -261,6 +265,9 @@ def main(argv=None) -> int:
     parser.add_argument("--tasks", choices=("train", "tank"), help="override eval.tasks (tank: the whole tank, per class)")
     parser.add_argument("--episodes-per-class", type=int, help="override eval.episodes_per_class")
     parser.add_argument("--flows", help="override eval.flows: FlowSpec strings separated by ';' ('' = still water)")
+    parser.add_argument("--controllers", help="keep only these controllers (comma-separated names)")
+    parser.add_argument("--partial", metavar="FILE", help="write the document so far to FILE after each condition and "
+                                                          "controller (a long run keeps what it has finished)")
     parser.add_argument("--json", action="store_true", help="the result document on stdout")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
@@ -277,6 +284,13 @@ def main(argv=None) -> int:
         from dataclasses import replace
 
         names = tuple(c.name for c in ctrls) + (("fixed_gait", "pid") if args.dataset else ())
+        if args.controllers:
+            keep = tuple(x.strip() for x in args.controllers.split(","))
+            unknown = sorted(set(keep) - set(names))
+            if unknown:
+                raise PdfsError(f"--controllers names {', '.join(unknown)}, which is not evaluated here",
+                                hint=f"choose from {', '.join(names)}")
+            names = keep
         ev = replace(cfg.eval, controllers=names)
         if args.tasks:
             ev = replace(ev, tasks=args.tasks)
@@ -288,7 +302,11 @@ def main(argv=None) -> int:
         if args.dataset and not Path(args.dataset).is_file():
             raise PdfsError(f"--dataset {args.dataset} does not exist", hint="a run's dataset.npz (pdfs train dataset)")
         log = (lambda line: print(line, file=sys.stderr)) if args.json else print
-        res = evaluate_all(None, cfg, dataset_path=args.dataset, log=log, controllers=ctrls)
+        def save(doc):
+            Path(args.partial).write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+
+        res = evaluate_all(None, cfg, dataset_path=args.dataset, log=log, controllers=ctrls,
+                           progress=save if args.partial else None)
     except PdfsError as exc:
         print(exc.render("evaluate"), file=sys.stderr)
         return exc.exit_code
