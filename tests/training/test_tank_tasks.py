@@ -181,3 +181,20 @@ def test_obs_v1_expresses_the_whole_tank_within_its_tank_ranges():
     assert calibration.task_ranges({"distribution": "tank"}) is RANGES_TANK and calibration.task_ranges(None) is RANGES
     obs = calibration.sample_obs_v1(4000, np_rng(0, "t"), RANGES_TANK)
     assert obs[:, 0].min() < -2.5 and obs[:, 5].max() > 25.0
+
+
+def test_whole_tank_rewards_stay_finite_when_holding_station(random_surrogate):
+    """D_0 = 0 for station keeping: the progress and terminal error use max(D_0, d_ref_min)."""
+    import torch
+
+    from pdfs_train.envs.surrogate_env import SurrogateVecEnv
+
+    env = SurrogateVecEnv(random_surrogate, 16, tank_task(class_weights={"station": 1.0, "near_slow": 1.0}), seed=2)
+    env.reset_tensor()
+    g = torch.Generator().manual_seed(0)
+    for _ in range(80):
+        _, rew, *_ = env.step_tensor(2 * torch.rand(16, 3, generator=g) - 1)
+        assert torch.isfinite(rew).all()
+    eps = env.pop_episodes()
+    assert eps and all(np.isfinite(e["return"]) for e in eps)
+    assert any(e["d0"] == 0.0 for e in eps)
