@@ -167,3 +167,23 @@ def test_evaluate_cli_refuses_a_controller_it_does_not_run(capsys):
     assert main(["--config", "quick", "--blob", f"policy_int8={blob}", "--controllers", "pid", "--tasks", "tank"]) != 0
     err = capsys.readouterr().err
     assert "pid" in err and "policy_int8" in err and len(err.strip().splitlines()) <= 2
+
+
+def test_cot_change_of_runs_made_apart_is_the_same_as_together():
+    from pdfs_train.evaluate import cot_changes
+    from pdfs_train.report_md import _merge_evaluations
+
+    def doc(cond, cots):
+        recs = [{"task_class": i % 5, "cot": c} for i, c in enumerate(cots)]
+        by_class = {n: {} for n in ("ahead", "beside", "behind", "near_slow", "station")}
+        return {"seed": 10000, "episodes": len(cots), "tasks": "tank",
+                "conditions": {cond: {"policy": {"records": recs, "by_class": by_class}}}}
+
+    merged = _merge_evaluations([doc("still", [2.0] * 10), doc("lateral=0.2", [2.2] * 5 + [None] * 5)])
+    m = merged["conditions"]["lateral=0.2"]["policy"]
+    assert m["cot_change_vs_still"] == pytest.approx(0.1) and m["cot_pairs"] == 5
+    assert m["by_class"]["ahead"]["cot_change_vs_still"] == pytest.approx(0.1)
+    assert "cot_change_vs_still" not in merged["conditions"]["still"]["policy"]
+    cot_changes({"conditions": {"jet=3:1.5": {}}})           # no still water: nothing to do
+    with pytest.raises(SystemExit, match="not of the same tasks"):
+        _merge_evaluations([doc("still", [2.0] * 10), doc("lateral=0.2", [2.0] * 5)])

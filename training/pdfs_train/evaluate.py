@@ -193,6 +193,7 @@ def evaluate_all(ppo, cfg: TrainConfig, dataset_path=None, log=print, controller
             if tank:
                 recs = run_tank_trials(c, task, tasks, flow, seed)
                 s = summarize_tank(recs, cfg)
+                s["records"] = [compact_record(r) for r in recs]
                 kept[(name, c.name)] = recs
             else:
                 recs = run_trials(c, cfg, flow, cfg.eval.episodes, seed)
@@ -207,6 +208,26 @@ def evaluate_all(ppo, cfg: TrainConfig, dataset_path=None, log=print, controller
     if tank and "" in cfg.eval.flows:
         _cot_changes(out, kept, cfg)
     return out
+
+
+def compact_record(r: dict) -> dict:
+    """What a whole-tank trial keeps in the document (in task order: records of two runs of the
+    same evaluation pair by position, `cot_changes`)."""
+    return {"task_class": r.get("task_class"), "e_pos": r["e_pos"], "success": r["success"], "cot": r["cot"],
+            "horizon": r["horizon"], "d0": r["d0"], "flags": {k: v for k, v in r["flags"].items() if k != "chatter_fraction"},
+            "gust_recovery": r.get("gust_recovery", [])}
+
+
+def cot_changes(doc: dict) -> None:
+    """Fills in each perturbed condition's COT change against still water, overall and per
+    class, from the documents' `records` (e.g. after merging runs made apart)."""
+    conds = doc["conditions"]
+    if "still" not in conds:
+        return
+    kept = {(cond, ctrl): m["records"] for cond, ctrls in conds.items() for ctrl, m in ctrls.items()
+            if "records" in m and (cond == "still" or ctrl in conds["still"])}
+    kept = {k: v for k, v in kept.items() if ("still", k[1]) in kept}
+    _cot_changes(doc, kept, None)
 
 
 def _cot_changes(out: dict, kept: dict, cfg: TrainConfig) -> None:

@@ -122,8 +122,14 @@ def _merge_evaluations(docs: list[dict]) -> dict:
     out = dict(docs[0])
     out["conditions"] = {}
     for d in docs:
+        if (d.get("seed"), d.get("episodes"), d.get("tasks")) != (out.get("seed"), out.get("episodes"), out.get("tasks")):
+            raise SystemExit("report_md: the evaluation documents are not of the same tasks (seed, episodes, tasks differ)")
         for cond, ctrls in d["conditions"].items():
             out["conditions"].setdefault(cond, {}).update(ctrls)
+    if out.get("tasks") == "tank":
+        from pdfs_train.evaluate import cot_changes
+
+        cot_changes(out)
     return out
 
 
