@@ -83,6 +83,11 @@ class SurrogateConfig:
     """horizons K (cycles) for the Drift(K) rollout metric"""
     global_baselines: bool = True
     """also train the global MLP and global residual MLP over all modes (ablation)"""
+    lr_schedule: str = "constant"
+    """`constant` (the paper's Adam at lr) or `cosine` (lr annealed to 0 over max_epochs of
+    each network's own mini-batches; early stopping still ends a network sooner)"""
+    threads: int = 1
+    """torch intra-op threads of the surrogate fit alone (the other stages keep torch_threads)"""
 
 
 @dataclass
@@ -376,6 +381,10 @@ def _check(c: TrainConfig) -> None:
     need(s.batch_size >= 1 and s.patience >= 1 and s.max_epochs >= 1,
          "surrogate.batch_size, patience and max_epochs must be >= 1")
     need(0 < s.mode_tol < 1, "surrogate.mode_tol must be in (0, 1) (act_v1 units)")
+    need(s.lr > 0, "surrogate.lr must be > 0")
+    need(s.lr_schedule in ("constant", "cosine"),
+         f"surrogate.lr_schedule must be 'constant' or 'cosine', got '{s.lr_schedule}'")
+    need(s.threads >= 1, "surrogate.threads must be >= 1")
     for name in ("ppo", "ppo_refine"):
         p: PPOConfig = getattr(c, name)
         need(p.num_envs >= 1 and p.num_steps >= 1, f"{name}.num_envs and num_steps must be >= 1")
