@@ -72,6 +72,7 @@ class Run:
         self.report.setdefault("artifacts", {})
         self.report["config"] = cfg.to_dict()
         self.report["git_rev"] = git_rev()
+        self.pending: list = []   # (stage, what, submitted at, pool handle): see join_pending
 
     def path(self, name: str) -> Path:
         return self.out / name
@@ -123,35 +124,87 @@ def stage_dataset(run: Run) -> dict:
 
 
 def stage_surrogate(run: Run) -> dict:
+    """The partitioned surrogate (what the next stages read), its three experts fitted as one
+    stacked model; the global baselines (ablation, `surrogate.global_baselines`) go to the pool
+    as one task (`train.fit_baselines`) that runs beside the next stages on a second worker and
+    is gathered at the end of the run (`join_pending`); with one worker it runs there too."""
     import torch
 
     from pdfs_train.dataset import Dataset
-    from pdfs_train.surrogate.train import MODEL_KINDS, report, train_all
+    from pdfs_train.surrogate.train import fit_baselines, report, train_all
 
     t0 = time.perf_counter()
+    scfg = run.cfg.surrogate
     ds = Dataset.load(run.need("dataset.npz", "dataset"))
-    kinds = MODEL_KINDS if run.cfg.surrogate.global_baselines else ("partitioned",)
-    models, fits = train_all(ds, run.cfg.surrogate, run.cfg.seed, kinds=kinds, log=run.log)
-    for kind, m in models.items():
-        m.meta["s0"] = ds.s0.tolist()
-        m.meta["config"] = run.cfg.to_dict()
-        name = "surrogate.pt" if kind == "partitioned" else f"surrogate_{kind}.pt"
-        m.save(run.path(name))
-        run.artifact(name)
-    acc = report(models, ds, run.cfg.surrogate)
+    meta = {"s0": ds.s0.tolist(), "config": run.cfg.to_dict()}
+    if scfg.global_baselines:
+        run.pending.append(("surrogate", "baselines", time.perf_counter(),
+                            run.pool.submit(fit_baselines, (ds, scfg, run.cfg.seed, meta))))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(scfg.threads)
+    try:
+        models, fits = train_all(ds, scfg, run.cfg.seed, kinds=("partitioned",), log=run.log)
+    finally:
+        torch.set_num_threads(threads)
+    models["partitioned"].meta.update(meta)
+    models["partitioned"].save(run.path("surrogate.pt"))
+    run.artifact("surrogate.pt")
+    res = {"summary": {}, "detail": {}}
+    _surrogate_figures(run, res, report(models, ds, scfg), fits)
+    res["seconds"] = round(time.perf_counter() - t0, 2)
+    if scfg.global_baselines:
+        res["baselines"] = {"pending": True}
+    del torch
+    return res
+
+
+def _surrogate_figures(run: Run, res: dict, acc: dict, fits: dict) -> None:
+    """Merges the figures of some kinds into the surrogate stage's `res` and its curves file."""
     for kind in acc:
         acc[kind]["fit"] = {k: {kk: vv for kk, vv in v.items() if kk != "history"} for k, v in fits[kind].items()}
-    curves = {kind: {k: v["history"] for k, v in fits[kind].items()} for kind in fits}
-    (run.path("surrogate_curves.json")).write_text(json.dumps(_jsonable(curves)))
+        res["detail"][kind] = acc[kind]
+        res["summary"][kind] = {
+            "r2_train": {m: acc[kind]["train"][m]["r2"] for m in ("const", "up", "down", "all")},
+            "r2_test": {m: acc[kind]["test"][m]["r2"] for m in ("const", "up", "down", "all")},
+            "mae_test": {m: acc[kind]["test"][m]["mae"] for m in ("const", "up", "down", "all")},
+            "drift_test": {k: {"pos_m": v["pos_m"], "yaw_deg": v["yaw_deg"], "state_z": v["state_z"]}
+                           for k, v in acc[kind]["drift_test"].items()}}
+    path = run.path("surrogate_curves.json")
+    curves = json.loads(path.read_text()) if path.exists() and "partitioned" not in fits else {}
+    curves.update({kind: {k: v["history"] for k, v in fits[kind].items()} for kind in fits})
+    path.write_text(json.dumps(_jsonable(curves)))
     run.artifact("surrogate_curves.json")
-    summary = {kind: {"r2_train": {m: acc[kind]["train"][m]["r2"] for m in ("const", "up", "down", "all")},
-                      "r2_test": {m: acc[kind]["test"][m]["r2"] for m in ("const", "up", "down", "all")},
-                      "mae_test": {m: acc[kind]["test"][m]["mae"] for m in ("const", "up", "down", "all")},
-                      "drift_test": {k: {"pos_m": v["pos_m"], "yaw_deg": v["yaw_deg"], "state_z": v["state_z"]}
-                                     for k, v in acc[kind]["drift_test"].items()}}
-               for kind in acc}
-    del torch
-    return {"summary": summary, "detail": acc, "seconds": round(time.perf_counter() - t0, 2)}
+
+
+def _join_surrogate_baselines(run: Run, res: dict, t_submit: float) -> None:
+    import torch
+
+    from pdfs_train.surrogate.train import BASELINE_KINDS
+
+    st = run.report["stages"]["surrogate"]
+    for kind in BASELINE_KINDS:
+        name = f"surrogate_{kind}.pt"
+        torch.save(res["state"][kind], run.path(name))
+        run.artifact(name)
+    _surrogate_figures(run, st, res["acc"], res["fits"])
+    st["baselines"] = {"kinds": list(BASELINE_KINDS), "fit_s": res["seconds"],
+                       "gathered_after_s": round(time.perf_counter() - t_submit, 2),
+                       "where": f"a {run.pool.kind} task beside the stages after the surrogate"}
+
+
+def join_pending(run: Run) -> None:
+    """Gathers the tasks that ran beside the stages (the surrogate's global baselines) and
+    merges their figures into the report."""
+    from pdfs_train import tblog
+
+    while run.pending:
+        stage, what, t_submit, handle = run.pending.pop(0)
+        run.log(f"== gathering the {stage} stage's {what}")
+        res = run.pool.result(handle)
+        if (stage, what) == ("surrogate", "baselines"):
+            _join_surrogate_baselines(run, res, t_submit)
+            tblog.write_stage(run.out, "surrogate", run.report["stages"]["surrogate"], run.path("surrogate_curves.json"))
+        run.save()
 
 
 def _make_ppo(cfg: TrainConfig):
@@ -439,4 +492,5 @@ def run_stage(stage: str, cfg: TrainConfig, out, log=print, pool=None) -> dict:
         ran.append(s)
         run.report["stages_run"] = ran
         run.save()
+    join_pending(run)
     return run.report

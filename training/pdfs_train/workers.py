@@ -2,7 +2,8 @@
 
 A pool has `imap_unordered(fn, jobs)`: `jobs` is a list of (key, args), each `fn(*args)` a
 pure function of its arguments (its own seeds inside), and it yields (key, result) as results
-come in. The results do not depend on the pool, only their order does; callers put them in
+come in; and `submit(fn, args)` / `result(handle)` for one such task that runs beside the
+caller's own work (on a Ray worker; in the serial pool, when its result is asked for). The results do not depend on the pool, only their order does; callers put them in
 place by key.
 
   SerialPool()                          in this process, in order (no Ray needed)
@@ -46,6 +47,15 @@ class SerialPool:
     def imap_unordered(self, fn, jobs):
         for key, args in jobs:
             yield key, fn(*args)
+
+    def submit(self, fn, args):
+        """One task to run beside the caller's work; `result` returns what fn(*args) returns.
+        Here it runs when its result is asked for."""
+        return (fn, args)
+
+    def result(self, handle):
+        fn, args = handle
+        return fn(*args)
 
     def hosts(self, cls, args_list):
         """Long-lived objects (one per args), called with `call`: here, in this process."""
@@ -129,6 +139,19 @@ class RayPool:
             for ref in running:
                 ray.cancel(ref, force=True)
             raise
+
+    def submit(self, fn, args):
+        """One task on a Ray worker (one CPU), started now; `result` waits for it."""
+        remote = self._ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(fn)
+        return remote.remote(*args)
+
+    def result(self, handle):
+        ray = self._ray
+        try:
+            return ray.get(handle)
+        except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError) as exc:
+            raise WorkersError(f"the worker process running a task died {MAX_RETRIES + 1} times ({type(exc).__name__})",
+                               hint="its log is under /tmp/ray/session_latest/logs on that machine") from None
 
     def hosts(self, cls, args_list):
         """One Ray actor per args (one CPU each), called with `call`; at most `workers` of them
