@@ -48,6 +48,7 @@ SPEED_VARIANTS = {
     "stacked_b512_t2": (True, 2, {"batch_size": 512}),
 }
 ACCURACY_VARIANTS = {
+    "preset": (True, 1, {}),
     "today": (False, 1, {"lr_schedule": "constant", "batch_size": 64, "lr": 1e-3, "patience": 30, "max_epochs": 300}),
     "stacked_today": (True, 2, {"lr_schedule": "constant", "batch_size": 64, "lr": 1e-3, "patience": 30,
                                 "max_epochs": 300}),

@@ -440,11 +440,17 @@ trials start after it (evaluation trials all start at 0)."""
 
 
 def full_config() -> TrainConfig:
-    """What produced the shipped policy (about an hour on a shared 2-core machine)."""
+    """What produced the shipped policy (about an hour on a shared 2-core machine), except the
+    surrogate's schedule: since issue 15 mini-batches of 256 at lr 2e-3 (the paper's 1e-3 at 64,
+    scaled by the square root of the batch ratio) annealed to 0 by a cosine over at most 60
+    epochs, patience 15, instead of constant 1e-3 at 64 for up to 300 epochs with patience 30
+    (119-252 epochs per network): about 9 times fewer optimiser steps and 3-4 times fewer rows
+    seen, at the same accuracy per mode within noise (docs/results.md section 1,
+    bench/surrogate_fit_speed.py)."""
     return TrainConfig(
         name="full",
         dataset=DatasetConfig(n_episodes=960, cycles_per_episode=48, n_fish=32, flow_fraction=0.25),
-        surrogate=SurrogateConfig(max_epochs=300),
+        surrogate=SurrogateConfig(batch_size=256, lr=2e-3, lr_schedule="cosine", max_epochs=60, patience=15),
         ppo=PPOConfig.surrogate(total_steps=3_000_000),
         ppo_refine=PPOConfig.cfd(num_envs=16, num_steps=32),
         refine=RefineConfig(rounds=8, k_surrogate_iters=2, plant_steps=4096, flows=REFINE_FLOWS),
