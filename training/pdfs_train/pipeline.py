@@ -441,18 +441,59 @@ def stage_export(run: Run) -> dict:
     return {"export": rep}
 
 
-def stage_evaluate(run: Run) -> dict:
+def evaluate_condition(cfg_dict: dict, policy: bytes, dataset: bytes | None, int8_blob: bytes | None,
+                       flow: str) -> dict:
+    """One evaluation condition (`evaluate.evaluate_all` with eval.flows = (flow,)): a pure
+    function of its arguments (the bytes of the policy checkpoint, the dataset and the int8
+    blob: a worker needs no shared disk), so that the conditions run as independent pool tasks
+    and give what one process gives."""
+    import dataclasses
+    import io
+    import tempfile
+
     import torch
 
     from pdfs_train.evaluate import evaluate_all
 
     torch.set_num_threads(1)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    cfg = TrainConfig.from_dict(cfg_dict)
+    cfg = dataclasses.replace(cfg, eval=dataclasses.replace(cfg.eval, flows=(flow,)))
+    ppo = _make_ppo(cfg)
+    ppo.load_checkpoint_dict(torch.load(io.BytesIO(policy), map_location="cpu", weights_only=False))
+    with tempfile.TemporaryDirectory() as tmp:
+        blob = ds = None
+        if int8_blob is not None:
+            blob = Path(tmp) / "policy.bin"
+            blob.write_bytes(int8_blob)
+        if dataset is not None:
+            ds = Path(tmp) / "dataset.npz"
+            ds.write_bytes(dataset)
+        return evaluate_all(ppo, cfg, dataset_path=ds, log=lambda *_: None, int8_blob=blob)
+
+
+def stage_evaluate(run: Run) -> dict:
+    """The evaluation's conditions (flows) as independent tasks on the pool (`--workers 2`:
+    two at once); the figures are the same on any number of workers (one task per condition,
+    each with the evaluation's own seed, as `evaluate_all` runs them one after another)."""
     name = "policy_refine.pt" if run.path("policy_refine.pt").exists() else "policy_pretrain.pt"
-    ppo = load_policy(run, name, "refine")
+    policy = run.need(name, "refine").read_bytes()
+    load_policy(run, name, "refine")                 # the checkpoint is one: fail here, not in a task
     ds = run.path("dataset.npz")
     int8 = run.path("export") / "policy.bin"  # run by the int8 reference: the board's arithmetic
-    res = evaluate_all(ppo, run.cfg, dataset_path=ds if ds.exists() else None, log=run.log,
-                       int8_blob=int8 if int8.exists() else None)
+    jobs = [(flow, (run.cfg.to_dict(), policy, ds.read_bytes() if ds.exists() else None,
+                    int8.read_bytes() if int8.exists() else None, flow)) for flow in run.cfg.eval.flows]
+    got = dict(run.pool.imap_unordered(evaluate_condition, jobs))
+    res = None
+    for flow in run.cfg.eval.flows:
+        part = got[flow]
+        if res is None:
+            res = {k: v for k, v in part.items() if k != "conditions"} | {"conditions": {}}
+        res["conditions"].update(part["conditions"])
+        for cname, s in part["conditions"].items():
+            for ctrl, f in s.items():
+                run.log(f"evaluate [{cname}] {ctrl}: e_pos {f['e_pos_mean']:.3f} m, success {f['success_rate']:.2f}, "
+                        f"COT {f['cot_mean']}")
     res["policy"] = name
     return res
 
