@@ -35,8 +35,8 @@ STAGES = ("dataset", "surrogate", "pretrain", "refine", "export", "evaluate", "p
 @click.option("--seeds", default=None, metavar="N|A-B",
               help="with `all`: train seeds 0..N-1 (or A..B) on one dataset and surrogate, export the best")
 @click.option("--workers", type=int, default=None, metavar="W",
-              help="Ray workers for the seeds, the dataset's episodes and the plant shards (default: every CPU; 1: no "
-                   "Ray)")
+              help="Ray workers for the seeds, the dataset's episodes, the surrogate's baselines, the plant shards "
+                   "and the evaluation's conditions (default: every CPU; 1: no Ray)")
 @click.option("--ray", default=None, metavar="ADDRESS", help="join the Ray cluster at HOST:PORT (`ray start --head`)")
 @click.option("--resume", is_flag=True, help="with --seeds: keep the seeds already finished in DIR")
 def command(**params) -> int:
@@ -59,9 +59,10 @@ def run(args) -> int:
         raise PdfsError("--seed and --seeds together", hint="--seeds A-A trains the one seed A")
     if args.resume and not multi:
         raise PdfsError("--resume goes with --seeds", hint="pdfs train all --seeds N --out DIR --resume")
-    if (args.workers is not None or args.ray) and args.stage not in ("all", "dataset", "refine"):
-        raise PdfsError(f"--workers and --ray split the dataset, the plant shards and the seeds, not `{args.stage}`",
-                        hint="use them with `pdfs train all`, `dataset` or `refine`")
+    if (args.workers is not None or args.ray) and args.stage not in ("all", "dataset", "surrogate", "refine", "evaluate"):
+        raise PdfsError(f"--workers and --ray split the dataset, the surrogate's baselines, the plant shards, "
+                        f"the evaluation's conditions and the seeds, not `{args.stage}`",
+                        hint="use them with `pdfs train all`, `dataset`, `surrogate`, `refine` or `evaluate`")
     try:
         import torch  # noqa: F401
     except ImportError:
