@@ -81,3 +81,16 @@ def test_cosine_factor_and_bad_schedule():
     assert lr_factor("constant", 7, 10) == 1.0
     with pytest.raises(ValueError, match="lr_schedule"):
         lr_factor("step", 0, 10)
+
+
+def test_same_seed_same_weights_with_dropout():
+    cfg = SurrogateConfig(hidden=16, depth=2, dropout=0.1, batch_size=16, max_epochs=2, patience=10)
+    sets = [_data(90, 9), _data(60, 10)]
+
+    def once():
+        torch.manual_seed(1234)          # the dropout stream (train_all seeds it from the run's seed)
+        return fit_stacked([_task(f"n{i}", *d, seed=50 + i, residual=True) for i, d in enumerate(sets)], cfg)
+
+    a, b = once(), once()
+    for fa, fb in zip(a, b):
+        assert torch.equal(_params(fa.net), _params(fb.net))
