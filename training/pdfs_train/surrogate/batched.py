@@ -85,8 +85,12 @@ class _Stack:
         self.res = torch.tensor([1.0 if n.blocks[0].residual else 0.0 for n in nets]).view(-1, 1, 1)
         self.H = self.p["w_in"].shape[2]
 
-    def forward(self, x: torch.Tensor, dropout: float, training: bool) -> torch.Tensor:
-        p = self.p
+    def forward(self, x: torch.Tensor, dropout: float, training: bool, j: int | None = None) -> torch.Tensor:
+        """x (K, B, d_in) through every network of the stack, or (1, B, d_in) through the
+        network at position j alone."""
+        sel = slice(None) if j is None else slice(j, j + 1)
+        p = {k: v[sel] for k, v in self.p.items()}
+        res = self.res[sel]
         h = torch.baddbmm(p["b_in"], x, p["w_in"])
         for i in range(self.depth):
             y = torch.baddbmm(p[f"b{i}"], h, p[f"w{i}"])
@@ -94,7 +98,7 @@ class _Stack:
             y = torch.nn.functional.silu(torch.addcmul(p[f"be{i}"], y, p[f"g{i}"]))
             if dropout > 0 and training:
                 y = torch.nn.functional.dropout(y, dropout, True)
-            h = y + h * self.res
+            h = y + h * res
         return torch.baddbmm(p["b_out"], h, p["w_out"])
 
     @torch.no_grad()
@@ -215,12 +219,7 @@ def fit_stacked(tasks: list[StackTask], cfg, log=None, max_steps: int | None = N
         for j in ended:
             k = active[j]
             with torch.no_grad():
-                sub = {kk: v.detach()[j:j + 1] for kk, v in stack.p.items()}
-                saved, stack.p = stack.p, sub
-                res, stack.res = stack.res, stack.res[j:j + 1]
-                pv = stack.forward(tasks[k].xv[None], cfg.dropout, False)[0]
-                stack.p, stack.res = saved, res
-                e = pv - tasks[k].yv
+                e = stack.forward(tasks[k].xv[None], cfg.dropout, False, j=j)[0] - tasks[k].yv
                 vl = float(cfg.loss_mse_weight * e.pow(2).sum(-1).mean() + cfg.loss_mae_weight * e.abs().sum(-1).mean())
             hist[k].append((run_loss[k] / run_cnt[k], vl))
             done_epochs[k] = epoch[k]
