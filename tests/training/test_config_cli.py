@@ -19,7 +19,16 @@ def test_presets_are_table3_and_round_trip():
     assert (c.batch_size, c.minibatch_size, c.lr, c.clip_coef, c.ent_coef, c.gamma, c.gae_lambda, c.vf_coef) == \
         (512, 32, 1e-4, 0.15, 0.005, 0.995, 0.95, 0.5)
     sc = f.surrogate
-    assert (sc.depth, sc.hidden, sc.dropout, sc.lr, sc.weight_decay, sc.batch_size, sc.patience) == (3, 256, 0.1, 1e-3, 1e-5, 64, 30)
+    # Table 1's network in the full preset; the paper's schedule is the dataclass default, the
+    # full preset's the faster one of issue 15 (docs/results.md section 1)
+    assert (sc.depth, sc.hidden, sc.dropout, sc.weight_decay) == (3, 256, 0.1, 1e-5)
+    from pdfs_train.config import SurrogateConfig
+
+    d = SurrogateConfig()
+    assert (d.depth, d.hidden, d.dropout, d.lr, d.weight_decay, d.batch_size, d.patience, d.lr_schedule) == \
+        (3, 256, 0.1, 1e-3, 1e-5, 64, 30, "constant")
+    assert (sc.lr, sc.batch_size, sc.lr_schedule, sc.max_epochs, sc.patience, sc.threads) == \
+        (2e-3, 256, "cosine", 60, 15, 1)
 
 
 def test_config_files_json_and_toml(tmp_path):
