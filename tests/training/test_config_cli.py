@@ -49,6 +49,8 @@ def test_config_files_json_and_toml(tmp_path):
     ('{"refine": {"flows": []}}', "refine.flows must hold 1 to"),
     ('{"base": "quick", "refine": {"flows": ["", "", "", "", "", "", "", "", "lateral=0.2"]}}', "refine.flows must hold 1 to"),
     ('{"eval": {"flows": ["gust=0.2"]}}', "eval.flows: gust needs a mean inflow"),
+    ('{"surrogate": {"lr_schedule": "step"}}', "surrogate.lr_schedule must be 'constant' or 'cosine'"),
+    ('{"surrogate": {"threads": 0}}', "surrogate.threads must be >= 1"),
 ])
 def test_bad_config_files_name_the_field(tmp_path, text, msg):
     p = tmp_path / "c.json"
