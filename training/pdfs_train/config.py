@@ -444,9 +444,10 @@ def full_config() -> TrainConfig:
     surrogate's schedule: since issue 15 mini-batches of 256 at lr 2e-3 (the paper's 1e-3 at 64,
     scaled by the square root of the batch ratio) annealed to 0 by a cosine over at most 60
     epochs, patience 15, instead of constant 1e-3 at 64 for up to 300 epochs with patience 30
-    (119-252 epochs per network): about 9 times fewer optimiser steps and 3-4 times fewer rows
-    seen, at the same accuracy per mode within noise (docs/results.md section 1,
-    bench/surrogate_fit_speed.py)."""
+    (119-252 epochs per network): about 9 times fewer optimiser steps and 2.8 times fewer rows
+    seen by the experts; test R^2 per mode within 0.001 of the old fit's and Drift(K) lower
+    (docs/results.md section 1, measured across the two plants' datasets; the same-dataset
+    comparison, bench/surrogate_fit_speed.py --accuracy today, is still to be read)."""
     return TrainConfig(
         name="full",
         dataset=DatasetConfig(n_episodes=960, cycles_per_episode=48, n_fish=32, flow_fraction=0.25),
