@@ -445,9 +445,8 @@ def full_config() -> TrainConfig:
     scaled by the square root of the batch ratio) annealed to 0 by a cosine over at most 60
     epochs, patience 15, instead of constant 1e-3 at 64 for up to 300 epochs with patience 30
     (119-252 epochs per network): about 9 times fewer optimiser steps and 2.8 times fewer rows
-    seen by the experts; test R^2 per mode within 0.001 of the old fit's and Drift(K) lower
-    (docs/results.md section 1, measured across the two plants' datasets; the same-dataset
-    comparison, bench/surrogate_fit_speed.py --accuracy today, is still to be read)."""
+    seen by the experts; on the same dataset test R^2 per mode within 0.001 of the old fit's,
+    MAE within 0.006, Drift(K) lower at every K (docs/results.md section 1)."""
     return TrainConfig(
         name="full",
         dataset=DatasetConfig(n_episodes=960, cycles_per_episode=48, n_fish=32, flow_fraction=0.25),
