@@ -83,6 +83,11 @@ class SurrogateConfig:
     """horizons K (cycles) for the Drift(K) rollout metric"""
     global_baselines: bool = True
     """also train the global MLP and global residual MLP over all modes (ablation)"""
+    lr_schedule: str = "constant"
+    """`constant` (the paper's Adam at lr) or `cosine` (lr annealed to 0 over max_epochs of
+    each network's own mini-batches; early stopping still ends a network sooner)"""
+    threads: int = 1
+    """torch intra-op threads of the surrogate fit alone (the other stages keep torch_threads)"""
 
 
 @dataclass
@@ -435,6 +440,10 @@ def _check(c: TrainConfig) -> None:
     need(s.batch_size >= 1 and s.patience >= 1 and s.max_epochs >= 1,
          "surrogate.batch_size, patience and max_epochs must be >= 1")
     need(0 < s.mode_tol < 1, "surrogate.mode_tol must be in (0, 1) (act_v1 units)")
+    need(s.lr > 0, "surrogate.lr must be > 0")
+    need(s.lr_schedule in ("constant", "cosine"),
+         f"surrogate.lr_schedule must be 'constant' or 'cosine', got '{s.lr_schedule}'")
+    need(s.threads >= 1, "surrogate.threads must be >= 1")
     for name in ("ppo", "ppo_refine"):
         p: PPOConfig = getattr(c, name)
         need(p.num_envs >= 1 and p.num_steps >= 1, f"{name}.num_envs and num_steps must be >= 1")
@@ -512,11 +521,17 @@ trials start after it (evaluation trials all start at 0)."""
 
 
 def full_config() -> TrainConfig:
-    """What produced the shipped policy (about an hour on a shared 2-core machine)."""
+    """What produced the shipped policy (about an hour on a shared 2-core machine), except the
+    surrogate's schedule: since issue 15 mini-batches of 256 at lr 2e-3 (the paper's 1e-3 at 64,
+    scaled by the square root of the batch ratio) annealed to 0 by a cosine over at most 60
+    epochs, patience 15, instead of constant 1e-3 at 64 for up to 300 epochs with patience 30
+    (119-252 epochs per network): about 9 times fewer optimiser steps and 2.8 times fewer rows
+    seen by the experts; on the same dataset test R^2 per mode within 0.001 of the old fit's,
+    MAE within 0.006, Drift(K) lower at every K (docs/results.md section 1)."""
     return TrainConfig(
         name="full",
         dataset=DatasetConfig(n_episodes=960, cycles_per_episode=48, n_fish=32, flow_fraction=0.25),
-        surrogate=SurrogateConfig(max_epochs=300),
+        surrogate=SurrogateConfig(batch_size=256, lr=2e-3, lr_schedule="cosine", max_epochs=60, patience=15),
         ppo=PPOConfig.surrogate(total_steps=3_000_000),
         ppo_refine=PPOConfig.cfd(num_envs=16, num_steps=32),
         refine=RefineConfig(rounds=8, k_surrogate_iters=2, plant_steps=4096, flows=REFINE_FLOWS),
