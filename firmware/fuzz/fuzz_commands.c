@@ -232,6 +232,7 @@ static struct {
     uint64_t ms, uploads, boots, records; /* work: virtual ms, UPLOAD records, boots, records */
 } g_reach;
 static uint32_t g_uploads, g_resets, g_boots, g_records;
+static uint64_t g_torn_crc_passed; /* torn heads (a reset mid-frame) whose CRC-16 matched by chance */
 static int g_counting = 1;
 static int g_check_boot;
 static int g_trace; /* PDFS_FUZZ_TRACE=1: print every device frame (for reading one input) */
@@ -320,7 +321,18 @@ static void host_closed(int rc, const pdfs_frame_t *f)
 {
     const int torn = g_torn;
     g_torn = 0;
-    if (rc == 1) {
+    if (rc == 1 && torn) {
+        /* the head a reset cut off passed the CRC-16 by chance: cut on a COBS block boundary,
+         * its last two bytes happened to be the CRC of the rest (once in 65,536 such cuts; the
+         * fuzzer finds them, firmware/fuzz/regressions/). Not a frame the board sent: a host
+         * counts it as a bad message when its length or type is wrong for what it claims to be
+         * (protocol.md, Framing), and nothing of it is checked here */
+        g_torn_crc_passed++;
+        if (g_trace) {
+            fprintf(stderr, "t=%u ms  a torn head that passes the CRC (0x%02x, len %u)\n", fz_time_ms(),
+                    f->type, f->len);
+        }
+    } else if (rc == 1) {
         host_frame(f);
     } else if (!torn) { /* not the frame a reset cut off (ended by the boot's lone delimiter) */
         if (g_trace) {
@@ -693,6 +705,7 @@ static void print_reach(void)
     fprintf(stderr, "  flash policy active %llu, RX overflow %llu, TX dropped %llu, retries %llu\n",
             (unsigned long long)g_reach.policy_flash, (unsigned long long)g_reach.rx_overflow,
             (unsigned long long)g_reach.tx_dropped, (unsigned long long)g_reach.retried);
+    fprintf(stderr, "  torn frames passing the CRC %llu\n", (unsigned long long)g_torn_crc_passed);
     const double n = g_reach.inputs > 0u ? (double)g_reach.inputs : 1.0;
     fprintf(stderr, "  per input: %.1f records, %.0f virtual ms, %.2f uploads, %.2f boots\n",
             (double)g_reach.records / n, (double)g_reach.ms / n, (double)g_reach.uploads / n,

@@ -66,6 +66,21 @@ def test_seeds_match_a_real_boot_and_reach_trials_and_uploads(fuzz_dir):
     assert re.search(rf"of {n_seeds + 1} inputs", run.stderr)  # libFuzzer runs an empty input too
 
 
+def test_regressions_run_clean(fuzz_dir):
+    """firmware/fuzz/regressions/: inputs the campaigns found, each run from the boot snapshot
+    and from a real power-on. torn-head-passes-crc: a reset cuts a TELEMETRY frame on a COBS
+    block boundary where its last two bytes are the CRC-16 of the rest, so the torn head decodes
+    as a 1-byte TELEMETRY (found by bench/fuzz_speed.sh, 2026-12-18); the harness once took it
+    for a frame the board sent and aborted."""
+    regressions = ROOT / "firmware" / "fuzz" / "regressions"
+    run = subprocess.run([str(fuzz_dir / "bin" / "fuzz_commands"), "-runs=0", str(regressions)],
+                         cwd=fuzz_dir, env=dict(os.environ, PDFS_FUZZ_CHECK_BOOT="1"),
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    m = re.search(r"torn frames passing the CRC (\d+)", run.stderr)
+    assert m and int(m.group(1)) >= 1, run.stderr[-3000:]
+
+
 def test_both_targets_fuzz_briefly_without_finding(fuzz_dir):
     env = dict(os.environ, FUZZ_DIR=str(fuzz_dir))
     run = subprocess.run(["bash", str(SCRIPT), "5"], cwd=ROOT, env=env, capture_output=True, text=True,
