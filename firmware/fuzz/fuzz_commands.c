@@ -106,81 +106,97 @@ static uint16_t crc16(const uint8_t *p, size_t n)
     return c;
 }
 
+/* The host's decoder, a byte at a time (COBS undone as the bytes arrive, so no frame is
+ * copied twice; no memcpy or memchr, which ASan intercepts and checks on every call: a
+ * seventh of the run went there). A frame: up to PDFS_FRAME_MAX_ENCODED bytes before its
+ * delimiter (more: an overflow), whole COBS blocks, at least PDFS_FRAME_MIN_BODY decoded
+ * bytes, its CRC-16 right. */
 typedef struct {
-    uint8_t buf[PDFS_FRAME_MAX_ENCODED];
-    size_t n;
-    bool overflow;
+    uint8_t body[PDFS_FRAME_MAX_BODY];
+    size_t n;         /* encoded bytes since the last delimiter (at most MAX_ENCODED) */
+    size_t o;         /* decoded bytes in body */
+    unsigned left;    /* data bytes still to come in the current COBS block */
+    bool zero_due;    /* the block before ended in an implied zero (its code was not 0xFF) */
+    bool bad;         /* a block that does not fit the body */
+    bool overflow;    /* more than PDFS_FRAME_MAX_ENCODED bytes */
 } host_dec_t;
+
+/* a decoded frame: its payload points into the decoder (valid until its next byte) */
+typedef struct {
+    uint8_t ver, type, seq, len;
+    const uint8_t *payload;
+} host_frame_t;
 
 static bool host_mid_frame(const host_dec_t *d)
 {
     return d->n > 0u || d->overflow;
 }
 
+static void host_byte(host_dec_t *d, uint8_t c) /* c != 0 */
+{
+    if (d->n == PDFS_FRAME_MAX_ENCODED) {
+        d->overflow = true;
+        return;
+    }
+    d->n++;
+    if (d->left == 0u) { /* a code byte */
+        if (d->zero_due) {
+            if (d->o >= sizeof d->body) {
+                d->bad = true;
+            } else {
+                d->body[d->o++] = 0u;
+            }
+        }
+        d->left = (unsigned)c - 1u;
+        d->zero_due = c != 0xFFu;
+        return;
+    }
+    d->left--;
+    if (d->o >= sizeof d->body) {
+        d->bad = true;
+    } else {
+        d->body[d->o++] = c;
+    }
+}
+
 /* The delimiter: 1 a frame in *f, 0 nothing (an empty frame), -1 a frame that does not
  * decode (too long, COBS, length, CRC). */
-static int host_close(host_dec_t *d, pdfs_frame_t *f)
+static int host_close(host_dec_t *d, host_frame_t *f)
 {
-    const size_t n = d->n;
-    const bool overflow = d->overflow;
-    d->n = 0;
-    d->overflow = false;
+    const size_t n = d->n, o = d->o;
+    const bool overflow = d->overflow, broken = d->bad || d->left != 0u;
+    d->n = d->o = 0;
+    d->left = 0;
+    d->zero_due = d->bad = d->overflow = false;
     if (n == 0u && !overflow) {
         return 0;
     }
-    if (overflow) {
+    if (overflow || broken || o < PDFS_FRAME_MIN_BODY ||
+        crc16(d->body, o - 2u) != (uint16_t)(d->body[o - 2u] | d->body[o - 1u] << 8)) {
         return -1;
     }
-    uint8_t body[PDFS_FRAME_MAX_BODY];
-    size_t i = 0, o = 0;
-    while (i < n) {
-        const uint8_t code = d->buf[i++]; /* never 0: zeros end frames */
-        const size_t len = (size_t)code - 1u;
-        if (len > n - i || len > sizeof body - o) {
-            return -1;
-        }
-        memcpy(body + o, d->buf + i, len);
-        o += len;
-        i += len;
-        if (i < n && code != 0xFFu) {
-            if (o >= sizeof body) {
-                return -1;
-            }
-            body[o++] = 0u;
-        }
-    }
-    if (o < PDFS_FRAME_MIN_BODY || crc16(body, o - 2u) != (uint16_t)(body[o - 2u] | body[o - 1u] << 8)) {
-        return -1;
-    }
-    f->ver = body[0];
-    f->type = body[1];
-    f->seq = body[2];
+    f->ver = d->body[0];
+    f->type = d->body[1];
+    f->seq = d->body[2];
     f->len = (uint8_t)(o - 5u);
-    memcpy(f->payload, body + 3, o - 5u);
+    f->payload = d->body + 3;
     return 1;
 }
 
 /* n line bytes: on_close(result, frame) at every delimiter that ends a non-empty frame */
 static void host_feed(host_dec_t *d, const uint8_t *b, size_t n,
-                      void (*on_close)(int rc, const pdfs_frame_t *f))
+                      void (*on_close)(int rc, const host_frame_t *f))
 {
-    while (n > 0u) {
-        const uint8_t *zero = memchr(b, 0, n);
-        const size_t run = zero != NULL ? (size_t)(zero - b) : n;
-        const size_t room = sizeof d->buf - d->n;
-        memcpy(d->buf + d->n, b, run < room ? run : room);
-        d->n += run < room ? run : room;
-        d->overflow = d->overflow || run > room;
-        if (zero == NULL) {
-            return;
+    for (size_t j = 0; j < n; j++) {
+        if (b[j] != 0u) {
+            host_byte(d, b[j]);
+            continue;
         }
-        pdfs_frame_t f;
+        host_frame_t f;
         const int rc = host_close(d, &f);
         if (rc != 0) {
             on_close(rc, &f);
         }
-        b = zero + 1;
-        n -= run + 1u;
     }
 }
 
@@ -243,7 +259,7 @@ static void hash_byte(uint8_t b)
     g_out_len++;
 }
 
-static void host_frame(const pdfs_frame_t *f)
+static void host_frame(const host_frame_t *f)
 {
     if (g_trace) {
         fprintf(stderr, "t=%u ms  0x%02x seq %u len %u:", fz_time_ms(), f->type, f->seq, f->len);
@@ -317,7 +333,7 @@ static void host_frame(const pdfs_frame_t *f)
     }
 }
 
-static void host_closed(int rc, const pdfs_frame_t *f)
+static void host_closed(int rc, const host_frame_t *f)
 {
     const int torn = g_torn;
     g_torn = 0;
@@ -352,7 +368,7 @@ void fz_tx_sink(const uint8_t *b, size_t n)
     host_feed(&g_host, b, n, host_closed);
 }
 
-static void board_closed(int rc, const pdfs_frame_t *f)
+static void board_closed(int rc, const host_frame_t *f)
 {
     if (rc == 1) {
         g_received[f->type][f->seq] = g_input;

@@ -34,7 +34,23 @@ static inline uint32_t pdfs_sha256_rotr32_(uint32_t x, unsigned n)
     return (x >> n) | (x << (32u - n));
 }
 
-static inline void pdfs_sha256_compress_(uint32_t h[8], const uint8_t b[64])
+/* Built with AddressSanitizer (the fuzz targets, scripts/fuzz_firmware.sh), the compression
+ * is left uninstrumented: it reads only the context's own 64-byte block and its local
+ * schedule, at constant indices, so there is nothing for ASan to find in it; the caller's
+ * bytes are checked where pdfs_sha256_update copies them in. Instrumented, it was a tenth of
+ * fuzz_commands's time. Empty everywhere else (the board, the tests). */
+#if defined(__SANITIZE_ADDRESS__)
+#define PDFS_SHA256_NO_ASAN_ __attribute__((no_sanitize("address")))
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define PDFS_SHA256_NO_ASAN_ __attribute__((no_sanitize("address")))
+#endif
+#endif
+#ifndef PDFS_SHA256_NO_ASAN_
+#define PDFS_SHA256_NO_ASAN_
+#endif
+
+PDFS_SHA256_NO_ASAN_ static inline void pdfs_sha256_compress_(uint32_t h[8], const uint8_t b[64])
 {
     static const uint32_t K[64] = {
         0x428a2f98u, 0x71374491u, 0xb5c0fbcfu, 0xe9b5dba5u, 0x3956c25bu, 0x59f111f1u, 0x923f82a4u,
