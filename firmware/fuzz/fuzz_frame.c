@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "pdfs/cobs.h"
+#include "pdfs/crc.h"
 #include "pdfs/frame.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
@@ -24,6 +25,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         }
         if (rc == 1) {
             if (f.len > PDFS_FRAME_MAX_PAYLOAD) {
+                abort();
+            }
+            /* the CRC the frame keeps (the retry key) is its body's */
+            const uint8_t head[3] = {f.ver, f.type, f.seq};
+            if (pdfs_crc16_ccitt_update(pdfs_crc16_ccitt(head, 3u), f.payload, f.len) != f.crc) {
                 abort();
             }
             uint8_t wire[PDFS_FRAME_MAX_WIRE];

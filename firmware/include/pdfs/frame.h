@@ -34,7 +34,8 @@ typedef struct {
     uint8_t ver;
     uint8_t type;
     uint8_t seq;
-    uint8_t len; /* payload length */
+    uint8_t len;  /* payload length */
+    uint16_t crc; /* the body's CRC-16 as received, checked by the decoder (the retry key) */
     uint8_t payload[PDFS_FRAME_MAX_PAYLOAD];
 } pdfs_frame_t;
 

@@ -49,7 +49,9 @@ typedef struct {
 
 /* Whether frames of this type are remembered (commands with an effect and a reply). */
 bool pdfs_retry_remembered_type(uint8_t type);
-/* CRC-16 of a frame's body without its CRC field (the key of a slot). */
+/* CRC-16 of a frame's body without its CRC field (the key of a slot): f->crc, which
+ * pdfs_frame_decode sets (a frame built by hand must set it to pdfs_crc16_ccitt of its
+ * ver, type, seq and payload). */
 uint16_t pdfs_retry_key(const pdfs_frame_t *f);
 /* The slot of an earlier, equal frame handled within the window; NULL if f is new. */
 const pdfs_retry_slot_t *pdfs_retry_find(const pdfs_retry_cache_t *c, const pdfs_frame_t *f,

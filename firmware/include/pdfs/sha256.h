@@ -29,16 +29,12 @@ typedef struct {
     uint32_t fill;      /* bytes in block */
 } pdfs_sha256_t;
 
-static inline uint32_t pdfs_sha256_rotr32_(uint32_t x, unsigned n)
-{
-    return (x >> n) | (x << (32u - n));
-}
-
 /* Built with AddressSanitizer (the fuzz targets, scripts/fuzz_firmware.sh), the compression
  * is left uninstrumented: it reads only the context's own 64-byte block and its local
  * schedule, at constant indices, so there is nothing for ASan to find in it; the caller's
  * bytes are checked where pdfs_sha256_update copies them in. Instrumented, it was a tenth of
- * fuzz_commands's time. Empty everywhere else (the board, the tests). */
+ * fuzz_commands's time. The rotation carries it too, or it would not be inlined into the
+ * compression. Empty everywhere else (the board, the tests). */
 #if defined(__SANITIZE_ADDRESS__)
 #define PDFS_SHA256_NO_ASAN_ __attribute__((no_sanitize("address")))
 #elif defined(__has_feature)
@@ -49,6 +45,11 @@ static inline uint32_t pdfs_sha256_rotr32_(uint32_t x, unsigned n)
 #ifndef PDFS_SHA256_NO_ASAN_
 #define PDFS_SHA256_NO_ASAN_
 #endif
+
+PDFS_SHA256_NO_ASAN_ static inline uint32_t pdfs_sha256_rotr32_(uint32_t x, unsigned n)
+{
+    return (x >> n) | (x << (32u - n));
+}
 
 PDFS_SHA256_NO_ASAN_ static inline void pdfs_sha256_compress_(uint32_t h[8], const uint8_t b[64])
 {

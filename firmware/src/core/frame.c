@@ -26,6 +26,7 @@ int pdfs_frame_decode(const uint8_t *enc, size_t n, pdfs_frame_t *out)
     out->type = body[1];
     out->seq = body[2];
     out->len = (uint8_t)(blen - 5u);
+    out->crc = want;
     memcpy(out->payload, body + 3, blen - 5u);
     return 0;
 }

@@ -3,8 +3,6 @@
 
 #include <string.h>
 
-#include "pdfs/crc.h"
-
 bool pdfs_retry_remembered_type(uint8_t type)
 {
     switch (type) {
@@ -26,9 +24,9 @@ bool pdfs_retry_remembered_type(uint8_t type)
 
 uint16_t pdfs_retry_key(const pdfs_frame_t *f)
 {
-    const uint8_t head[3] = {f->ver, f->type, f->seq};
-    const uint16_t crc = pdfs_crc16_ccitt(head, sizeof head);
-    return pdfs_crc16_ccitt_update(crc, f->payload, f->len);
+    /* the CRC-16 of ver, type, seq and payload is the frame's own CRC, which the decoder
+     * checked and kept: no second pass over the payload (every POLICY_CHUNK is stored) */
+    return f->crc;
 }
 
 const pdfs_retry_slot_t *pdfs_retry_find(const pdfs_retry_cache_t *c, const pdfs_frame_t *f,
@@ -37,21 +35,11 @@ const pdfs_retry_slot_t *pdfs_retry_find(const pdfs_retry_cache_t *c, const pdfs
     if (!pdfs_retry_remembered_type(f->type)) {
         return NULL;
     }
-    /* the key (a CRC of the whole body) only once a slot matches the cheap fields: a new
-     * command (a new seq) almost never does, so most frames pay no CRC here */
-    bool have_key = false;
-    uint16_t key = 0u;
+    const uint16_t key = pdfs_retry_key(f);
     for (unsigned i = 0; i < PDFS_RETRY_SLOTS; i++) {
         const pdfs_retry_slot_t *s = &c->slot[i];
-        if (!s->used || s->type != f->type || s->seq != f->seq || s->len != f->len ||
-            (uint32_t)(now_us - s->t_us) > PDFS_RETRY_WINDOW_US) {
-            continue;
-        }
-        if (!have_key) {
-            key = pdfs_retry_key(f);
-            have_key = true;
-        }
-        if (s->crc == key) {
+        if (s->used && s->type == f->type && s->seq == f->seq && s->len == f->len &&
+            s->crc == key && (uint32_t)(now_us - s->t_us) <= PDFS_RETRY_WINDOW_US) {
             return s;
         }
     }
