@@ -16,6 +16,7 @@ mismatch, which shows the emulated CPU really runs the saturating kernel.
 from __future__ import annotations
 
 import json
+import os
 import platform
 import shutil
 import subprocess
@@ -41,7 +42,13 @@ def _qemu() -> str:
 def _under_qemu(cpu: str, int8_onnx, blob, n: int = QEMU_INPUTS) -> dict:
     cmd = [_qemu(), "-cpu", cpu, sys.executable, "-m", "pdfs_core.artifacts.ort_check", str(int8_onnx), str(blob),
            "-n", str(n), "--json"]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    # numpy's bundled OpenBLAS picks its kernels at import from what it sees of the CPU; on an
+    # AVX-512 AMD EPYC host it chose its Haswell kernels under `-cpu Nehalem` and numpy died at
+    # import with SIGILL (2026-12-24; not on the AVX2-only EPYC before). Its kernels are then
+    # named for the emulated model, as on such a machine; MLAS (onnxruntime's, what this checks)
+    # does its own detection from the emulated cpuid.
+    env = dict(os.environ, OPENBLAS_CORETYPE=cpu)
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
     assert lines, f"ort_check under qemu -cpu {cpu} printed no result (exit {r.returncode}): {r.stderr[-2000:]}"
     return json.loads(lines[-1])
