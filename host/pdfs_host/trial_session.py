@@ -174,14 +174,20 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
     handler = _FrameHandler(dev, rec, st, policy)
 
     old_term = signal.getsignal(signal.SIGTERM)
+    old_int = signal.getsignal(signal.SIGINT)
 
     def on_term(signum, frame):
         raise _Terminate()
 
     try:
         signal.signal(signal.SIGTERM, on_term)
+        # SIGINT stops the fish too, whatever this process inherited: a script's `pdfs trial
+        # ... &` starts with SIGINT ignored (a shell without job control does that to its
+        # background commands), and its Ctrl-C or `kill -INT` would leave the fish swimming
+        # to the horizon
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     except ValueError:  # not the main thread (tests)
-        old_term = None
+        old_term = old_int = None
     end_meta: dict = {}
     range_note = trained_range_note(ta, info, policy)  # read now: no file reading once it swims
     try:
@@ -226,6 +232,8 @@ def run_trial(dev, info: m.Info, tracker, ta: TrialArgs, policy) -> Outcome:
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
+        if old_int is not None:
+            signal.signal(signal.SIGINT, old_int)
         board_link = None
         if dev.error is None:
             try:  # the board's own counters (its drops by kind, the errors it saw): INFO

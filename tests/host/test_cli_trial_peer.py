@@ -224,11 +224,14 @@ def test_silent_board_is_detected(make_peer, tmp_path):
     assert "samples" in out    # the summary of what was logged is still printed
 
 
-def _spawn_trial(peer, log, horizon="30"):
+def _spawn_trial(peer, log, horizon="30", sigint=None):
+    """`pdfs trial` in a process of its own; sigint: the SIGINT disposition it starts with
+    (None: this process's)."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "core"), str(ROOT / "host")]))
     return subprocess.Popen([sys.executable, "-m", "pdfs_host", "trial", "--port", peer.port, "--log", str(log),
                              "--target", "1", "--horizon", horizon, "--json"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True,
+                            preexec_fn=None if sigint is None else lambda: signal.signal(signal.SIGINT, sigint))
 
 
 def _wait_rows(log, n, timeout=10.0):
@@ -240,10 +243,13 @@ def _wait_rows(log, n, timeout=10.0):
     raise AssertionError("the trial did not start logging")
 
 
-def test_ctrl_c_stops_the_fish_and_leaves_a_readable_log(make_peer, tmp_path):
+@pytest.mark.parametrize("sigint", [signal.SIG_DFL, signal.SIG_IGN], ids=["terminal", "started_ignoring_sigint"])
+def test_ctrl_c_stops_the_fish_and_leaves_a_readable_log(make_peer, tmp_path, sigint):
+    """Ctrl-C stops the fish: also when the process started with SIGINT ignored, as a script's
+    `pdfs trial ... &` does (it once swam on to the horizon and exited 0)."""
     peer = make_peer(speed=2.0)
     log = tmp_path / "i.csv"
-    p = _spawn_trial(peer, log)
+    p = _spawn_trial(peer, log, sigint=sigint)
     _wait_rows(log, 300)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=20)
