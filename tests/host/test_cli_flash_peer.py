@@ -81,6 +81,30 @@ def test_lost_chunk_acks_are_retried(make_peer, blob_file):
     assert not res.skipped and peer.policy_blob == data
 
 
+def test_a_chunk_whose_every_try_is_lost_is_asked_again(make_peer, blob_file, monkeypatch):
+    """Every try of one chunk lost (as on a noisy link, where a fifth of the chunks are
+    corrupted): the upload asks for it again as a new request and completes."""
+    from pdfs_host.commands.flash import flash_policy
+
+    peer = make_peer()
+    data = blob_file.read_bytes()
+    with Device.open(peer.port, reply_timeout=0.2) as dev:
+        info = dev.connect()
+        request, chunks = dev.request, []
+
+        def lose_the_second_chunk(msg, **kw):
+            if isinstance(msg, m.PolicyChunk):
+                chunks.append(msg.offset)
+                if len(chunks) == 2:
+                    peer.cfg.ignore_first = dev.retries + 1   # the board misses every try
+            return request(msg, **kw)
+
+        monkeypatch.setattr(dev, "request", lose_the_second_chunk)
+        res = flash_policy(dev, info, data)
+    assert not res.skipped and peer.policy_blob == data
+    assert chunks[1] == chunks[2] > 0      # the same offset asked again
+
+
 def test_firmware_against_the_emulator_is_refused(make_peer):
     peer = make_peer()   # build id ends in -sim
     assert pdfs(["flash", "--port", peer.port, "--firmware"]) == 1

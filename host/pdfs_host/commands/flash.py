@@ -94,12 +94,13 @@ def check_blob_for_board(data: bytes, info: m.Info, source: str | None = None):
 
 
 MAX_RESUMES = 8  # E_OFFSET resumptions of one upload before giving up
+MAX_REASKS = 3   # chunks asked again as new requests, after every try of one went unanswered
 
 
 def flash_policy(dev, info: m.Info, data: bytes, *, source: str | None = None, force: bool = False,
                  chunk: int = m.MAX_CHUNK, stream=None) -> FlashResult:
     """Upload ``data`` to the board on ``dev`` (after ``dev.connect()`` gave ``info``)."""
-    from pdfs_host.device import DeviceNack
+    from pdfs_host.device import DeviceNack, NoAnswer
     from pdfs_host.progress import Progress
 
     from pdfs_host import policy_registry
@@ -117,12 +118,22 @@ def flash_policy(dev, info: m.Info, data: bytes, *, source: str | None = None, f
     dev.request(m.PolicyBegin(size=len(data), crc32=crc32(data)), timeout=1.0, nack_hint=hint)
     bar = Progress(f"flashing {len(data)} bytes", len(data), stream=stream)
     off = 0
-    resumes = 0
+    resumes = reasks = 0
     while off < len(data):
         piece = data[off:off + chunk]
         try:
             # a retry (same seq) of a chunk the board took is answered with its ACK again
             dev.request(m.PolicyChunk(offset=off, data=piece), timeout=0.5, nack_hint=hint)
+        except NoAnswer:
+            # a lossy link lost every try (the chunk or its ACK; a fifth of 200-byte frames at
+            # 1e-3 corrupted bytes): ask again as a new request. A board that took the chunk
+            # answers E_OFFSET with the offset it expects and the upload resumes there; one that
+            # did not takes it now. A board that is gone fails after MAX_REASKS more.
+            if reasks >= MAX_REASKS:
+                bar.done()
+                raise
+            reasks += 1
+            continue
         except DeviceNack as exc:
             # E_OFFSET's detail is the offset the board expects: resume there (protocol.md)
             expected = exc.nack.detail
