@@ -52,6 +52,8 @@ class Cpg:
         self.has_queued = np.zeros(self.n, dtype=bool)
         self.stopping = np.zeros(self.n, dtype=bool)
         self.wrapped = np.zeros(self.n, dtype=bool)  # did the last step wrap
+        self._clib = False           # not looked up yet (see _c_lib)
+        self._c_consts = None
         self.reset()
 
     # ---- state ---------------------------------------------------------------------------
@@ -162,6 +164,57 @@ class Cpg:
             else:
                 self._step(np.flatnonzero(m))
         return self.wrapped.copy()
+
+    def advance(self, mask, limit) -> tuple[np.ndarray, np.ndarray]:
+        """Steps each fish where `mask` (a bool or an (n,) array) is True until it has taken
+        `limit` steps (an int or an (n,) array) or a step wraps its lead phase, whichever comes first (the wrapping step
+        counts); the others keep their state. Returns (took (n,) int64, wrapped (n,) bool: the
+        fish whose last step wrapped). What `step` does, one call per millisecond; here in C
+        (`ccpg`, csrc/cpg_step.c) when the plant's C kernels build, in NumPy otherwise."""
+        m = np.array(np.broadcast_to(np.asarray(mask, dtype=bool), (self.n,)))
+        lim = np.ascontiguousarray(np.broadcast_to(np.asarray(limit, dtype=np.int64), (self.n,)))
+        took = np.zeros(self.n, np.int64)
+        wrapped = np.zeros(self.n, bool)
+        lib = self._c_lib()
+        if lib is not None:
+            from . import ccpg
+
+            if self._c_consts is None:
+                self._c_consts = ccpg.consts(self, LAG, TWO_PI)
+            ccpg.advance(lib, self._c_consts, self, m, lim, took, wrapped)
+            self.wrapped = wrapped.copy()
+            return took, wrapped
+        m &= lim > 0
+        while m.any():
+            wr = self.step(m)
+            took[m] += 1
+            wrapped[m] = wr[m]
+            m &= ~wr & (took < lim)
+        return took, wrapped
+
+    def __getstate__(self) -> dict:
+        st = dict(self.__dict__)
+        st["_clib"], st["_c_consts"] = False, None    # a ctypes handle does not pickle
+        return st
+
+    def _c_lib(self):
+        """The C CPG kernel, or None: the NumPy step (no compiler, or PDFS_PLANT_BACKEND=python)."""
+        if self._clib is False:
+            from .engine import resolve_backend
+
+            lib = None
+            if resolve_backend(None) == "c":
+                from . import ccpg
+                from .cstep import PlantBackendUnavailable
+
+                try:
+                    lib = ccpg.load()
+                except PlantBackendUnavailable as e:
+                    import logging
+
+                    logging.getLogger(__name__).warning("C CPG kernel unavailable, stepping the CPG in NumPy: %s", e)
+            self._clib = lib
+        return self._clib
 
     def _step(self, ix) -> None:
         dt = self.dt

@@ -4,6 +4,7 @@ and the commands and config that take one (`pdfs plant sweep --plant`, `pdfs emu
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -116,6 +117,24 @@ def test_training_config_takes_the_file(tmp_path):
     f.write_text("drag_scale = 61\n")
     with pytest.raises(ConfigError, match="task.plant_file: .*drag_scale: 61 is outside its range"):
         TrainConfig.from_dict({"task": {"plant_file": str(f)}}).validate()
+
+
+def test_training_config_chooses_the_integrator(tmp_path):
+    """task.integrator: "" keeps the plant's own (the shipped plant's implicitfast, or the
+    file's), a name replaces it on top of plant_file; anything else is refused in one line."""
+    from pdfs_train.config import ConfigError, TrainConfig
+    from pdfs_train.envs.plant_env import PlantVecEnv
+
+    assert TrainConfig().task.plant_params() is None
+    cfg = TrainConfig.from_dict({"task": {"integrator": "euler"}}).validate()
+    assert cfg.task.plant_params() == dataclasses.replace(PlantParams(), integrator="euler")
+    assert PlantVecEnv(1, cfg.task, seed=0).sim.params.integrator == "euler"
+    f = tmp_path / "fish.toml"
+    f.write_text("drag_scale = 0.61\n")
+    both = TrainConfig.from_dict({"task": {"plant_file": str(f), "integrator": "euler"}}).validate().task.plant_params()
+    assert (both.drag_scale, both.integrator) == (0.61, "euler")
+    with pytest.raises(ConfigError, match="task.integrator must be '' .* or one of implicitfast, euler, got 'rk4'"):
+        TrainConfig.from_dict({"task": {"integrator": "rk4"}}).validate()
 
 
 def test_dataset_records_the_fitted_fish(tmp_path):

@@ -4,10 +4,11 @@ Every artifact of a run carries `TrainConfig.to_dict()`: the dataset file, the s
 checkpoint, every policy checkpoint (contracts.md 6, `config`) and `report.json`.
 
 Named configurations: `quick` (the whole chain in a few minutes on a 2-core machine, used by
-the tests) and `full` (what produced the shipped policy in `models/`). A FILE (JSON or TOML)
-holds a nested mapping with the same sections as `TrainConfig`; an optional top-level
-`base = "quick" | "full"` names the preset it modifies (default `full`); only the fields it
-names change. Unknown sections or fields are errors that name them.
+the tests), `full` (the paper-scale run; since issue 15 on the `euler` plant with a sharded
+refinement) and `full_implicitfast` (`full` as it was when it produced the shipped policy in
+`models/`). A FILE (JSON or TOML) holds a nested mapping with the same sections as
+`TrainConfig`; an optional top-level `base = "quick" | "full" | "full_implicitfast"` names the
+preset it modifies (default `full`); only the fields it names change. Unknown sections or fields are errors that name them.
 
 Nothing here imports torch.
 """
@@ -240,16 +241,27 @@ class TaskConfig:
     """PlantParams overrides TOML for the plant environment and the dataset ("" = the shipped
     plant), e.g. the fitted fish `pdfs plant fit` wrote (docs/plant.md, "Fitting the plant to a
     fish"); a relative path is taken from the working directory"""
+    integrator: str = ""
+    """MuJoCo integrator of the plant environments and the dataset: "" keeps the plant's own
+    (fish.xml's `implicitfast`, or what `plant_file` sets), `euler` is the cheaper step
+    (docs/plant.md, Integrator: 1.6x the plant's speed, the calibration table within one unit
+    of its last digit); the `full` preset uses `euler` since issue 15"""
     mass_kg: float = 1.4839
     g: float = 9.81
 
     def plant_params(self):
-        """The PlantParams of `plant_file` (None: the shipped plant)."""
-        if not self.plant_file:
-            return None
-        from pdfs_plant.overrides import load_overrides
+        """The PlantParams of `plant_file` with `integrator` applied (None: the shipped plant
+        as it is)."""
+        params = None
+        if self.plant_file:
+            from pdfs_plant.overrides import load_overrides
 
-        return load_overrides(self.plant_file).params()
+            params = load_overrides(self.plant_file).params()
+        if self.integrator:
+            from pdfs_plant.params import PlantParams
+
+            params = dataclasses.replace(params if params is not None else PlantParams(), integrator=self.integrator)
+        return params
 
     @property
     def alpha_beta(self) -> tuple[float, float]:
@@ -463,6 +475,10 @@ def _check(c: TrainConfig) -> None:
     t.alpha_beta  # noqa: B018 - validates swim_mode
     need(t.distribution in ("ahead", "tank"), f"task.distribution must be 'ahead' or 'tank', got '{t.distribution}'")
     need(t.d_ref_min > 0, "task.d_ref_min must be > 0")
+    from pdfs_plant.mjcf import INTEGRATORS
+
+    need(t.integrator in ("",) + tuple(INTEGRATORS),
+         f"task.integrator must be '' (the plant's own) or one of {', '.join(INTEGRATORS)}, got '{t.integrator}'")
     _check_tank(t.tank, need)
     need(t.u_min > 0 and t.ceff_max > 0 and t.max_cycles >= 1, "task.u_min, ceff_max > 0 and max_cycles >= 1")
     need(c.refine.rounds >= 0 and c.refine.k_surrogate_iters >= 0 and c.refine.plant_steps >= 0,
@@ -527,16 +543,33 @@ def full_config() -> TrainConfig:
     epochs, patience 15, instead of constant 1e-3 at 64 for up to 300 epochs with patience 30
     (119-252 epochs per network): about 9 times fewer optimiser steps and 2.8 times fewer rows
     seen by the experts; on the same dataset test R^2 per mode within 0.001 of the old fit's,
-    MAE within 0.006, Drift(K) lower at every K (docs/results.md section 1)."""
+    MAE within 0.006, Drift(K) lower at every K (docs/results.md section 1). Also since issue
+    15: the plant steps with MuJoCo's `euler` integrator (task.integrator; the calibration
+    within one unit of its last digit, docs/plant.md) and the refinement's 16 fish are two
+    shards (refine.plant_shards = 2), one per worker; `full_implicitfast` is the preset as it
+    was before (the shipped policy's plant and refinement streams)."""
     return TrainConfig(
         name="full",
         dataset=DatasetConfig(n_episodes=960, cycles_per_episode=48, n_fish=32, flow_fraction=0.25),
         surrogate=SurrogateConfig(batch_size=256, lr=2e-3, lr_schedule="cosine", max_epochs=60, patience=15),
         ppo=PPOConfig.surrogate(total_steps=3_000_000),
         ppo_refine=PPOConfig.cfd(num_envs=16, num_steps=32),
-        refine=RefineConfig(rounds=8, k_surrogate_iters=2, plant_steps=4096, flows=REFINE_FLOWS),
+        refine=RefineConfig(rounds=8, k_surrogate_iters=2, plant_steps=4096, flows=REFINE_FLOWS, plant_shards=2),
+        task=TaskConfig(integrator="euler"),
         eval=EvalConfig(episodes=64),
     ).validate()
+
+
+def full_implicitfast_config() -> TrainConfig:
+    """`full` as it was before issue 15 changed its plant and its refinement's layout: MuJoCo's
+    implicitfast integrator (fish.xml's: the emulator's and `pdfs trial`'s plant) and the
+    refinement's 16 fish as one environment. The shipped policy (models/) and the figures of
+    docs/results.md measured before 2026-12-25 are of this preset; the config files that
+    reproduce them name it as their base."""
+    c = full_config()
+    return dataclasses.replace(c, name="full_implicitfast",
+                               task=dataclasses.replace(c.task, integrator="implicitfast"),
+                               refine=dataclasses.replace(c.refine, plant_shards=1)).validate()
 
 
 def quick_config() -> TrainConfig:
@@ -552,11 +585,11 @@ def quick_config() -> TrainConfig:
     ).validate()
 
 
-PRESETS = {"quick": quick_config, "full": full_config}
+PRESETS = {"quick": quick_config, "full": full_config, "full_implicitfast": full_implicitfast_config}
 
 
 def load_config(name_or_file: str | Path) -> TrainConfig:
-    """A preset name (`quick`, `full`) or a JSON/TOML file (see the module docstring)."""
+    """A preset name (`PRESETS`) or a JSON/TOML file (see the module docstring)."""
     key = str(name_or_file)
     if key in PRESETS:
         return PRESETS[key]()

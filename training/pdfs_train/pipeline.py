@@ -73,6 +73,7 @@ class Run:
         self.report["config"] = cfg.to_dict()
         self.report["git_rev"] = git_rev()
         self.pending: list = []   # (stage, what, submitted at, pool handle): see join_pending
+        self.early_eval: dict = {}  # (flow, controller) -> (inputs digest, pool handle): submit_evaluation
 
     def path(self, name: str) -> Path:
         return self.out / name
@@ -441,12 +442,14 @@ def stage_export(run: Run) -> dict:
     return {"export": rep}
 
 
-def evaluate_condition(cfg_dict: dict, policy: bytes, dataset: bytes | None, int8_blob: bytes | None,
-                       flow: str) -> dict:
-    """One evaluation condition (`evaluate.evaluate_all` with eval.flows = (flow,)): a pure
+def evaluate_condition(cfg_dict: dict, policy: bytes | None, dataset: bytes | None, int8_blob: bytes | None,
+                       flow: str, controller: str | None = None) -> dict:
+    """One evaluation condition (`evaluate.evaluate_all` with eval.flows = (flow,)), of one
+    controller when `controller` names it (of every one in eval.controllers otherwise): a pure
     function of its arguments (the bytes of the policy checkpoint, the dataset and the int8
-    blob: a worker needs no shared disk), so that the conditions run as independent pool tasks
-    and give what one process gives."""
+    blob: a worker needs no shared disk), so that the pieces run as independent pool tasks
+    and give what one process gives (each controller's trials draw from the evaluation's own
+    seed, whatever else runs)."""
     import dataclasses
     import io
     import tempfile
@@ -458,9 +461,14 @@ def evaluate_condition(cfg_dict: dict, policy: bytes, dataset: bytes | None, int
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True, warn_only=True)
     cfg = TrainConfig.from_dict(cfg_dict)
-    cfg = dataclasses.replace(cfg, eval=dataclasses.replace(cfg.eval, flows=(flow,)))
-    ppo = _make_ppo(cfg)
-    ppo.load_checkpoint_dict(torch.load(io.BytesIO(policy), map_location="cpu", weights_only=False))
+    ev = dataclasses.replace(cfg.eval, flows=(flow,))
+    if controller is not None:
+        ev = dataclasses.replace(ev, controllers=(controller,))
+    cfg = dataclasses.replace(cfg, eval=ev)
+    ppo = None
+    if policy is not None:
+        ppo = _make_ppo(cfg)
+        ppo.load_checkpoint_dict(torch.load(io.BytesIO(policy), map_location="cpu", weights_only=False))
     with tempfile.TemporaryDirectory() as tmp:
         blob = ds = None
         if int8_blob is not None:
@@ -472,31 +480,109 @@ def evaluate_condition(cfg_dict: dict, policy: bytes, dataset: bytes | None, int
         return evaluate_all(ppo, cfg, dataset_path=ds, log=lambda *_: None, int8_blob=blob)
 
 
+EVAL_NEEDS = {"policy": "policy", "policy_int8": "int8", "fixed_gait": "dataset", "pid": "dataset"}
+"""What each evaluated controller reads besides the config: the float policy's checkpoint, the
+export's policy.bin, or the dataset (the baselines' speed map is fitted on it)."""
+
+
+def _eval_policy_name(run: Run) -> str:
+    return "policy_refine.pt" if run.path("policy_refine.pt").exists() else "policy_pretrain.pt"
+
+
+def _eval_job(run: Run, flow: str, ctrl: str):
+    """(args of `evaluate_condition`, digest of those args) for one controller in one
+    condition, or None when what it reads is not in the run (no export: no policy_int8)."""
+    need = EVAL_NEEDS[ctrl]
+    if need == "policy":
+        src = run.path(_eval_policy_name(run))
+    elif need == "int8":
+        src = run.path("export") / "policy.bin"
+    else:
+        src = run.path("dataset.npz")
+    if not src.exists():
+        return None
+    data = src.read_bytes()
+    args = (run.cfg.to_dict(), data if need == "policy" else None, data if need == "dataset" else None,
+            data if need == "int8" else None, flow, ctrl)
+    digest = hashlib.sha256(json.dumps([args[0], flow, ctrl, need], sort_keys=True).encode() + data).hexdigest()
+    return args, digest
+
+
+def submit_evaluation(run: Run, controllers) -> list[str]:
+    """Starts the evaluation of `controllers` (those of eval.controllers whose inputs exist) on
+    the pool now, to run beside the stages still to come (`all` starts the baselines after the
+    surrogate and the float policy after the refinement, while the export runs); the
+    evaluation stage takes each result whose inputs are still the same and runs the rest. On
+    the serial pool a submitted piece runs when the stage asks for it: the figures never
+    depend on when a piece ran."""
+    started = []
+    for ctrl in controllers:
+        if ctrl not in run.cfg.eval.controllers:
+            continue
+        for flow in run.cfg.eval.flows:
+            job = _eval_job(run, flow, ctrl)
+            if job is None or (flow, ctrl) in run.early_eval:
+                continue
+            args, digest = job
+            run.early_eval[(flow, ctrl)] = (digest, run.pool.submit(evaluate_condition, args))
+            started.append(ctrl)
+    return sorted(set(started))
+
+
 def stage_evaluate(run: Run) -> dict:
-    """The evaluation's conditions (flows) as independent tasks on the pool (`--workers 2`:
-    two at once); the figures are the same on any number of workers (one task per condition,
-    each with the evaluation's own seed, as `evaluate_all` runs them one after another)."""
-    name = "policy_refine.pt" if run.path("policy_refine.pt").exists() else "policy_pretrain.pt"
-    policy = run.need(name, "refine").read_bytes()
+    """The evaluation as independent pool tasks, one per condition (flow) and controller
+    (`--workers 2`: two at once), some of them already started beside the earlier stages
+    (`submit_evaluation`); the figures are the same on any number of workers and whenever a
+    piece ran (each with the evaluation's own seed, as `evaluate_all` runs them one after
+    another)."""
+    from pdfs_train.evaluate import cot_changes
+
+    name = _eval_policy_name(run)
+    run.need(name, "refine")
     load_policy(run, name, "refine")                 # the checkpoint is one: fail here, not in a task
-    ds = run.path("dataset.npz")
-    int8 = run.path("export") / "policy.bin"  # run by the int8 reference: the board's arithmetic
-    jobs = [(flow, (run.cfg.to_dict(), policy, ds.read_bytes() if ds.exists() else None,
-                    int8.read_bytes() if int8.exists() else None, flow)) for flow in run.cfg.eval.flows]
+    jobs, early = [], {}
+    for flow in run.cfg.eval.flows:
+        for ctrl in run.cfg.eval.controllers:
+            job = _eval_job(run, flow, ctrl)
+            if job is None:
+                continue
+            args, digest = job
+            got = run.early_eval.pop((flow, ctrl), None)
+            if got is not None and got[0] == digest:
+                early[(flow, ctrl)] = got[1]
+            else:
+                jobs.append(((flow, ctrl), args))
+    run.early_eval.clear()
     got = dict(run.pool.imap_unordered(evaluate_condition, jobs))
+    for key, handle in early.items():
+        got[key] = run.pool.result(handle)
     res = None
     for flow in run.cfg.eval.flows:
-        part = got[flow]
-        if res is None:
-            res = {k: v for k, v in part.items() if k != "conditions"} | {"conditions": {}}
-        res["conditions"].update(part["conditions"])
-        for cname, s in part["conditions"].items():
-            for ctrl, f in s.items():
-                run.log(f"evaluate [{cname}] {ctrl}: e_pos {f['e_pos_mean']:.3f} m, success {f['success_rate']:.2f}, "
-                        f"COT {f['cot_mean']}")
+        for ctrl in run.cfg.eval.controllers:
+            part = got.get((flow, ctrl))
+            if part is None:
+                continue
+            if res is None or (res.get("speed_map") is None and part.get("speed_map") is not None):
+                res = {k: v for k, v in part.items() if k != "conditions"} | {"conditions": (res or {}).get("conditions", {})}
+            for cname, s in part["conditions"].items():
+                res["conditions"].setdefault(cname, {}).update(s)
+    if res is None:
+        raise PipelineError("nothing to evaluate: none of eval.controllers has what it reads in the run",
+                            hint=f"eval.controllers = {list(run.cfg.eval.controllers)}; run the stages before")
+    if res.get("tasks") == "tank":
+        cot_changes(res)
+    for cname, s in res["conditions"].items():
+        for ctrl, f in s.items():
+            run.log(f"evaluate [{cname}] {ctrl}: e_pos {f['e_pos_mean']:.3f} m, success {f['success_rate']:.2f}, "
+                    f"COT {f['cot_mean']}")
     res["policy"] = name
     return res
 
+
+EVAL_EARLY = {"surrogate": ("fixed_gait", "pid"), "refine": ("policy",)}
+"""In `all`: the controllers whose evaluation starts when a stage is done (what they read is
+there), beside the stages that follow: the baselines beside stage 1 (which has one core), the
+float policy beside the export."""
 
 _tb_noted: list = []
 
@@ -530,6 +616,10 @@ def run_stage(stage: str, cfg: TrainConfig, out, log=print, pool=None) -> dict:
             log("tensorboard is not installed: no event files (pip install -e '.[train]')")
         if s == "refine":
             run.report["pdfs_time_to_criterion"] = pdfs_time_to_criterion(run.report, cfg.compare.criterion_success)
+        if "evaluate" in todo[todo.index(s) + 1:] and s in EVAL_EARLY:
+            started = submit_evaluation(run, EVAL_EARLY[s])
+            if started:
+                log(f"evaluate: {', '.join(started)} started beside the next stages")
         ran.append(s)
         run.report["stages_run"] = ran
         run.save()

@@ -3,9 +3,10 @@ call, with the board's timing: CPG cpg_v1 at 1 kHz, servo setpoints refreshed at
 firmware's servo_rate_hz default) and held in between, IMU and power sampled at 100 Hz, the
 tracker at 50 Hz with latency, noise and dropouts.
 
-The CPG is the plant's `pdfs_plant.Cpg` (cpg_v1 in NumPy, float64, checked against the
-firmware's cpg.c by spec/vectors/cpg_v1.json), stepped with a per-fish mask: fish end their
-cycles at different steps, so each fish's oscillator stops exactly at its own wrap. Decisions
+The CPG is the plant's `pdfs_plant.Cpg` (cpg_v1 in float64, checked against the firmware's
+cpg.c by spec/vectors/cpg_v1.json), advanced one servo chunk at a time per fish
+(`Cpg.advance`, in C where the plant's kernels build): fish end their cycles at different
+steps, so each fish's oscillator stops exactly at its own wrap. Decisions
 are applied at the wrap step itself (contracts.md 4, `Cpg.apply_action`), so training never
 queues a gait.
 
@@ -101,8 +102,10 @@ class CycleSim:
         m[idx] = True
         n_ms = int(self.settle_s * 1000)
         for k in range(0, n_ms, SERVO_MS):
-            for _ in range(SERVO_MS):
-                self.cpg.step(m)
+            left = np.where(m, SERVO_MS, 0)
+            while left.any():                    # SERVO_MS steps each, through any wrap
+                took, _ = self.cpg.advance(left > 0, left)
+                left -= took
             self.batch.step(self.cpg.theta()[idx], SERVO_MS, idx=idx)
         for i in idx:
             self.pending[i] = []
@@ -137,20 +140,10 @@ class CycleSim:
         while active.any():
             # advance every active fish to its next servo tick or its wrap, whichever first
             ix = np.nonzero(active)[0]
-            to_tick = SERVO_MS - (b.steps[ix] % SERVO_MS)
             sp = self.cpg.theta()[ix]                       # setpoint latched at this tick
-            m = np.zeros(n, bool)
-            m[ix] = True
-            took = np.zeros(n, np.int64)
             lim = SERVO_MS - (b.steps % SERVO_MS)
-            for j in range(int(to_tick.max())):
-                m &= took < lim
-                if not m.any():
-                    break
-                wr = self.cpg.step(m)
-                took[m] += 1
-                active &= ~wr
-                m &= ~wr
+            took, wr = self.cpg.advance(active, lim)       # to the tick, or the wrap if sooner
+            active &= ~wr
             b.step(sp, took[ix], idx=ix)
             ms[ix] += took[ix]
             v = b.velocity_body()
