@@ -358,6 +358,12 @@ class TrainConfig:
     compare: CompareConfig = field(default_factory=CompareConfig)
     torch_threads: int = 1
     """torch intra-op threads; 1 on a shared machine (threads that wait on each other stall)"""
+    init_policy: str = ""
+    """a policy checkpoint (pdfs-ckpt-1, e.g. a run's policy_pretrain.pt) that stage 1 starts
+    from instead of a fresh network: its actor, critic, exploration std and observation
+    normaliser (Adam, the reward scaler and the learning-rate schedule start afresh); "" = a
+    fresh network from the seed. A curriculum: the whole tank started from a policy of the
+    ahead tasks. A relative path is taken from the working directory"""
 
     # ---- serialisation -------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -537,7 +543,8 @@ trials start after it (evaluation trials all start at 0)."""
 
 
 def full_config() -> TrainConfig:
-    """What produced the shipped policy (about an hour on a shared 2-core machine), except the
+    """The paper-scale run (`pdfs train all --config full --workers 2`: 547 s on a quiet 2-core
+    machine, docs/results.md 6). What produced the shipped policy (then about an hour), except the
     surrogate's schedule: since issue 15 mini-batches of 256 at lr 2e-3 (the paper's 1e-3 at 64,
     scaled by the square root of the batch ratio) annealed to 0 by a cosine over at most 60
     epochs, patience 15, instead of constant 1e-3 at 64 for up to 300 epochs with patience 30

@@ -262,6 +262,19 @@ def stage_pretrain(run: Run) -> dict:
     sur = Surrogate.load(run.need("surrogate.pt", "surrogate"))
     env = SurrogateVecEnv(sur, cfg.ppo.num_envs, cfg.task, cfg.obs_noise, seed=derive_seed(cfg.seed, "pretrain-env"))
     ppo = _make_ppo(cfg)
+    init = None
+    if cfg.init_policy:
+        src = Path(cfg.init_policy)
+        if not src.is_file():
+            raise PipelineError(f"init_policy {src} is missing",
+                                hint="a policy checkpoint (policy_pretrain.pt or policy_refine.pt of a run), or \"\"")
+        ck = torch.load(src, map_location="cpu", weights_only=False)
+        if not isinstance(ck, dict) or ck.get("format") != "pdfs-ckpt-1":
+            raise PipelineError(f"init_policy {src} is not a pdfs-ckpt-1 checkpoint",
+                                hint="a run's policy_pretrain.pt or policy_refine.pt")
+        ppo.load_checkpoint_dict(ck)
+        init = {"path": str(src), "sha256": _sha256(src), "stage": ck.get("stage")}
+        run.log(f"pretrain: starting from {src} (sha256 {init['sha256'][:12]}, stage {init['stage']})")
     st = ppo.phase(env, cfg.ppo)
     log = PhaseLog("pretrain")
     every = max(1, math.ceil(cfg.ppo.total_steps / cfg.ppo.batch_size) // 20)
@@ -273,7 +286,7 @@ def stage_pretrain(run: Run) -> dict:
 
     ppo.run_phase(st, cfg.ppo.total_steps, log, callback=cb)
     save_policy(run, ppo, "pretrain", "policy_pretrain.pt")
-    return {"env_steps": log.env_steps, "seconds": round(log.seconds, 2),
+    return {"env_steps": log.env_steps, "seconds": round(log.seconds, 2), "init_policy": init,
             "env_steps_per_s": round(log.env_steps / max(log.seconds, 1e-9), 1),
             "return_final": _tail_mean(log.curve, "ep_return"), "e_pos_final": _tail_mean(log.curve, "ep_e_pos"),
             "success_final": _tail_mean(log.curve, "ep_success"), "return_first": _head(log.curve, "ep_return"),
