@@ -225,6 +225,11 @@ class TaskConfig:
     swim_modes: dict[str, tuple[float, float]] = field(
         default_factory=lambda: {"I": (1.0, 0.002), "II": (1.0, 0.02)})
     """(alpha, beta) of r = alpha r_goal - beta c_eff for each swim mode"""
+    gait_change_penalty: float = 0.0
+    """subtracted from the reward of every decision but an episode's first:
+    gait_change_penalty * ((a0_t - a0_t-1)^2 + (a1_t - a1_t-1)^2), the change of the frequency
+    and amplitude commands (act_v1 units) from the previous decision; against a gait that
+    chatters from cycle to cycle (docs/results.md 9, `chatter`). Steering is free. 0 = off"""
     terminal_bonus: float = 1.0
     """r_goal at T: + terminal_bonus * max(0, 1 - e_pos / (2 success_radius))"""
     terminal_error_weight: float = 1.0
@@ -481,6 +486,7 @@ def _check(c: TrainConfig) -> None:
     t.alpha_beta  # noqa: B018 - validates swim_mode
     need(t.distribution in ("ahead", "tank"), f"task.distribution must be 'ahead' or 'tank', got '{t.distribution}'")
     need(t.d_ref_min > 0, "task.d_ref_min must be > 0")
+    need(t.gait_change_penalty >= 0, "task.gait_change_penalty must be >= 0")
     from pdfs_plant.mjcf import INTEGRATORS
 
     need(t.integrator in ("",) + tuple(INTEGRATORS),

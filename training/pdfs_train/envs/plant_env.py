@@ -26,7 +26,7 @@ from pdfs_train.config import TaskConfig
 from pdfs_train.envs import obs as O
 from pdfs_train.envs.plant_runner import CycleSim
 from pdfs_train.envs import tank_tasks
-from pdfs_train.envs.task import c_eff, d_ref, sample_tasks, terminal_goal
+from pdfs_train.envs.task import c_eff, d_ref, gait_change, sample_tasks, terminal_goal
 from pdfs_train.seeding import derive_seed, np_rng
 
 
@@ -64,6 +64,7 @@ class PlantVecEnv(gym.vector.VectorEnv):
         self.target = np.zeros((n, 2)); self.horizon = np.ones(n); self.t0 = np.zeros(n)
         self.d0 = np.ones(n); self.dist = np.ones(n); self.pose0 = np.zeros((n, 3))
         self.ep_len = np.zeros(n, np.int64); self.ep_ret = np.zeros(n); self.e0 = np.zeros(n)
+        self.a_last = np.zeros((n, 3))
         self.dref = np.ones(n); self.start_tank = np.zeros((n, 3)); self.task_class = np.full(n, -1)
         self.traces: list[dict] = [_new_trace() for _ in range(n)]
         if self.trace:
@@ -136,6 +137,7 @@ class PlantVecEnv(gym.vector.VectorEnv):
         dist_new = np.hypot(self.target[:, 0] - pose_new[:, 0], self.target[:, 1] - pose_new[:, 1])
         r_goal = (self.dist - dist_new) / self.dref
         ce = c_eff(res.p_mean, res.u_mean, c)
+        later = self.ep_len > 0                      # an episode's first decision has no previous gait
         self.ep_len += 1
         elapsed = t_new - self.t0
         term = elapsed >= self.horizon
@@ -153,6 +155,9 @@ class PlantVecEnv(gym.vector.VectorEnv):
         e_pos = np.where(term, e_T, dist_new)
         r_goal = r_goal + np.where(term & ~left, terminal_goal(e_T, self.dref, c), 0.0)
         rew = self.alpha * r_goal - self.beta * ce
+        if c.gait_change_penalty:
+            rew = rew - c.gait_change_penalty * np.where(later, gait_change(a, self.a_last), 0.0)
+        self.a_last = a.copy()
         self.ep_ret += rew
         self.dist = dist_new
         self.steps += n

@@ -32,7 +32,7 @@ from gymnasium.vector import AutoresetMode
 from pdfs_train.config import ObsNoiseConfig, TaskConfig
 from pdfs_train.envs import obs as O
 from pdfs_train.envs import tank_tasks
-from pdfs_train.envs.task import c_eff, d_ref, horizon_bounds, sample_tasks, terminal_goal
+from pdfs_train.envs.task import c_eff, d_ref, gait_change, horizon_bounds, sample_tasks, terminal_goal
 from pdfs_train.seeding import np_rng, torch_gen
 from pdfs_train.surrogate.partitioned import Surrogate, integrate_pose
 
@@ -173,6 +173,7 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         r_goal = (self.dist - dist_new) / self.dref
         p_mean = s_new[:, self.i_p]
         ce = c_eff(p_mean, s_new[:, self.i_u], c, xp=torch)
+        later = self.ep_len > 0                      # an episode's first decision has no previous gait
         self.ep_len += 1
         term = t_new >= self.horizon
         left = torch.zeros(n, dtype=torch.bool)
@@ -192,6 +193,8 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
             r_goal = r_goal + torch.where(term, terminal_goal(e_T, self.dref, c, xp=torch), torch.zeros(n))
         term = term | left
         rew = self.alpha * r_goal - self.beta * ce
+        if c.gait_change_penalty:
+            rew = rew - c.gait_change_penalty * torch.where(later, gait_change(a, self.a_prev), torch.zeros(n))
         self.ep_ret += rew
         self.ep_energy += p_mean * t_cyc
         # observation at the new decision

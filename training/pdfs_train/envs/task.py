@@ -67,3 +67,10 @@ def terminal_goal(e_pos, d0, cfg: TaskConfig, xp=np):
     bonus = 1.0 - e_pos / (2.0 * cfg.success_radius)
     bonus = xp.clamp(bonus, min=0.0) if xp is not np else np.maximum(bonus, 0.0)
     return cfg.terminal_bonus * bonus - cfg.terminal_error_weight * e_pos / d0
+
+
+def gait_change(a, a_prev):
+    """(a0_t - a0_t-1)^2 + (a1_t - a1_t-1)^2 per row (NumPy or torch): what
+    task.gait_change_penalty weighs."""
+    d = a[:, :2] - a_prev[:, :2]
+    return (d * d).sum(1)
