@@ -1,5 +1,7 @@
 """C kernels built at first use into a cache (the PPO update, ppo/ckernel.py; the plant's
-stepping loop, plant/cstep.py). Torch-free and mujoco-free, so both can share it.
+stepping loop, plant/cstep.py; the plant's CPG, plant/ccpg.py; the emulator's chunk,
+emulator/fast_chunk.py) and opened with their ABI checked (`open_library`). Torch-free and
+mujoco-free, so all of them can share it.
 
 The cache root is `$PDFS_CACHE_DIR`, else `$XDG_CACHE_HOME/pdfs`, else `~/.cache/pdfs`; a
 library lives in `<root>/<name>/<key>/<name>.so`, the key a hash of the source, the flags, the
@@ -10,6 +12,7 @@ complete library. Every failure is raised as the caller's own exception type wit
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
@@ -70,4 +73,18 @@ def build_cached(name: str, source: Path, cc: str, flags: Sequence[str], key_par
         tmp.unlink(missing_ok=True)
         raise error(f"compiling {source.name} with {cc} failed: {r.stderr.strip()[:2000]}")
     os.replace(tmp, lib)   # atomic: concurrent builders leave one complete file
+    return lib
+
+
+def open_library(path: Path, abi_symbol: str, abi: int, error: type[Exception]) -> ctypes.CDLL:
+    """ctypes handle on a library `build_cached` made, checked to be the ABI its caller speaks:
+    `abi_symbol()` must return `abi`. Raises `error` naming the file when it does not load or
+    speaks another ABI; the caller declares its functions' types."""
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as e:
+        raise error(f"loading {path} failed: {e}") from e
+    got = getattr(lib, abi_symbol)()
+    if got != abi:
+        raise error(f"{path} has ABI {got}, expected {abi}")
     return lib

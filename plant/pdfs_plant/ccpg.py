@@ -47,12 +47,7 @@ def load() -> ctypes.CDLL:
             cc = cbuild.compiler(PlantBackendUnavailable)
             path = cbuild.build_cached("cpg_step", SOURCE, cc, FLAGS, [platform.machine().encode()], ["-lm"],
                                        PlantBackendUnavailable)
-            try:
-                lib = ctypes.CDLL(str(path))
-            except OSError as e:
-                raise PlantBackendUnavailable(f"loading {path} failed: {e}") from e
-            if lib.cpg_abi() != ABI:
-                raise PlantBackendUnavailable(f"{path} has ABI {lib.cpg_abi()}, expected {ABI}")
+            lib = cbuild.open_library(path, "cpg_abi", ABI, PlantBackendUnavailable)
             lib.cpg_consts_size.restype = ctypes.c_long
             if lib.cpg_consts_size() != ctypes.sizeof(_Consts):
                 raise PlantBackendUnavailable(f"{path}: cpg_consts layout differs from ccpg.py's")

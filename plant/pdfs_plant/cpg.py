@@ -167,8 +167,8 @@ class Cpg:
 
     def advance(self, mask, limit) -> tuple[np.ndarray, np.ndarray]:
         """Steps each fish where `mask` (a bool or an (n,) array) is True until it has taken
-        `limit` steps (an int or an (n,) array) or a step wraps its lead phase, whichever comes first (the wrapping step
-        counts); the others keep their state. Returns (took (n,) int64, wrapped (n,) bool: the
+        `limit` steps (an int or an (n,) array) or a step wraps its lead phase, whichever comes
+        first (the wrapping step counts); the others keep their state. Returns (took (n,) int64, wrapped (n,) bool: the
         fish whose last step wrapped). What `step` does, one call per millisecond; here in C
         (`ccpg`, csrc/cpg_step.c) when the plant's C kernels build, in NumPy otherwise."""
         m = np.array(np.broadcast_to(np.asarray(mask, dtype=bool), (self.n,)))

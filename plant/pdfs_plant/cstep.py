@@ -103,12 +103,7 @@ class _Ctx(ctypes.Structure):
 def open_library(path: Path) -> ctypes.CDLL:
     """ctypes handle on a built library, with the argument types declared and the struct
     layouts checked against the C compiler's."""
-    try:
-        lib = ctypes.CDLL(str(path))
-    except OSError as e:
-        raise PlantBackendUnavailable(f"loading {path} failed: {e}") from e
-    if lib.plant_abi() != ABI:
-        raise PlantBackendUnavailable(f"{path} has ABI {lib.plant_abi()}, expected {ABI}")
+    lib = cbuild.open_library(path, "plant_abi", ABI, PlantBackendUnavailable)
     lib.plant_ctx_size.restype = ctypes.c_long
     lib.plant_flow_size.restype = ctypes.c_long
     if lib.plant_ctx_size() != ctypes.sizeof(_Ctx) or lib.plant_flow_size() != ctypes.sizeof(_Flow):

@@ -8,7 +8,8 @@ the tests), `full` (the paper-scale run; since issue 15 on the `euler` plant wit
 refinement) and `full_implicitfast` (`full` as it was when it produced the shipped policy in
 `models/`). A FILE (JSON or TOML) holds a nested mapping with the same sections as
 `TrainConfig`; an optional top-level `base = "quick" | "full" | "full_implicitfast"` names the
-preset it modifies (default `full`); only the fields it names change. Unknown sections or fields are errors that name them.
+preset it modifies (default `full`); only the fields it names change. Unknown sections or
+fields are errors that name them.
 
 Nothing here imports torch.
 """

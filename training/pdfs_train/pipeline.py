@@ -502,23 +502,31 @@ def _eval_policy_name(run: Run) -> str:
     return "policy_refine.pt" if run.path("policy_refine.pt").exists() else "policy_pretrain.pt"
 
 
-def _eval_job(run: Run, flow: str, ctrl: str):
-    """(args of `evaluate_condition`, digest of those args) for one controller in one
-    condition, or None when what it reads is not in the run (no export: no policy_int8)."""
+def _eval_inputs(run: Run) -> dict:
+    """What the evaluation's controllers read (EVAL_NEEDS' kinds), each file read and hashed
+    once: kind -> (bytes, sha256 of config + bytes); a kind whose file is not in the run (no
+    export: no policy_int8) is left out."""
+    srcs = {"policy": run.path(_eval_policy_name(run)), "int8": run.path("export") / "policy.bin",
+            "dataset": run.path("dataset.npz")}
+    cfg_json = json.dumps(run.cfg.to_dict(), sort_keys=True).encode()
+    out = {}
+    for kind, src in srcs.items():
+        if src.exists():
+            data = src.read_bytes()
+            out[kind] = (data, hashlib.sha256(cfg_json + kind.encode() + data).hexdigest())
+    return out
+
+
+def _eval_job(run: Run, inputs: dict, flow: str, ctrl: str):
+    """(args of `evaluate_condition`, digest of what they read) for one controller in one
+    condition, or None when its input is not in the run (`_eval_inputs`)."""
     need = EVAL_NEEDS[ctrl]
-    if need == "policy":
-        src = run.path(_eval_policy_name(run))
-    elif need == "int8":
-        src = run.path("export") / "policy.bin"
-    else:
-        src = run.path("dataset.npz")
-    if not src.exists():
+    if need not in inputs:
         return None
-    data = src.read_bytes()
+    data, digest = inputs[need]
     args = (run.cfg.to_dict(), data if need == "policy" else None, data if need == "dataset" else None,
             data if need == "int8" else None, flow, ctrl)
-    digest = hashlib.sha256(json.dumps([args[0], flow, ctrl, need], sort_keys=True).encode() + data).hexdigest()
-    return args, digest
+    return args, f"{digest}:{flow}:{ctrl}"
 
 
 def submit_evaluation(run: Run, controllers) -> list[str]:
@@ -529,11 +537,12 @@ def submit_evaluation(run: Run, controllers) -> list[str]:
     the serial pool a submitted piece runs when the stage asks for it: the figures never
     depend on when a piece ran."""
     started = []
+    inputs = _eval_inputs(run)
     for ctrl in controllers:
         if ctrl not in run.cfg.eval.controllers:
             continue
         for flow in run.cfg.eval.flows:
-            job = _eval_job(run, flow, ctrl)
+            job = _eval_job(run, inputs, flow, ctrl)
             if job is None or (flow, ctrl) in run.early_eval:
                 continue
             args, digest = job
@@ -554,9 +563,10 @@ def stage_evaluate(run: Run) -> dict:
     run.need(name, "refine")
     load_policy(run, name, "refine")                 # the checkpoint is one: fail here, not in a task
     jobs, early = [], {}
+    inputs = _eval_inputs(run)
     for flow in run.cfg.eval.flows:
         for ctrl in run.cfg.eval.controllers:
-            job = _eval_job(run, flow, ctrl)
+            job = _eval_job(run, inputs, flow, ctrl)
             if job is None:
                 continue
             args, digest = job

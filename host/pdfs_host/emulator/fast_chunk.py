@@ -88,12 +88,7 @@ def load() -> ctypes.CDLL:
     with _lock:
         if _lib is None:
             path = build()
-            try:
-                lib = ctypes.CDLL(str(path))
-            except OSError as e:
-                raise FastChunkUnavailable(f"loading {path} failed: {e}") from e
-            if lib.emu_chunk_abi() != ABI:
-                raise FastChunkUnavailable(f"{path} has ABI {lib.emu_chunk_abi()}, expected {ABI}")
+            lib = cbuild.open_library(path, "emu_chunk_abi", ABI, FastChunkUnavailable)
             lib.emu_ctx_size.restype = ctypes.c_long
             if lib.emu_ctx_size() != ctypes.sizeof(_Ctx):
                 raise FastChunkUnavailable(f"{path}: emu_ctx is {lib.emu_ctx_size()} bytes, fast_chunk.py's "

@@ -64,7 +64,6 @@ class PlantVecEnv(gym.vector.VectorEnv):
         self.target = np.zeros((n, 2)); self.horizon = np.ones(n); self.t0 = np.zeros(n)
         self.d0 = np.ones(n); self.dist = np.ones(n); self.pose0 = np.zeros((n, 3))
         self.ep_len = np.zeros(n, np.int64); self.ep_ret = np.zeros(n); self.e0 = np.zeros(n)
-        self.a_last = np.zeros((n, 3))
         self.dref = np.ones(n); self.start_tank = np.zeros((n, 3)); self.task_class = np.full(n, -1)
         self.traces: list[dict] = [_new_trace() for _ in range(n)]
         if self.trace:
@@ -129,6 +128,8 @@ class PlantVecEnv(gym.vector.VectorEnv):
     def step(self, actions):
         a = np.clip(np.asarray(actions, np.float64), -1.0, 1.0)
         n, c = self.num_envs, self.task
+        # the change of gait from the previous decision (the board's a_prev, 0 at a trial start)
+        change = gait_change(a, self.board.a_prev) if c.gait_change_penalty else None
         self.board.set_action(a)
         pose_old = self.sim.pose().copy()
         t_old = self.sim.time().copy()
@@ -155,9 +156,8 @@ class PlantVecEnv(gym.vector.VectorEnv):
         e_pos = np.where(term, e_T, dist_new)
         r_goal = r_goal + np.where(term & ~left, terminal_goal(e_T, self.dref, c), 0.0)
         rew = self.alpha * r_goal - self.beta * ce
-        if c.gait_change_penalty:
-            rew = rew - c.gait_change_penalty * np.where(later, gait_change(a, self.a_last), 0.0)
-        self.a_last = a.copy()
+        if change is not None:
+            rew = rew - c.gait_change_penalty * np.where(later, change, 0.0)
         self.ep_ret += rew
         self.dist = dist_new
         self.steps += n

@@ -95,12 +95,7 @@ def build(native: bool = True, root: Path | None = None) -> Path:
 
 def open_library(path: Path) -> ctypes.CDLL:
     """ctypes handle on a built library, with the argument types declared."""
-    try:
-        lib = ctypes.CDLL(str(path))
-    except OSError as e:
-        raise CKernelUnavailable(f"loading {path} failed: {e}") from e
-    if lib.ppo_abi() != ABI:
-        raise CKernelUnavailable(f"{path} has ABI {lib.ppo_abi()}, expected {ABI}")
+    lib = cbuild.open_library(path, "ppo_abi", ABI, CKernelUnavailable)
     f, i, d, lg, fp = ctypes.c_float, ctypes.c_int, ctypes.c_double, ctypes.c_long, ctypes.c_void_p
     lib.ppo_epoch.argtypes = [i, i, i, i, i, fp, fp, fp, fp, fp, fp, fp, fp, fp, fp, f, f, f, i, d, d, d, d, d, lg]
     lib.ppo_epoch.restype = i
