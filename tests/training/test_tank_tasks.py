@@ -87,6 +87,35 @@ def test_given_classes_are_kept_in_order():
         sample_tasks(3, TaskConfig(), np_rng(0, "x"), classes=[0, 0, 0])
 
 
+def test_a_share_of_ahead_tasks_is_mixed_into_training_draws_only():
+    base = TaskConfig()
+    tk = draw(task=tank_task(ahead_tasks_share=0.3))
+    from pdfs_train.envs.task import horizon_bounds
+
+    D = np.hypot(tk["target_x"], tk["target_y"])
+    narrow = (tk["target_x"] >= base.dist_min) & (tk["target_x"] <= base.dist_max) & \
+        (np.abs(tk["target_y"]) <= base.lateral_max) & (tk["horizon"] <= base.horizon_max)
+    # the tank's own ahead tasks reach 45 deg and 2.5 m; about 30 % of all draws are section 4's
+    ahead = tk["task_class"] == TASK_CLASSES.index("ahead")
+    assert abs(ahead.mean() - (0.3 + 0.7 * 0.2)) < 0.03
+    assert narrow.mean() > 0.3 - 0.03
+    lo, hi = horizon_bounds(D[narrow], base)
+    assert (tk["horizon"][narrow] >= lo - 1e-9).all() and (tk["horizon"][narrow] <= hi + 1e-9).all()
+    # every task, mixed in or not, is placed inside the tank's margins
+    half = np.array(TankConfig().size) / 2 - TankConfig().margin
+    assert (np.abs(tk["start"][:, :2]) <= half + 1e-9).all()
+    # all of them at share 1; the same seed gives the same draw; an evaluation's draw by class
+    # (given classes) never mixes
+    one = draw(task=tank_task(ahead_tasks_share=1.0))
+    assert (one["task_class"] == TASK_CLASSES.index("ahead")).all() and (one["target_x"] >= base.dist_min).all()
+    again = draw(task=tank_task(ahead_tasks_share=0.3))
+    for key in tk:
+        np.testing.assert_array_equal(tk[key], again[key])
+    cls = np.repeat(np.arange(len(TASK_CLASSES)), 40)
+    np.testing.assert_array_equal(draw(n=len(cls), classes=cls, task=tank_task(ahead_tasks_share=1.0))["horizon"],
+                                  draw(n=len(cls), classes=cls)["horizon"])
+
+
 def test_the_ahead_default_is_unchanged():
     """The presets keep the shipped policy's tasks."""
     assert full_config().task.distribution == "ahead" and load_config("quick").task.distribution == "ahead"
@@ -102,6 +131,9 @@ def test_tank_config_errors_name_the_field(tmp_path):
         load_config(bad)
     bad.write_text('base = "quick"\n[task.tank.class_weights]\nsideways = 1.0\n')
     with pytest.raises(ConfigError, match="unknown class.*sideways"):
+        load_config(bad)
+    bad.write_text('base = "quick"\n[task.tank]\nahead_tasks_share = 1.5\n')
+    with pytest.raises(ConfigError, match="ahead_tasks_share must be in"):
         load_config(bad)
     bad.write_text('base = "quick"\n[task]\ndistribution = "anywhere"\n')
     with pytest.raises(ConfigError, match="task.distribution"):

@@ -190,6 +190,12 @@ class TankConfig:
     turn to the bearing, then swim at the top of the feasible speeds)"""
     wall_penalty: float = 1.0
     """subtracted from r_goal when an episode ends because the fish left the tank"""
+    ahead_tasks_share: float = 0.0
+    """share of the training draws (not an evaluation's stratified draw) that take their target
+    and horizon from the `ahead` distribution's own fields instead (task.dist_min..dist_max,
+    lateral_max, horizon_min..horizon_max: section 4's tasks, the shipped policy's), placed in
+    the tank like any other task and counted as class `ahead`; against forgetting those tasks
+    while learning the rest of the tank. 0 = off (the draw is then what it was before)"""
 
 
 @dataclass
@@ -536,6 +542,8 @@ def _check_tank(k: TankConfig, need) -> None:
     w = [k.class_weights.get(c, 0.0) for c in TASK_CLASSES]
     need(all(x >= 0 for x in w) and sum(w) > 0, "task.tank.class_weights must be >= 0 with a positive sum")
     need(k.turn_rate > 0 and k.wall_penalty >= 0, "task.tank.turn_rate must be > 0, wall_penalty >= 0")
+    need(0.0 <= k.ahead_tasks_share <= 1.0,
+         f"task.tank.ahead_tasks_share must be in [0, 1] (a share of the draws), got {k.ahead_tasks_share!r}")
 
 
 # ---- presets ---------------------------------------------------------------------------

@@ -15,6 +15,9 @@ and the target both lie at least `margin` inside the walls:
   cruise (docs/plant.md), so the fish must arrive slowly or wait;
 - station: D = 0 (the target is the start position), T ~ U(horizon_min, horizon_max).
 
+With `tank.ahead_tasks_share` > 0 (training only), each task is then replaced with that
+probability by a draw of the `ahead` distribution (section 4's tasks), class `ahead`.
+
 The start heading yaw0 ~ U(-pi, pi); the start position is uniform over the positions where
 both the start and the target are inside the margins (an interval per axis); a heading for
 which none exists is drawn again. All draws come from the generator passed in (one seeding
@@ -74,8 +77,28 @@ def sample_tank_tasks(n: int, cfg: TaskConfig, rng: np.random.Generator, classes
     hi_T = np.maximum(hi_T, lo_T)
     T = lo_T + (hi_T - lo_T) * u[3]
     tx, ty = D * np.cos(b), D * np.sin(b)
+    if classes is None and k.ahead_tasks_share > 0:
+        tx, ty, T, cls = _mix_ahead_tasks(tx, ty, T, cls, cfg, rng)
     start = _start_poses(tx, ty, cfg, rng)
     return {"target_x": tx, "target_y": ty, "horizon": T, "task_class": cls, "start": start}
+
+
+def _mix_ahead_tasks(tx, ty, T, cls, cfg: TaskConfig, rng: np.random.Generator):
+    """Replace a share (`tank.ahead_tasks_share`, each draw independently) of the tasks by
+    draws of the `ahead` distribution (envs/task.py: task.dist_min..., section 4's tasks),
+    counted as class `ahead`. Draws n uniforms for the choice, then n of each of the `ahead`
+    draw's three, whatever the share, so the rest of the draw does not depend on which tasks
+    were chosen."""
+    from pdfs_train.envs.task import horizon_bounds
+
+    n = len(tx)
+    pick = rng.uniform(0.0, 1.0, n) < cfg.tank.ahead_tasks_share
+    d = rng.uniform(cfg.dist_min, cfg.dist_max, n)
+    lat = rng.uniform(-cfg.lateral_max, cfg.lateral_max, n)
+    lo, hi = horizon_bounds(np.hypot(d, lat), cfg)
+    Ta = lo + (hi - lo) * rng.uniform(0.0, 1.0, n)
+    return (np.where(pick, d, tx), np.where(pick, lat, ty), np.where(pick, Ta, T),
+            np.where(pick, CLASS_INDEX["ahead"], cls))
 
 
 def _start_poses(tx, ty, cfg: TaskConfig, rng: np.random.Generator) -> np.ndarray:
