@@ -299,6 +299,27 @@ class ObsNoiseConfig:
 
 
 @dataclass
+class SurrogateFlowConfig:
+    """Flows on the surrogate (stage 1 and the refinement's surrogate iterations): the surrogate
+    knows only still water, so a flow is added to the motion it predicts as a drift of the fish
+    with the water. The plant's forces act on the velocity relative to the water, so a fish in a
+    uniform current swims as in still water and is carried along, after a lag: a fish at rest
+    over ground takes up the water's velocity with a time constant `lag_s`. On the plant that
+    constant is the fish's own speed relaxation and depends on the gait (a 12 s inflow=0.05
+    trial fitted by least squares: 0.6 s at 4 Hz / 30 deg, 1.6 s at 2 Hz / 20 deg, 7.6 s at
+    1 Hz / 10 deg; 2.2 s across the current at 2 Hz / 20 deg); one constant for every gait is
+    the approximation made here (docs/training.md). Observations see the drift through the
+    tracker, as on the plant; the power and the cycle (the surrogate's) do not change."""
+
+    flows: tuple[str, ...] = ("",)
+    """FlowSpec strings dealt out to the surrogate fish round-robin (fish i gets
+    flows[i % len(flows)], a new realisation every episode, times from the episode's start);
+    ("",) = still water, the surrogate as it was"""
+    lag_s: float = 1.5
+    """time constant (s) of the drift velocity's approach to the water's"""
+
+
+@dataclass
 class RefineConfig:
     """Stage 2: Algorithm 2 (surrogate PPO iterations with plant fine-tuning every K)."""
 
@@ -366,6 +387,8 @@ class TrainConfig:
     refine: RefineConfig = field(default_factory=RefineConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
     obs_noise: ObsNoiseConfig = field(default_factory=ObsNoiseConfig)
+    surrogate_flow: SurrogateFlowConfig = field(default_factory=SurrogateFlowConfig)
+    """flows on the surrogate fish (stage 1 and the refinement's surrogate iterations)"""
     eval: EvalConfig = field(default_factory=EvalConfig)
     compare: CompareConfig = field(default_factory=CompareConfig)
     torch_threads: int = 1
@@ -512,7 +535,11 @@ def _check(c: TrainConfig) -> None:
     need(1 <= len(c.refine.flows) <= c.ppo_refine.num_envs,
          f"refine.flows must hold 1 to ppo_refine.num_envs = {c.ppo_refine.num_envs} specs, "
          f"got {len(c.refine.flows)}")
+    need(1 <= len(c.surrogate_flow.flows) <= c.ppo.num_envs,
+         f"surrogate_flow.flows must hold 1 to ppo.num_envs = {c.ppo.num_envs} specs, got {len(c.surrogate_flow.flows)}")
+    need(c.surrogate_flow.lag_s > 0, f"surrogate_flow.lag_s must be > 0 s, got {c.surrogate_flow.lag_s!r}")
     for where, specs in (("refine.flows", c.refine.flows), ("dataset.flow_specs", c.dataset.flow_specs),
+                         ("surrogate_flow.flows", c.surrogate_flow.flows),
                          ("eval.flows", c.eval.flows), ("task.flow", (c.task.flow,))):
         for spec in specs:
             try:

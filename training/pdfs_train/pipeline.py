@@ -260,7 +260,8 @@ def stage_pretrain(run: Run) -> dict:
     cfg = run.cfg
     torch.set_num_threads(1)
     sur = Surrogate.load(run.need("surrogate.pt", "surrogate"))
-    env = SurrogateVecEnv(sur, cfg.ppo.num_envs, cfg.task, cfg.obs_noise, seed=derive_seed(cfg.seed, "pretrain-env"))
+    env = SurrogateVecEnv(sur, cfg.ppo.num_envs, cfg.task, cfg.obs_noise, seed=derive_seed(cfg.seed, "pretrain-env"),
+                          flow=cfg.surrogate_flow)
     ppo = _make_ppo(cfg)
     init = None
     if cfg.init_policy:
@@ -313,7 +314,8 @@ def stage_refine(run: Run) -> dict:
     t0 = time.perf_counter()
     ppo = load_policy(run, "policy_pretrain.pt", "pretrain")
     sur = Surrogate.load(run.need("surrogate.pt", "surrogate"))
-    s_env = SurrogateVecEnv(sur, cfg.ppo.num_envs, cfg.task, cfg.obs_noise, seed=derive_seed(cfg.seed, "refine-sur-env"))
+    s_env = SurrogateVecEnv(sur, cfg.ppo.num_envs, cfg.task, cfg.obs_noise, seed=derive_seed(cfg.seed, "refine-sur-env"),
+                            flow=cfg.surrogate_flow)
     flows = list(rc.flows) if tuple(rc.flows) != ("",) else None   # None: task.flow for every fish
     if rc.plant_shards > 1:
         from pdfs_train.envs.sharded_plant_env import ShardedPlantVecEnv

@@ -20,6 +20,16 @@ is in the observation, so the end is part of the MDP) and with `truncated` at ta
 Whole-tank tasks (`task.distribution = "tank"`): drawn by `pdfs_train.envs.task.sample_tasks`
 (the plant environment's draw, from `np_rng(seed, "surrogate-env-tasks")`); an episode whose
 fish crosses a tank wall ends there, terminated (`left_tank`), as on the plant.
+
+Flows (`SurrogateFlowConfig`, config `surrogate_flow`): fish i lives in flows[i % len(flows)]
+(pdfs_plant.flow's grammar and realisation, a new one per episode from `np_rng(seed,
+"surrogate-env-flows")`, its times from the episode's start, its frame the trial frame as on
+the plant). The surrogate predicts the motion through the water; the water carries the fish
+with a drift velocity w that follows the water's velocity v(t) with a lag, dw/dt = (v - w) /
+lag_s, w = 0 at an episode's start (the fish starts at rest over ground). Each cycle adds the
+drift's displacement to the predicted pose, integrated in DRIFT_SUBSTEPS pieces (v held at each
+piece's middle; the lag's exact solution within a piece). Still water for every fish is the
+environment without flows, step for step.
 """
 
 from __future__ import annotations
@@ -29,7 +39,7 @@ import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode
 
-from pdfs_train.config import ObsNoiseConfig, TaskConfig
+from pdfs_train.config import ObsNoiseConfig, SurrogateFlowConfig, TaskConfig
 from pdfs_train.envs import obs as O
 from pdfs_train.envs import tank_tasks
 from pdfs_train.envs.task import c_eff, d_ref, gait_change, horizon_bounds, sample_tasks, terminal_goal
@@ -38,13 +48,16 @@ from pdfs_train.surrogate.partitioned import Surrogate, integrate_pose
 
 T_CYC_RANGE = (0.15, 1.5)
 """predicted cycle durations are clamped here (s): 1/5 Hz .. 1/1 Hz with transients"""
+DRIFT_SUBSTEPS = 4
+"""pieces per cycle in which the flow's drift is integrated"""
 
 
 class SurrogateVecEnv(gym.vector.VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, surrogate: Surrogate, num_envs: int, task: TaskConfig,
-                 obs_noise: ObsNoiseConfig | None = None, seed: int = 0):
+                 obs_noise: ObsNoiseConfig | None = None, seed: int = 0,
+                 flow: SurrogateFlowConfig | None = None):
         self.sur = surrogate.eval()
         self.num_envs = int(num_envs)
         self.task = task
@@ -60,6 +73,8 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         self.s0 = torch.as_tensor(np.asarray(surrogate.meta["s0"], np.float32))
         self.lo = surrogate.state_lo.float() if surrogate.state_lo is not None else None
         self.hi = surrogate.state_hi.float() if surrogate.state_hi is not None else None
+        self.flow_cfg = flow or SurrogateFlowConfig()
+        self.flow = None
         self._seed(seed)
         self._fix_sd = torch.tensor([self.noise.tracker_noise_m, self.noise.tracker_noise_m, self.noise.tracker_noise_yaw])
         n = self.num_envs
@@ -72,6 +87,8 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         self.d0 = torch.ones(n)
         self.dref = torch.ones(n)
         self.start_tank = np.zeros((n, 3))
+        self.drift = np.zeros((n, 2))
+        """the water's carry of each fish (trial frame, m/s): see the module docstring"""
         self.dist = torch.ones(n)
         self.fix = torch.zeros(n, 3)
         self.fix_t = torch.zeros(n)
@@ -85,6 +102,19 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
     def _seed(self, seed: int) -> None:
         self.gen = torch_gen(seed, "surrogate-env")
         self.task_rng = np_rng(seed, "surrogate-env-tasks")
+        from pdfs_plant.flow import FlowMix, FlowSpec, per_fish_specs
+
+        specs = per_fish_specs(list(self.flow_cfg.flows), self.num_envs)
+        if isinstance(specs, FlowSpec):
+            specs = [specs] * self.num_envs
+        if all(sp.is_still and sp.gust_frac is None for sp in specs):
+            self.flow = None
+        else:
+            self.flow_rng = np_rng(seed, "surrogate-env-flows")
+            self.flow = FlowMix(specs, [self._flow_stream() for _ in range(self.num_envs)])
+
+    def _flow_stream(self) -> np.random.Generator:
+        return np.random.default_rng(int(self.flow_rng.integers(0, 2**63)))
 
     # ---- tasks ------------------------------------------------------------------------------
     def _new_tasks(self, idx: torch.Tensor) -> None:
@@ -114,6 +144,10 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         self.a_prev[idx] = 0.0
         self.pose[idx] = 0.0
         self.t[idx] = 0.0
+        if self.flow is not None:
+            ix = idx.numpy()
+            self.drift[ix] = 0.0
+            self.flow.redraw(ix, [self._flow_stream() for _ in range(k)])
         self.ep_len[idx] = 0
         self.ep_ret[idx] = 0.0
         self.ep_energy[idx] = 0.0
@@ -168,6 +202,9 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
         pose_new = integrate_pose(pose_old, d[:, ns:ns + 3])
         t_old = self.t
         t_new = t_old + t_cyc
+        if self.flow is not None:
+            pose_new[:, :2] += self._drift_over(t_old.numpy().astype(np.float64), t_cyc.numpy().astype(np.float64),
+                                                pose_old[:, 0].numpy().astype(np.float64))
         # reward
         dist_new = torch.hypot(self.target[:, 0] - pose_new[:, 0], self.target[:, 1] - pose_new[:, 1])
         r_goal = (self.dist - dist_new) / self.dref
@@ -228,6 +265,20 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
             self._new_tasks(idx)
             obs[idx] = self._first_obs(idx)
         return obs, rew, term, trunc, final_obs
+
+    def _drift_over(self, t0: np.ndarray, dt: np.ndarray, x: np.ndarray) -> torch.Tensor:
+        """(n, 2) displacement the water gives each fish over [t0, t0 + dt], advancing the drift
+        velocity (module docstring); x: the fish's trial-frame x (a jet plume's place)."""
+        tau = self.flow_cfg.lag_s
+        h = dt / DRIFT_SUBSTEPS
+        decay = np.exp(-h / tau)[:, None]
+        keep = (tau * (1.0 - np.exp(-h / tau)))[:, None]
+        disp = np.zeros_like(self.drift)
+        for j in range(DRIFT_SUBSTEPS):
+            v = self.flow.velocity(t0 + (j + 0.5) * h, None, x)
+            disp += v * h[:, None] + (self.drift - v) * keep
+            self.drift = v + (self.drift - v) * decay
+        return torch.as_tensor(disp, dtype=torch.float32)
 
     def pop_episodes(self) -> list[dict]:
         out, self.episodes = self.episodes, []
