@@ -65,8 +65,52 @@ def test_onnx_equals_torch(exported, parity_obs):
     got = quantize.run(quantize.session(data), obs)
     want = onnx_export.torch_actions(ck, obs)
     assert len(obs) == 100_000
-    assert np.abs(got - want).max() <= onnx_export.ONNX_VS_TORCH_TOLERANCE
+    scale = onnx_export.parity_scale(ck, obs)
+    assert (np.abs(got.astype(np.float64) - want) <= onnx_export.ONNX_VS_TORCH_ULPS * scale).all()
     assert np.abs(want).max() == 1.0  # the stress policy saturates: the final Clip is exercised
+
+
+def test_the_parity_tolerance_follows_the_last_layers_terms(exported, parity_obs):
+    """The torch/ONNX tolerance is relative to the last Gemm's term magnitudes: a checkpoint
+    whose last layer is 8 times larger gets 8 times the tolerance (and still passes); a wrong
+    graph constant is thousands of roundoff units off."""
+
+    import torch
+
+    ck, data = exported
+    obs = parity_obs[0][:20_000]
+    base = onnx_export.parity_scale(ck, obs)
+    assert (base > 0).all() and base.max() < 1e-5
+
+    class Scaled:                       # the same checkpoint, its last layer times 8
+        def __getattr__(self, name):
+            return getattr(ck, name)
+
+        def actor(self):
+            a = ck.actor()
+            last = [m for m in a if isinstance(m, torch.nn.Linear)][-1]
+            with torch.no_grad():
+                last.weight.mul_(8.0)
+                last.bias.mul_(8.0)
+            return a
+
+    big = Scaled()
+    np.testing.assert_allclose(onnx_export.parity_scale(big, obs), 8 * base, rtol=1e-12)
+    got = quantize.run(quantize.session(onnx_export.export_onnx(big)), obs).astype(np.float64)
+    want = onnx_export.torch_actions(big, obs)
+    inside = np.abs(want) < 1.0                  # where the final Clip does not hide the difference
+    assert ((np.abs(got - want) / onnx_export.parity_scale(big, obs))[inside] <= onnx_export.ONNX_VS_TORCH_ULPS).all()
+    # a wrong normalisation constant in the graph is far outside
+    model = onnx.load_from_string(data)
+    for init in model.graph.initializer:
+        if init.dims == [12] and init.data_type == onnx.TensorProto.FLOAT:
+            arr = onnx.numpy_helper.to_array(init).copy()
+            arr[0] += 0.5
+            init.CopyFrom(onnx.numpy_helper.from_array(arr, init.name))
+            break
+    bad = quantize.run(quantize.session(model.SerializeToString()), obs).astype(np.float64)
+    ratio = np.abs(bad - onnx_export.torch_actions(ck, obs).astype(np.float64)) / base
+    assert ratio.max() > 1000 * onnx_export.ONNX_VS_TORCH_ULPS
 
 
 def test_export_is_deterministic(exported, stress_ckpt):

@@ -33,7 +33,7 @@ def test_report_and_artifacts(stress_export):
     assert report["int8_ref_vs_ort_mismatches"] == 0 and report["int8_ref_vs_ort_inputs"] >= 100_000
     assert report["c_vs_ref_mismatches"] == 0 and report["c_vs_ref_bulk_mismatches"] == 0
     assert report["c_vs_ref_bulk_inputs"] >= 100_000 and report["vectors"] == 128
-    assert report["onnx_vs_torch_max_abs"] <= onnx_export.ONNX_VS_TORCH_TOLERANCE
+    assert report["onnx_vs_torch_max_ulps"] <= onnx_export.ONNX_VS_TORCH_ULPS
     assert "rollouts on the reference plant" in report["calibration"] and report["calibration_count"] == 512
     assert set(ARTIFACTS) <= set(_files(out))
     # each step printed its number of inputs and mismatches
@@ -78,13 +78,14 @@ def test_shipped_models_are_reproduced(tmp_path, repo_root):
         if name == "manifest.json" or (name == "policy_default.h" and args.header):
             continue  # the header is written to --header only, and compared there below
         assert (tmp_path / args.out / name).read_bytes() == (repo_root / args.out / name).read_bytes(), name
-    # The manifest records one figure of torch's own float kernels, whose rounding differs
-    # between CPUs (1.19e-6 on an AVX-512 Xeon, 1.43e-6 on an AVX2 EPYC for the same
-    # checkpoint): that one is compared against its tolerance, every other byte exactly.
+    # The manifest records two figures of torch's own float kernels, whose rounding differs
+    # between CPUs (max |diff| 1.19e-6 on an AVX-512 Xeon, 1.43e-6 on an AVX2 EPYC for the same
+    # checkpoint): those are compared against the tolerance, every other byte exactly.
     # (The onnxruntime float figures and the calibration were bit-identical on both CPUs.)
     made, shipped = (json.loads((root / args.out / "manifest.json").read_text()) for root in (tmp_path, repo_root))
     for doc in (made, shipped):
-        assert doc["checks"].pop("onnx_vs_torch_max_abs") <= onnx_export.ONNX_VS_TORCH_TOLERANCE
+        assert doc["checks"].pop("onnx_vs_torch_max_ulps") <= onnx_export.ONNX_VS_TORCH_ULPS
+        assert doc["checks"].pop("onnx_vs_torch_max_abs") < 1e-4
     assert made == shipped
     for path in (args.header, args.vectors_header):
         assert (tmp_path / path).read_bytes() == (repo_root / path).read_bytes(), path
@@ -101,7 +102,8 @@ def test_cli_json(tmp_path, untrained_ckpt, capsys):
     assert rc == 0
     doc = json.loads(captured.out)
     assert doc["ok"] is True and doc["vectors"] == 40 and doc["per_channel"] is False
-    for key in ("onnx_vs_torch_max_abs", "int8_ref_vs_ort_mismatches", "c_vs_ref_mismatches", "int8_vs_float_action_max_abs"):
+    for key in ("onnx_vs_torch_max_abs", "onnx_vs_torch_max_ulps", "int8_ref_vs_ort_mismatches", "c_vs_ref_mismatches",
+                "int8_vs_float_action_max_abs"):
         assert key in doc
     assert doc["calibration"].startswith("file cal.npy (300 rows)")
     assert "mismatches" in captured.err  # progress on stderr
@@ -109,7 +111,7 @@ def test_cli_json(tmp_path, untrained_ckpt, capsys):
 
 
 def test_failed_check_writes_nothing(tmp_path, untrained_ckpt, monkeypatch):
-    monkeypatch.setattr(onnx_export, "ONNX_VS_TORCH_TOLERANCE", -1.0)  # no export can pass this
+    monkeypatch.setattr(onnx_export, "ONNX_VS_TORCH_ULPS", -1.0)  # no export can pass this
     out = tmp_path / "never"
     with pytest.raises(pipeline.ExportCheckError) as info:
         pipeline.export(untrained_ckpt, pipeline.ExportOptions(out_dir=out, n_parity=2000, log=lambda _l: None))

@@ -23,6 +23,7 @@ SUMMARY_KEYS = (
     "vectors",
     "parity_inputs",
     "onnx_vs_torch_max_abs",
+    "onnx_vs_torch_max_ulps",
     "int8_ref_vs_ort_mismatches",
     "c_vs_ref_mismatches",
     "c_vs_ref_bulk_mismatches",

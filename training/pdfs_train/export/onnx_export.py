@@ -26,9 +26,16 @@ OBS_CLIP = 10.0
 INPUT_NAME = "obs"
 OUTPUT_NAME = "action"
 GRAPH_OPS = ("Sub", "Mul", "Clip", "Gemm", "Tanh", "Gemm", "Tanh", "Gemm", "Clip")
-# torch vs onnxruntime on the float policy: both float32; differences come from the
-# summation order of the Gemms and the tanh implementations (measured ~1e-7).
-ONNX_VS_TORCH_TOLERANCE = 1e-5
+# torch vs onnxruntime on the float policy: both float32; they differ by the summation order
+# of the Gemms and by the tanh implementations, and that difference grows with the size of the
+# terms summed, i.e. with the weights. The tolerance is therefore relative: per action element,
+# ONNX_VS_TORCH_ULPS units of float32 roundoff (2^-24) of the last Gemm's term magnitudes,
+# sum_j |W3_ij h2_j| + |b3_i| (`parity_scale`). Measured (100,000 parity inputs, AMD EPYC):
+# at most 2.08 of them on four checkpoints whose last-layer weights span 0.9-5.4 (absolute
+# differences 1.4e-6-1.2e-5); a wrong export (a constant, a transposed Gemm) is off by 1e-2 or
+# more, i.e. 1e4 of them.
+ONNX_VS_TORCH_ULPS = 16.0
+FLOAT32_ROUNDOFF = 2.0 ** -24
 
 ACTION_MAP = {
     "spec": act_v1.SPEC_ID,
@@ -182,3 +189,21 @@ def torch_actions(ckpt, obs: np.ndarray) -> np.ndarray:
         for start in range(0, len(obs), 8192):
             out.append(module(torch.from_numpy(np.ascontiguousarray(obs[start : start + 8192]))).numpy())
     return np.concatenate(out).astype(np.float32)
+
+
+def parity_scale(ckpt, obs: np.ndarray) -> np.ndarray:
+    """(N, 3) the float32 roundoff unit of each action element of the deployed policy on raw
+    observations: 2^-24 * (sum_j |W3_ij h2_j| + |b3_i|), h2 the last hidden layer, computed in
+    float64 from the checkpoint (the same on every CPU to float64 rounding). The torch/ONNX
+    difference is compared against ONNX_VS_TORCH_ULPS of it."""
+    import torch
+
+    mean, inv_std = ckpt.normalisation()
+    lins = [m for m in ckpt.actor() if isinstance(m, torch.nn.Linear)]
+    W = [m.weight.detach().double().numpy() for m in lins]
+    b = [m.bias.detach().double().numpy() for m in lins]
+    h = np.clip((np.asarray(obs, np.float64) - mean.astype(np.float64)) * inv_std.astype(np.float64),
+                -OBS_CLIP, OBS_CLIP)
+    for k in range(len(W) - 1):
+        h = np.tanh(h @ W[k].T + b[k])
+    return FLOAT32_ROUNDOFF * (np.abs(h) @ np.abs(W[-1]).T + np.abs(b[-1]))

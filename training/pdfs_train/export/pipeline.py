@@ -115,16 +115,22 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
     float_sess = quant.session(float_onnx)
     float_out = quant.run(float_sess, obs)
     torch_out = onnx_export.torch_actions(ck, obs)
-    diff = float(np.abs(float_out - torch_out).max())
+    absdiff = np.abs(float_out.astype(np.float64) - torch_out)
+    diff = float(absdiff.max())
+    ulps = float((absdiff / onnx_export.parity_scale(ck, obs)).max())
+    tol = onnx_export.ONNX_VS_TORCH_ULPS
     report.update(
         parity_inputs=len(obs),
         onnx_vs_torch_max_abs=diff,
-        onnx_vs_torch_tolerance=onnx_export.ONNX_VS_TORCH_TOLERANCE,
+        onnx_vs_torch_max_ulps=round(ulps, 3),
+        onnx_vs_torch_tolerance_ulps=tol,
     )
-    log(f"onnx vs torch: {len(obs)} inputs, max |diff| {diff:.3g} (tolerance {onnx_export.ONNX_VS_TORCH_TOLERANCE:g})")
-    if not diff <= onnx_export.ONNX_VS_TORCH_TOLERANCE:
+    log(f"onnx vs torch: {len(obs)} inputs, max |diff| {diff:.3g}, {ulps:.2f} roundoff units of the last "
+        f"layer's terms (tolerance {tol:g})")
+    if not ulps <= tol:
         raise ExportCheckError(
-            f"policy.onnx differs from the torch policy by {diff:.3g} (tolerance {onnx_export.ONNX_VS_TORCH_TOLERANCE:g})",
+            f"policy.onnx differs from the torch policy by {diff:.3g}, {ulps:.3g} float32 roundoff units of the "
+            f"last layer's terms (tolerance {tol:g}; docs/export.md)",
             report,
             hint="the ONNX export is wrong for this checkpoint; report it with the checkpoint attached",
         )
@@ -281,7 +287,8 @@ def export(checkpoint_path, opts: ExportOptions) -> dict:
         out_dir=str(out),
     )
     checks = {k: report[k] for k in (
-        "parity_inputs", "onnx_vs_torch_max_abs", "onnx_vs_torch_tolerance", "int8_ref_vs_ort_inputs",
+        "parity_inputs", "onnx_vs_torch_max_abs", "onnx_vs_torch_max_ulps", "onnx_vs_torch_tolerance_ulps",
+        "int8_ref_vs_ort_inputs",
         "int8_ref_vs_ort_mismatches", "int8_vs_float_action_max_abs", "int8_vs_float_action_mean_abs",
         "int8_vs_float_inputs", "int8_vs_float_action_max_abs_calibration", "int8_vs_float_action_mean_abs_calibration",
         "calibration_count", "vectors", "c_vs_ref_mismatches", "c_vs_ref_bulk_inputs", "c_vs_ref_bulk_mismatches",
