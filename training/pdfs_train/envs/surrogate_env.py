@@ -39,6 +39,7 @@ import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode
 
+from pdfs_plant.flow import FlowMix, FlowSpec, per_fish_specs
 from pdfs_train.config import ObsNoiseConfig, SurrogateFlowConfig, TaskConfig
 from pdfs_train.envs import obs as O
 from pdfs_train.envs import tank_tasks
@@ -102,8 +103,6 @@ class SurrogateVecEnv(gym.vector.VectorEnv):
     def _seed(self, seed: int) -> None:
         self.gen = torch_gen(seed, "surrogate-env")
         self.task_rng = np_rng(seed, "surrogate-env-tasks")
-        from pdfs_plant.flow import FlowMix, FlowSpec, per_fish_specs
-
         specs = per_fish_specs(list(self.flow_cfg.flows), self.num_envs)
         if isinstance(specs, FlowSpec):
             specs = [specs] * self.num_envs

@@ -30,6 +30,7 @@ flows (pdfs_plant.flow) stay in the trial frame (an inflow is head-on for the st
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -85,20 +86,15 @@ def sample_tank_tasks(n: int, cfg: TaskConfig, rng: np.random.Generator, classes
 
 def _mix_ahead_tasks(tx, ty, T, cls, cfg: TaskConfig, rng: np.random.Generator):
     """Replace a share (`tank.ahead_tasks_share`, each draw independently) of the tasks by
-    draws of the `ahead` distribution (envs/task.py: task.dist_min..., section 4's tasks),
-    counted as class `ahead`. Draws n uniforms for the choice, then n of each of the `ahead`
-    draw's three, whatever the share, so the rest of the draw does not depend on which tasks
-    were chosen."""
-    from pdfs_train.envs.task import horizon_bounds
+    draws of the `ahead` distribution (envs/task.py's `sample_tasks`: section 4's tasks),
+    counted as class `ahead`. Draws n uniforms for the choice, then n `ahead` tasks whatever
+    the share, so the rest of the draw does not depend on which tasks were chosen."""
+    from pdfs_train.envs.task import sample_tasks
 
-    n = len(tx)
-    pick = rng.uniform(0.0, 1.0, n) < cfg.tank.ahead_tasks_share
-    d = rng.uniform(cfg.dist_min, cfg.dist_max, n)
-    lat = rng.uniform(-cfg.lateral_max, cfg.lateral_max, n)
-    lo, hi = horizon_bounds(np.hypot(d, lat), cfg)
-    Ta = lo + (hi - lo) * rng.uniform(0.0, 1.0, n)
-    return (np.where(pick, d, tx), np.where(pick, lat, ty), np.where(pick, Ta, T),
-            np.where(pick, CLASS_INDEX["ahead"], cls))
+    pick = rng.uniform(0.0, 1.0, len(tx)) < cfg.tank.ahead_tasks_share
+    ahead = sample_tasks(len(tx), replace(cfg, distribution="ahead"), rng)
+    return (np.where(pick, ahead["target_x"], tx), np.where(pick, ahead["target_y"], ty),
+            np.where(pick, ahead["horizon"], T), np.where(pick, CLASS_INDEX["ahead"], cls))
 
 
 def _start_poses(tx, ty, cfg: TaskConfig, rng: np.random.Generator) -> np.ndarray:
