@@ -32,8 +32,8 @@ GRAPH_OPS = ("Sub", "Mul", "Clip", "Gemm", "Tanh", "Gemm", "Tanh", "Gemm", "Clip
 # ONNX_VS_TORCH_ULPS units of float32 roundoff (2^-24) of the last Gemm's term magnitudes,
 # sum_j |W3_ij h2_j| + |b3_i| (`parity_scale`). Measured (100,000 parity inputs, AMD EPYC):
 # at most 2.08 of them on four checkpoints whose last-layer weights span 0.9-5.4 (absolute
-# differences 1.4e-6-1.2e-5); a wrong export (a constant, a transposed Gemm) is off by 1e-2 or
-# more, i.e. 1e4 of them.
+# differences 1.4e-6-1.2e-5), at most 3.17 on six later ones (docs/export.md); a wrong export
+# (a constant, a transposed Gemm) is off by 1e-2 or more, i.e. 1e4 of them.
 ONNX_VS_TORCH_ULPS = 16.0
 FLOAT32_ROUNDOFF = 2.0 ** -24
 
