@@ -102,10 +102,40 @@ def test_parse_seeds():
 
 def test_choice_is_plant_success_then_return_then_lower_seed():
     s = lambda succ, ret: {"plant_success": succ, "plant_return": ret}  # noqa: E731
-    assert choose({0: s(0.5, 1.0), 1: s(0.75, -3.0), 2: s(0.25, 9.0)}) == 1
-    assert choose({0: s(0.5, 1.0), 1: s(0.5, 2.0)}) == 1
-    assert choose({3: s(0.5, 2.0), 1: s(0.5, 2.0)}) == 1
-    assert choose({0: s(None, None), 1: s(0.0, -5.0)}) == 1
+    assert choose({0: s(0.5, 1.0), 1: s(0.75, -3.0), 2: s(0.25, 9.0)}, "plant") == 1
+    assert choose({0: s(0.5, 1.0), 1: s(0.5, 2.0)}, "plant") == 1
+    assert choose({3: s(0.5, 2.0), 1: s(0.5, 2.0)}, "plant") == 1
+    assert choose({0: s(None, None), 1: s(0.0, -5.0)}, "plant") == 1
+
+
+def test_choice_is_validation_success_then_lower_median_e_pos_then_lower_seed():
+    s = lambda succ, e, plant=0.0: {"validation_success": succ, "validation_e_pos_median": e,  # noqa: E731
+                                    "plant_success": plant, "plant_return": 0.0}
+    assert choose({0: s(0.5, 0.1, plant=0.9), 1: s(0.75, 0.3), 2: s(0.25, 0.01)}) == 1   # the default rule
+    assert choose({0: s(0.5, 0.2), 1: s(0.5, 0.1)}, "validation") == 1
+    assert choose({3: s(0.5, 0.1), 1: s(0.5, 0.1)}, "validation") == 1
+    assert choose({0: s(None, None, plant=1.0), 1: s(0.0, 2.0)}, "validation") == 1
+    with pytest.raises(ValueError, match="unknown choice rule"):
+        choose({0: s(0.5, 0.1)}, "evaluation")
+
+
+def test_validation_tasks_are_the_same_for_every_seed_and_none_of_the_evaluations():
+    from pdfs_train import validation
+    from pdfs_train.evaluate import tank_eval_tasks
+
+    cfg = small_config()
+    cfg.eval = dataclasses.replace(cfg.eval, tasks="tank")
+    cfg.select = dataclasses.replace(cfg.select, episodes_per_class=6)
+    _, a = validation.tasks(cfg)
+    _, b = validation.tasks(dataclasses.replace(cfg))
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    assert np.bincount(a["task_class"]).tolist() == [6] * 5
+    _, ev = tank_eval_tasks(cfg)
+    key = lambda t: set(zip(*(np.round(t[k], 9) for k in ("target_x", "target_y", "horizon"))))  # noqa: E731
+    assert not key(ev) & key(a)         # (station keeping's target is the start in both: the horizons differ)
+    assert validation.flows(cfg) == cfg.eval.flows
+    cfg.select = dataclasses.replace(cfg.select, flows=("inflow=0.05,gust=0.2",))
+    assert validation.flows(cfg) == ("inflow=0.05,gust=0.2",)
 
 
 def test_unreachable_address_is_one_clear_error():
@@ -149,7 +179,14 @@ def test_serial_run_keeps_every_seed_and_exports_the_chosen(serial_run):
     out, rep, lines = serial_run
     assert sorted(rep["seeds"]) == ["0", "1"]
     summaries = {int(k): v for k, v in rep["seeds"].items()}
-    assert rep["chosen"]["seed"] == choose(summaries)
+    assert rep["chosen"]["seed"] == choose(summaries, "validation")
+    assert rep["chosen"]["rule"].startswith("validation success")
+    for seed in SEEDS:
+        val = json.loads((out / "seeds" / f"seed_{seed}" / "validation.json").read_text())
+        assert val["validation"]["n"] == small_config().select.episodes      # one flow
+        assert summaries[seed]["validation_success"] == val["validation"]["success"]
+        assert val["settings"]["policy_sha256"] == summaries[seed]["policy_sha256"]
+        assert val["settings"]["seed"] == small_config().seed        # the run's tasks, whichever seed swims them
     for seed in SEEDS:
         seed_rep = json.loads((out / "seeds" / f"seed_{seed}" / "report.json").read_text())
         assert seed_rep["config"]["seed"] == seed and {"pretrain", "refine"} <= set(seed_rep["stages"])
@@ -354,6 +391,34 @@ def test_interrupt_keeps_finished_seeds_and_resume_runs_the_rest(shared, serial_
     assert ({k: {f: v for f, v in s.items() if f not in timing} for k, s in rep["seeds"].items()}
             == {k: {f: v for f, v in s.items() if f not in timing} for k, s in ref_rep["seeds"].items()})
     assert rep["chosen"]["seed"] == ref_rep["chosen"]["seed"]
+
+
+@pytest.mark.slow
+def test_changing_the_rule_and_resuming_chooses_again_without_training(shared, serial_run, tmp_path):
+    """`select` is no stage's input: a resume with another rule keeps every seed and its
+    validation, trains nothing, and chooses by the new rule; validations are deterministic."""
+    ref, ref_rep, _ = serial_run
+    out = with_shared(shared, tmp_path / "run")
+    shutil.copytree(ref / "seeds", out / "seeds")
+    cfg = small_config()
+    cfg.select = dataclasses.replace(cfg.select, rule="plant")
+    ran, lines = [], []
+    rep = train_seeds(cfg, out, SEEDS, SerialPool(), log=lines.append, resume=True, stages_after=(),
+                      on_seed=lambda seed, s: ran.append(seed))
+    assert ran == [] and "seeds 0, 1: finished before, kept" in "\n".join(lines)
+    assert rep["chosen"]["seed"] == choose({int(k): v for k, v in rep["seeds"].items()}, "plant")
+    assert rep["chosen"]["rule"].startswith("refinement's plant success")
+    assert rep["seeds"]["0"]["validation_success"] is None       # the plant rule validates nothing
+    # back to the validation rule: the kept validations are reused, not run again
+    lines = []
+    rep = train_seeds(small_config(), out, SEEDS, SerialPool(), log=lines.append, resume=True, stages_after=())
+    assert "validation of seed(s) 0, 1: kept" in "\n".join(lines)
+    assert rep["chosen"]["seed"] == ref_rep["chosen"]["seed"]
+    # a validation run afresh gives the same figures
+    (out / "seeds" / "seed_1" / "validation.json").unlink()
+    rep2 = train_seeds(small_config(), out, SEEDS, SerialPool(), log=quiet, resume=True, stages_after=())
+    assert rep2["seeds"]["1"]["validation_success"] == ref_rep["seeds"]["1"]["validation_success"]
+    assert rep2["seeds"]["1"]["validation_by_flow"] == ref_rep["seeds"]["1"]["validation_by_flow"]
 
 
 @pytest.mark.slow

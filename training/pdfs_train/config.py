@@ -361,6 +361,27 @@ class EvalConfig:
 
 
 @dataclass
+class SelectConfig:
+    """Which seed `pdfs train all --seeds` keeps (pdfs_train.multiseed, pdfs_train.validation)."""
+
+    rule: str = "validation"
+    """`validation`: the highest success of the seed's refined policy (float, deterministic) on
+    held-out validation trials on the plant, ties by the lower median e_pos, then the lower
+    seed; `plant`: the refinement's last-round plant success, then its plant return, then the
+    lower seed (the only rule before 2026-12-25; it did not order the seeds as the evaluation
+    did, docs/results.md 9)"""
+    episodes_per_class: int = 16
+    """validation tasks per class and flow when `eval.tasks = "tank"`"""
+    episodes: int = 64
+    """validation tasks per flow otherwise (the config's task distribution)"""
+    flows: tuple[str, ...] = ()
+    """conditions; () = the evaluation's `eval.flows`"""
+    seed_offset: int = 30_000
+    """the validation tasks come from seed + seed_offset on a stream of their own (never the
+    training's or the evaluation's)"""
+
+
+@dataclass
 class CompareConfig:
     """The Table 2 question: PPO on the reference plant alone, to the same success criterion."""
 
@@ -390,6 +411,8 @@ class TrainConfig:
     surrogate_flow: SurrogateFlowConfig = field(default_factory=SurrogateFlowConfig)
     """flows on the surrogate fish (stage 1 and the refinement's surrogate iterations)"""
     eval: EvalConfig = field(default_factory=EvalConfig)
+    select: SelectConfig = field(default_factory=SelectConfig)
+    """the multi-seed choice (`pdfs train all --seeds`); training never reads it"""
     compare: CompareConfig = field(default_factory=CompareConfig)
     torch_threads: int = 1
     """torch intra-op threads; 1 on a shared machine (threads that wait on each other stall)"""
@@ -530,6 +553,9 @@ def _check(c: TrainConfig) -> None:
     need(c.torch_threads >= 1, "torch_threads must be >= 1")
     need(c.eval.tasks in ("train", "tank"), f"eval.tasks must be 'train' or 'tank', got '{c.eval.tasks}'")
     need(c.eval.episodes >= 1 and c.eval.episodes_per_class >= 1, "eval.episodes and eval.episodes_per_class must be >= 1")
+    need(c.select.rule in ("validation", "plant"), f"select.rule must be 'validation' or 'plant', got '{c.select.rule}'")
+    need(c.select.episodes >= 1 and c.select.episodes_per_class >= 1,
+         "select.episodes and select.episodes_per_class must be >= 1")
     from pdfs_plant.flow import FlowSpec, FlowSpecError
 
     need(1 <= len(c.refine.flows) <= c.ppo_refine.num_envs,
@@ -540,7 +566,8 @@ def _check(c: TrainConfig) -> None:
     need(c.surrogate_flow.lag_s > 0, f"surrogate_flow.lag_s must be > 0 s, got {c.surrogate_flow.lag_s!r}")
     for where, specs in (("refine.flows", c.refine.flows), ("dataset.flow_specs", c.dataset.flow_specs),
                          ("surrogate_flow.flows", c.surrogate_flow.flows),
-                         ("eval.flows", c.eval.flows), ("task.flow", (c.task.flow,))):
+                         ("eval.flows", c.eval.flows), ("select.flows", c.select.flows),
+                         ("task.flow", (c.task.flow,))):
         for spec in specs:
             try:
                 FlowSpec.parse(spec)
@@ -631,6 +658,7 @@ def quick_config() -> TrainConfig:
         ppo_refine=PPOConfig.cfd(num_envs=8, num_steps=32),
         refine=RefineConfig(rounds=2, k_surrogate_iters=1, plant_steps=256),
         eval=EvalConfig(episodes=16, flows=("", "lateral=0.2")),
+        select=SelectConfig(episodes=8, episodes_per_class=2),
     ).validate()
 
 

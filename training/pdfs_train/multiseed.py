@@ -6,15 +6,22 @@ pool), each in OUT/seeds/seed_N/ (its checkpoints, report.json and tb/). A task 
 config and the surrogate's bytes and returns its files and report, so a worker on another
 machine needs no shared disk.
 
-The chosen seed is the one whose refinement did best on the plant, in its last round: the
-highest plant success, ties broken by the plant return, then by the lower seed. The
-evaluation never takes part. Its checkpoints are copied into OUT, exported and evaluated
-there (the evaluation's tasks come from the config's seed, the same whichever seed is
-chosen). OUT/report.json gets `seeds` (one summary per seed) and `chosen`.
+The chosen seed (`select.rule`, docs/training.md): by default the one whose refined policy
+does best on held-out validation trials on the plant (`validate_seed`, pdfs_train.validation:
+the deployed float policy, tasks of a stream of their own that neither the training nor the
+evaluation draws from), ties by the lower median e_pos, then the lower seed; `rule = "plant"`
+is the earlier rule, the refinement's last-round plant success, then its plant return, then
+the lower seed. The validation of every seed runs as tasks on the same pool and is kept in
+OUT/seeds/seed_N/validation.json with the settings and the policy it measured. The chosen
+seed's checkpoints are copied into OUT, exported and evaluated there (the evaluation's tasks
+come from the config's seed, the same whichever seed is chosen). OUT/report.json gets `seeds`
+(one summary per seed) and `chosen`.
 
 A seed is finished when OUT/seeds/seed_N/report.json holds its refinement; `resume=True` keeps
-the finished seeds (and the dataset and surrogate, when their config is this one) and runs
-the rest. Ctrl-C cancels the running tasks; what finished stays.
+the finished seeds (and the dataset and surrogate, when their config is this one: the `select`
+section aside, which no stage reads) and runs the rest; a kept validation is reused when its
+settings and policy are this run's, so changing `select` and resuming re-chooses without
+training again. Ctrl-C cancels the running tasks; what finished stays.
 """
 
 from __future__ import annotations
@@ -33,7 +40,12 @@ from pdfs_train.config import TrainConfig
 from pdfs_train.pipeline import PipelineError, Run, _jsonable, _sha256, pdfs_time_to_criterion, run_stage
 
 SEED_FILES = ("policy_pretrain.pt", "policy_refine.pt")
-CHOICE_RULE = "refinement's plant success in the last round, then its plant return, then the lower seed"
+CHOICE_RULES = {
+    "validation": "validation success of the refined policy on held-out plant trials, then its lower median "
+                  "e_pos, then the lower seed",
+    "plant": "refinement's plant success in the last round, then its plant return, then the lower seed",
+}
+VALIDATION_FILE = "validation.json"
 FAULT_ENV = "PDFS_FAULT_KILL_SEED"
 """fault injection for the tests: "SEED:MARKER" kills the worker process (SIGKILL) of that
 seed's task between stage 1 and the refinement, once (MARKER, a file, records it)"""
@@ -93,6 +105,24 @@ def train_seed(cfg_dict: dict, seed: int, surrogate: bytes) -> dict:
             "node": _ray_node_id()}
 
 
+def validate_seed(cfg_dict: dict, seed: int, policy: bytes) -> dict:
+    """The validation (pdfs_train.validation) of one seed's refined policy (its checkpoint's
+    bytes), with the run's config (its own seed: the same tasks for every seed). A pure
+    function of its arguments."""
+    from pdfs_train import validation
+    from pdfs_train.evaluate import CheckpointController
+
+    import torch
+
+    cfg = TrainConfig.from_dict(cfg_dict)
+    torch.set_num_threads(cfg.torch_threads)
+    with tempfile.TemporaryDirectory(prefix=f"pdfs-val{seed}-") as d:
+        path = Path(d) / "policy_refine.pt"
+        path.write_bytes(policy)
+        res = validation.validate(CheckpointController(path), cfg)
+    return {"seed": seed, "validation": res, "host": socket.gethostname(), "pid": os.getpid()}
+
+
 def _ray_node_id() -> str | None:
     """The Ray node this runs on (a cluster may have several per host), None outside Ray."""
     ray = sys.modules.get("ray")
@@ -101,8 +131,9 @@ def _ray_node_id() -> str | None:
     return ray.get_runtime_context().get_node_id()
 
 
-def seed_summary(rep: dict) -> dict:
-    """The figures the choice and the per-seed table use, from a seed's report."""
+def seed_summary(rep: dict, val: dict | None = None) -> dict:
+    """The figures the choice and the per-seed table use, from a seed's report and its
+    validation (None: not validated)."""
     st = rep["stages"]
     pre, ref = st.get("pretrain", {}), st.get("refine", {})
     last = (ref.get("rounds") or [{}])[-1]
@@ -110,17 +141,31 @@ def seed_summary(rep: dict) -> dict:
             "plant_success": last.get("plant_success"), "plant_return": last.get("plant_return"),
             "plant_e_pos": last.get("plant_e_pos"), "drop": (ref.get("transfer") or {}).get("drop"),
             "pretrain_s": pre.get("wall_s"), "refine_s": ref.get("wall_s"),
-            "policy_sha256": rep["artifacts"].get("policy_refine.pt", {}).get("sha256")}
+            "policy_sha256": rep["artifacts"].get("policy_refine.pt", {}).get("sha256"),
+            "validation_success": (val or {}).get("success"), "validation_e_pos_median": (val or {}).get("e_pos_median"),
+            "validation_by_flow": (val or {}).get("by_flow"), "validation_by_class": (val or {}).get("by_class")}
 
 
-def choose(summaries: dict[int, dict]) -> int:
+def choose(summaries: dict[int, dict], rule: str = "validation") -> int:
+    """The seed `rule` keeps (CHOICE_RULES); a figure that is missing ranks last."""
     def key(item):
         seed, s = item
+        if rule == "validation":
+            succ = s.get("validation_success")
+            e = s.get("validation_e_pos_median")
+            return (succ if succ is not None else -1.0, -e if e is not None else float("-inf"), -seed)
         succ = s["plant_success"] if s["plant_success"] is not None else -1.0
         ret = s["plant_return"] if s["plant_return"] is not None else float("-inf")
         return (succ, ret, -seed)
 
+    if rule not in CHOICE_RULES:
+        raise ValueError(f"unknown choice rule {rule!r}; known: {', '.join(CHOICE_RULES)}")
     return max(summaries.items(), key=key)[0]
+
+
+def _training_part(cfg_dict: dict) -> dict:
+    """The config without `select` (the choice; no stage reads it)."""
+    return {k: v for k, v in cfg_dict.items() if k != "select"}
 
 
 def _seed_dir(out: Path, seed: int) -> Path:
@@ -132,8 +177,8 @@ def _finished(out: Path, seed: int, cfg_dict: dict) -> dict | None:
     if not p.exists():
         return None
     rep = json.loads(p.read_text())
-    want = dict(cfg_dict, seed=seed)
-    if "refine" not in rep.get("stages", {}) or rep.get("config") != want:
+    want = _training_part(dict(cfg_dict, seed=seed))
+    if "refine" not in rep.get("stages", {}) or _training_part(rep.get("config") or {}) != want:
         return None
     if not all((_seed_dir(out, seed) / f).exists() for f in SEED_FILES):
         return None
@@ -163,8 +208,50 @@ def _shared_done(out: Path, cfg_dict: dict) -> bool:
         return False
     rep = json.loads(p.read_text())
     arts = rep.get("artifacts", {})
-    return (rep.get("config") == cfg_dict and {"dataset", "surrogate"} <= set(rep.get("stages", {}))
+    return (_training_part(rep.get("config") or {}) == _training_part(cfg_dict) and {"dataset", "surrogate"} <= set(rep.get("stages", {}))
             and arts.get("surrogate.pt", {}).get("sha256") == _sha256(out / "surrogate.pt"))
+
+
+def _validation_settings(cfg_dict: dict, policy_sha: str) -> dict:
+    """What a validation depends on: a kept one is reused only when all of it is the same."""
+    return {"seed": cfg_dict["seed"], "select": cfg_dict["select"], "task": cfg_dict["task"],
+            "eval_tasks": cfg_dict["eval"]["tasks"], "eval_flows": cfg_dict["eval"]["flows"],
+            "policy_sha256": policy_sha}
+
+
+def _validations(out: Path, cfg_dict: dict, seeds: list[int], pool, log) -> dict[int, dict]:
+    """Every seed's validation: kept ones reused, the others run as tasks on the pool and
+    written to OUT/seeds/seed_N/validation.json as each arrives."""
+    got, todo = {}, []
+    for seed in seeds:
+        d = _seed_dir(out, seed)
+        want = _validation_settings(cfg_dict, _sha256(d / "policy_refine.pt"))
+        p = d / VALIDATION_FILE
+        kept = json.loads(p.read_text()) if p.exists() else None
+        if kept is not None and kept.get("settings") == want:
+            got[seed] = kept["validation"]
+        else:
+            todo.append((seed, want))
+    if got:
+        log(f"== validation of seed(s) {', '.join(map(str, sorted(got)))}: kept")
+    if todo:
+        log(f"== validation of seed(s) {', '.join(str(sd) for sd, _ in todo)} on {pool.workers} {pool.kind} worker(s)")
+    settings = dict(todo)
+    it = pool.imap_unordered(validate_seed, [(seed, (cfg_dict, seed, (_seed_dir(out, seed) / "policy_refine.pt").read_bytes()))
+                                             for seed, _ in todo])
+    try:
+        for seed, res in it:
+            doc = {"settings": settings[seed], "validation": res["validation"], "host": res["host"]}
+            tmp = _seed_dir(out, seed) / f".{VALIDATION_FILE}.tmp"
+            tmp.write_text(json.dumps(_jsonable(doc), indent=1, allow_nan=False))
+            os.replace(tmp, _seed_dir(out, seed) / VALIDATION_FILE)
+            got[seed] = res["validation"]
+            v = res["validation"]
+            log(f"seed {seed} validated: success {v['success']:.3f} ({v['n']} trials), "
+                f"median e_pos {v['e_pos_median']:.3f} m, {v['wall_s']:.0f} s")
+    finally:
+        it.close()
+    return got
 
 
 def train_seeds(cfg: TrainConfig, out, seeds: list[int], pool, log=print, resume: bool = False,
@@ -204,9 +291,11 @@ def train_seeds(cfg: TrainConfig, out, seeds: list[int], pool, log=print, resume
                 on_seed(seed, summ)
     finally:
         it.close()
-    summaries = {seed: seed_summary(reports[seed]) for seed in sorted(reports)}
-    chosen = choose(summaries)
-    log(f"== chosen seed {chosen} ({CHOICE_RULE})")
+    rule = cfg.select.rule
+    vals = _validations(out, cfg_dict, sorted(reports), pool, log) if rule == "validation" else {}
+    summaries = {seed: seed_summary(reports[seed], vals.get(seed)) for seed in sorted(reports)}
+    chosen = choose(summaries, rule)
+    log(f"== chosen seed {chosen} ({CHOICE_RULES[rule]})")
     for name in SEED_FILES:
         shutil.copyfile(_seed_dir(out, chosen) / name, out / name)
     run = Run(cfg, out, log)
@@ -218,7 +307,7 @@ def train_seeds(cfg: TrainConfig, out, seeds: list[int], pool, log=print, resume
     run.report["seeds"] = {str(seed): dict(summ, dir=str(_seed_dir(out, seed).relative_to(out)),
                                            host=reports[seed].get("worker", {}).get("host"))
                            for seed, summ in summaries.items()}
-    run.report["chosen"] = {"seed": chosen, "rule": CHOICE_RULE, **summaries[chosen]}
+    run.report["chosen"] = {"seed": chosen, "rule": CHOICE_RULES[rule], **summaries[chosen]}
     run.report["workers"] = pool.describe()
     run.report["seeds_wall_s"] = round(time.perf_counter() - t0, 2)
     run.save()

@@ -106,13 +106,14 @@ def seeds_table(rep: dict) -> str:
     ch = rep.get("chosen", {})
     out = [f"chosen: seed {ch.get('seed')} (by the {ch.get('rule', 'refinement on the plant')}; never by the evaluation)", "",
            "| seed | stage 1 return | stage 1 success | plant return (last round) | plant success (last round) | "
-           "plant e_pos m | drop | stage 1 s | refine s | policy sha256 |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           "plant e_pos m | drop | stage 1 s | refine s | validation success | validation median e_pos m | policy sha256 |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for seed, s in sorted(rep["seeds"].items(), key=lambda kv: int(kv[0])):
         mark = " (chosen)" if int(seed) == ch.get("seed") else ""
         out.append(f"| {seed}{mark} | {_f(s['pretrain_return'])} | {_f(s['pretrain_success'], 2)} | {_f(s['plant_return'])} | "
                    f"{_f(s['plant_success'], 2)} | {_f(s['plant_e_pos'])} | {_f(s['drop'])} | {_f(s['pretrain_s'], 1)} | "
-                   f"{_f(s['refine_s'], 1)} | {(s.get('policy_sha256') or 'n/a')[:12]} |")
+                   f"{_f(s['refine_s'], 1)} | {_f(s.get('validation_success'), 3)} | {_f(s.get('validation_e_pos_median'))} | "
+                   f"{(s.get('policy_sha256') or 'n/a')[:12]} |")
     return "\n".join(out)
 
 
