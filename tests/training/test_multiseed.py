@@ -488,7 +488,9 @@ controllers = ["policy"]
 
 @needs_ray
 @pytest.mark.slow
-def test_ctrl_c_stops_the_cli_and_names_what_is_kept(shared, tmp_path):
+@pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM"])
+def test_ctrl_c_stops_the_cli_and_names_what_is_kept(shared, tmp_path, signame):
+    """Ctrl-C, and SIGTERM the same way (a scheduler's stop; Ray's own handler would abort)."""
     import re
     import signal
 
@@ -507,7 +509,7 @@ def test_ctrl_c_stops_the_cli_and_names_what_is_kept(shared, tmp_path):
         for line in p.stderr:
             lines.append(line)
             if "finished (1/3)" in line:
-                p.send_signal(signal.SIGINT)
+                p.send_signal(getattr(signal, signame))
                 break
         _, rest = p.communicate(timeout=60)
     finally:

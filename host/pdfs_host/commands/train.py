@@ -1,8 +1,8 @@
 """`pdfs train STAGE --config NAME|FILE --out DIR [--seed N]`: the PD-FS training pipeline.
 
 `pdfs train all --seeds N|A-B [--workers W] [--ray ADDRESS] [--resume]` trains several seeds on
-one dataset and surrogate (Ray tasks where Ray is installed) and exports the one whose
-refinement did best on the plant (pdfs_train.multiseed); `pdfs train plot DIR` draws a run's
+one dataset and surrogate (Ray tasks where Ray is installed) and exports the one that did best
+on held-out validation trials on the plant (pdfs_train.multiseed); `pdfs train plot DIR` draws a run's
 curves as PNGs, one figure per stage, seeds overlaid.
 
 Stages (docs/training.md): `dataset` (record plant transitions), `surrogate` (partitioned and
@@ -14,6 +14,8 @@ Each run writes DIR/report.json. Needs the training extra (torch): pip install -
 """
 
 from __future__ import annotations
+
+import signal
 
 import click
 
@@ -78,7 +80,7 @@ def run(args) -> int:
         raise PdfsError(str(exc), hint="see docs/training.md, section Configuration") from None
     if args.seed is not None:
         cfg.seed = int(args.seed)
-    pool = None
+    pool = term = None
     try:
         seeds = None
         if multi:
@@ -87,6 +89,7 @@ def run(args) -> int:
             seeds = parse_seeds(args.seeds)
         if args.workers is not None or args.ray or multi:
             pool = make_pool(args.workers, args.ray, log=_log)
+        term = _term_as_interrupt()   # after ray.init, which installs a handler of its own
         if multi:
             from pdfs_train.multiseed import train_seeds
 
@@ -105,6 +108,8 @@ def run(args) -> int:
     except (PipelineError, ConfigError, WorkersError) as exc:
         raise PdfsError(str(exc), hint=getattr(exc, "hint", None)) from None
     finally:
+        if term is not None:
+            signal.signal(signal.SIGTERM, term)
         if pool is not None:
             pool.close()
     if multi:
@@ -113,6 +118,17 @@ def run(args) -> int:
     else:
         print(f"{args.out / 'report.json'}: stages {', '.join(report.get('stages_run', []))}")
     return 0
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _term_as_interrupt():
+    """SIGTERM (a scheduler's stop, `timeout`, `kill`) ends the run as Ctrl-C does: the running
+    tasks cancelled, Ray stopped, the finished seeds named, exit 130. Ray's own handler (from
+    ray.init) would abort the driver with a stack dump instead. Returns the previous handler."""
+    return signal.signal(signal.SIGTERM, _raise_interrupt)
 
 
 def _plot(args) -> int:
