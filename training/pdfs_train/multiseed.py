@@ -109,10 +109,10 @@ def validate_seed(cfg_dict: dict, seed: int, policy: bytes) -> dict:
     """The validation (pdfs_train.validation) of one seed's refined policy (its checkpoint's
     bytes), with the run's config (its own seed: the same tasks for every seed). A pure
     function of its arguments."""
+    import torch
+
     from pdfs_train import validation
     from pdfs_train.evaluate import CheckpointController
-
-    import torch
 
     cfg = TrainConfig.from_dict(cfg_dict)
     torch.set_num_threads(cfg.torch_threads)
@@ -208,7 +208,8 @@ def _shared_done(out: Path, cfg_dict: dict) -> bool:
         return False
     rep = json.loads(p.read_text())
     arts = rep.get("artifacts", {})
-    return (_training_part(rep.get("config") or {}) == _training_part(cfg_dict) and {"dataset", "surrogate"} <= set(rep.get("stages", {}))
+    return (_training_part(rep.get("config") or {}) == _training_part(cfg_dict)
+            and {"dataset", "surrogate"} <= set(rep.get("stages", {}))
             and arts.get("surrogate.pt", {}).get("sha256") == _sha256(out / "surrogate.pt"))
 
 
