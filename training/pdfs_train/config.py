@@ -368,8 +368,8 @@ class SelectConfig:
     """`validation`: the highest success of the seed's refined policy (float, deterministic) on
     held-out validation trials on the plant, ties by the lower median e_pos, then the lower
     seed; `plant`: the refinement's last-round plant success, then its plant return, then the
-    lower seed (the only rule before 2026-12-25; it did not order the seeds as the evaluation
-    did, docs/results.md 9)"""
+    lower seed (the only rule before 2026-12-25: a training figure of the stochastic policy,
+    which cannot compare runs of different settings; docs/results.md 9)"""
     episodes_per_class: int = 16
     """validation tasks per class and flow when `eval.tasks = "tank"`"""
     episodes: int = 64

@@ -10,10 +10,11 @@ plant seeds are derived from the same base), and none of them is a task of the e
 (`np_rng(seed + eval.seed_offset, "eval-tank-tasks")` / `... + eval.seed_offset`), which
 stays an unbiased measure of the seed that is kept.
 
-Why not the refinement's own figures: over the runs of docs/results.md section 9 the last
-round's plant success (stochastic policy, training tasks) did not order the seeds as their
-evaluation did; a validation with the deployed policy on held-out tasks is the measure the
-evaluation itself uses, on other tasks.
+Why not the refinement's own figures: the last round's plant success is the stochastic
+policy on the training tasks, and across runs of different settings it did not predict the
+deployment (docs/results.md 9: the run with the highest plant success deployed worse than C);
+the validation measures what the evaluation measures, on other tasks, so it ranks runs of any
+settings alike (on six seeds of one setting both order the seeds about as a held-out draw does).
 """
 
 from __future__ import annotations
