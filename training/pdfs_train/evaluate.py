@@ -76,17 +76,36 @@ def run_trials(controller, cfg: TrainConfig, flow: str, n: int, seed: int) -> li
     return _first_episodes(controller, PlantVecEnv(n, cfg.task, seed=seed, flow=flow), n)
 
 
-def tank_eval_tasks(cfg: TrainConfig):
-    """(the whole-tank TaskConfig, its stratified evaluation tasks sorted by horizon)."""
+def stratified_tank_tasks(task_cfg, per_class: int, rng):
+    """(the whole-tank TaskConfig, `per_class` tasks of each class from rng, sorted by horizon)."""
     from dataclasses import replace
 
     from pdfs_train.envs.task import sample_tasks
 
-    task = replace(cfg.task, distribution="tank")
-    classes = np.repeat(np.arange(len(TASK_CLASSES)), cfg.eval.episodes_per_class)
-    tk = sample_tasks(len(classes), task, np_rng(cfg.seed + cfg.eval.seed_offset, "eval-tank-tasks"), classes=classes)
+    task = replace(task_cfg, distribution="tank")
+    classes = np.repeat(np.arange(len(TASK_CLASSES)), per_class)
+    tk = sample_tasks(len(classes), task, rng, classes=classes)
     order = np.argsort(tk["horizon"], kind="stable")
     return task, {k: v[order] for k, v in tk.items()}
+
+
+def tank_eval_tasks(cfg: TrainConfig):
+    """(the whole-tank TaskConfig, its stratified evaluation tasks sorted by horizon)."""
+    return stratified_tank_tasks(cfg.task, cfg.eval.episodes_per_class,
+                                 np_rng(cfg.seed + cfg.eval.seed_offset, "eval-tank-tasks"))
+
+
+def batched_trials(controller, task, tasks: dict, flow: str, seed: int, name: str, batch: int = TANK_BATCH,
+                   trace: bool = False):
+    """The tasks' trials, one each in their order, on plants of `batch` fish (the batch from
+    task b0 on plant seed derive_seed(seed, f"{name}-{b0}")); yields each batch's records."""
+    n = len(tasks["horizon"])
+    for b0 in range(0, n, batch):
+        part = {k: v[b0:b0 + batch] for k, v in tasks.items()}
+        m = len(part["horizon"])
+        env = PlantVecEnv(m, task, seed=derive_seed(seed, f"{name}-{b0}"), flow=flow, trace=trace)
+        env.queue_tasks(part)
+        yield from _first_episodes(controller, env, m)
 
 
 def run_tank_trials(controller, task, tasks: dict, flow: str, seed: int, batch: int = TANK_BATCH) -> list[dict]:
@@ -96,18 +115,12 @@ def run_tank_trials(controller, task, tasks: dict, flow: str, seed: int, batch: 
 
     spec = FlowSpec.parse(flow)
     out = []
-    n = len(tasks["horizon"])
-    for b0 in range(0, n, batch):
-        part = {k: v[b0:b0 + batch] for k, v in tasks.items()}
-        m = len(part["horizon"])
-        env = PlantVecEnv(m, task, seed=derive_seed(seed, f"eval-tank-batch-{b0}"), flow=flow, trace=True)
-        env.queue_tasks(part)
-        for r in _first_episodes(controller, env, m):
-            r["flags"] = deployment.flags(r, task.success_radius)
-            r["gust_recovery"] = deployment.gust_recoveries(r, spec)
-            for k in ("trace", "speed"):
-                r.pop(k, None)
-            out.append(r)
+    for r in batched_trials(controller, task, tasks, flow, seed, "eval-tank-batch", batch, trace=True):
+        r["flags"] = deployment.flags(r, task.success_radius)
+        r["gust_recovery"] = deployment.gust_recoveries(r, spec)
+        for k in ("trace", "speed"):
+            r.pop(k, None)
+        out.append(r)
     return out
 
 

@@ -20,17 +20,12 @@ settings alike (on six seeds of one setting both order the seeds about as a held
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 
 import numpy as np
 
 from pdfs_train.config import TASK_CLASSES, TrainConfig
-from pdfs_train.envs.plant_env import PlantVecEnv
 from pdfs_train.envs.task import sample_tasks
-from pdfs_train.seeding import derive_seed, np_rng
-
-BATCH = 65
-"""plant fish stepped together (tasks sorted by horizon, so few fish wait for the longest)"""
+from pdfs_train.seeding import np_rng
 
 
 def flows(cfg: TrainConfig) -> tuple[str, ...]:
@@ -39,41 +34,27 @@ def flows(cfg: TrainConfig) -> tuple[str, ...]:
 
 def tasks(cfg: TrainConfig):
     """(TaskConfig, the validation tasks sorted by horizon): the same for every seed of a run."""
+    from pdfs_train.evaluate import stratified_tank_tasks
+
     rng = np_rng(cfg.seed + cfg.select.seed_offset, "select-tasks")
     if cfg.eval.tasks == "tank":
-        task = replace(cfg.task, distribution="tank")
-        classes = np.repeat(np.arange(len(TASK_CLASSES)), cfg.select.episodes_per_class)
-        tk = sample_tasks(len(classes), task, rng, classes=classes)
-    else:
-        task = cfg.task
-        tk = sample_tasks(cfg.select.episodes, task, rng)
+        return stratified_tank_tasks(cfg.task, cfg.select.episodes_per_class, rng)
+    tk = sample_tasks(cfg.select.episodes, cfg.task, rng)
     order = np.argsort(tk["horizon"], kind="stable")
-    return task, {k: v[order] for k, v in tk.items()}
-
-
-def _trials(controller, task, tk: dict, flow: str, seed: int) -> list[dict]:
-    from pdfs_train.evaluate import _first_episodes
-
-    out = []
-    n = len(tk["horizon"])
-    for b0 in range(0, n, BATCH):
-        part = {k: v[b0:b0 + BATCH] for k, v in tk.items()}
-        m = len(part["horizon"])
-        env = PlantVecEnv(m, task, seed=derive_seed(seed, f"select-{flow}-batch-{b0}"), flow=flow)
-        env.queue_tasks(part)
-        out.extend(_first_episodes(controller, env, m))
-    return out
+    return cfg.task, {k: v[order] for k, v in tk.items()}
 
 
 def validate(controller, cfg: TrainConfig) -> dict:
     """The controller's validation figures: `success` (all trials, every flow pooled, what the
     choice ranks by), `e_pos_median` (the tie-break), and per flow and per class."""
+    from pdfs_train.evaluate import batched_trials
+
     t0 = time.perf_counter()
     task, tk = tasks(cfg)
     base = cfg.seed + cfg.select.seed_offset
     succ, e_pos, by_flow, by_class = [], [], {}, {}
     for flow in flows(cfg):
-        recs = _trials(controller, task, tk, flow, base)
+        recs = list(batched_trials(controller, task, tk, flow, base, f"select-{flow}-batch"))
         s = np.array([r["success"] for r in recs], float)
         succ.append(s)
         e_pos.append(np.array([r["e_pos"] for r in recs], float))
