@@ -19,6 +19,17 @@ except ImportError:
 
 STRESS_SEED = 7
 
+SHIPPED_POLICIES = ("models", "models/tank")
+"""The folders of shipped policy artifacts (models/README.md): the default policy every board
+build carries, and the whole-tank policy a lab flashes with `pdfs flash --policy
+models/tank/policy.bin`. Every check of a shipped policy runs on each."""
+
+
+@pytest.fixture(scope="module", params=SHIPPED_POLICIES)
+def shipped_dir(request, repo_root) -> Path:
+    """One folder of shipped artifacts (its manifest.json, policy.bin, policy_int8.onnx, ...)."""
+    return repo_root / request.param
+
 
 def make_stress_checkpoint(path: Path, seed: int = STRESS_SEED) -> Path:
     pytest.importorskip("torch")

@@ -77,9 +77,9 @@ def test_host_kernel_on_the_compiled_in_policy(tmp_path, repo_root):
 
 @pytest.mark.skipif(arm_check.available() is not None, reason=str(arm_check.available()))
 @pytest.mark.parametrize("opt", ["-Os", "-O2"])
-def test_arm_build_reproduces_shipped_vectors(repo_root, opt):
-    result = arm_check.check_vectors(repo_root / "models/vectors.json", opt)
-    print(f"ARM {opt}: {result}")
+def test_arm_build_reproduces_shipped_vectors(shipped_dir, opt):
+    result = arm_check.check_vectors(shipped_dir / "vectors.json", opt)
+    print(f"ARM {opt}, {shipped_dir.name}: {result}")
     assert result["vectors"] >= 100 and result["arm_vs_ref_mismatches"] == 0
     assert result["instructions_median"] > 1000  # it ran the kernel (counts are reported, not judged here)
 

@@ -39,6 +39,12 @@ def _qemu() -> str:
     return path
 
 
+def _name(shipped) -> str:
+    """The shipped policy's folder (models, models/tank), for the reported figures."""
+    blob = shipped[1]
+    return f"{blob.parent.parent.name}/{blob.parent.name}" if blob.parent.name != "models" else "models"
+
+
 def _under_qemu(cpu: str, int8_onnx, blob, n: int = QEMU_INPUTS) -> dict:
     cmd = [_qemu(), "-cpu", cpu, sys.executable, "-m", "pdfs_core.artifacts.ort_check", str(int8_onnx), str(blob),
            "-n", str(n), "--json"]
@@ -55,8 +61,9 @@ def _under_qemu(cpu: str, int8_onnx, blob, n: int = QEMU_INPUTS) -> dict:
 
 
 @pytest.fixture(scope="module")
-def shipped(repo_root):
-    return repo_root / "models/policy_int8.onnx", repo_root / "models/policy.bin"
+def shipped(shipped_dir):
+    """(policy_int8.onnx, policy.bin) of each shipped policy (conftest.SHIPPED_POLICIES)."""
+    return shipped_dir / "policy_int8.onnx", shipped_dir / "policy.bin"
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +132,7 @@ def test_every_export_keeps_the_bound(stress_export):
 
 def test_shipped_model_exact_natively(shipped, summary_line):
     res = ort_check.compare(*shipped, n=20_000, seed=0)
-    summary_line(f"int8 exactness, native: {res['mismatches']} of {res['inputs']} differ; {res['cpu_text']}")
+    summary_line(f"int8 exactness, native, {_name(shipped)}: {res['mismatches']} of {res['inputs']} differ; {res['cpu_text']}")
     assert res["mismatches"] == 0, res["cpu_text"]
 
 
@@ -140,7 +147,7 @@ def test_stress_export_exact_natively(stress_export):
 @pytest.mark.parametrize("cpu", QEMU_CPUS)
 def test_shipped_model_exact_under_qemu(shipped, cpu, summary_line):
     res = _under_qemu(cpu, *shipped)
-    summary_line(f"int8 exactness, qemu-x86_64 -cpu {cpu}: {res['mismatches']} of {res['inputs']} differ; {res['cpu_text']}")
+    summary_line(f"int8 exactness, qemu-x86_64 -cpu {cpu}, {_name(shipped)}: {res['mismatches']} of {res['inputs']} differ; {res['cpu_text']}")
     feats = res["cpu"]
     assert not feats["avx512_vnni"] and not feats["avx_vnni"] and not feats["amx_int8"], res["cpu_text"]
     assert feats["avx2"] is (cpu == "Haswell"), res["cpu_text"]
@@ -169,21 +176,21 @@ def test_8bit_weights_saturate_under_qemu_haswell(stress_8bit, summary_line):
 
 @pytest.mark.slow
 @pytest.mark.skipif(not X86, reason="the arm64 check runs onnxruntime's aarch64 wheel under qemu-aarch64 from x86-64")
-def test_shipped_model_exact_on_arm64_under_qemu(repo_root, summary_line):
+def test_shipped_model_exact_on_arm64_under_qemu(repo_root, shipped, summary_line):
     """scripts/check_int8_arm64.sh: Debian's arm64 python3.11 and the aarch64 wheels under
     qemu-aarch64 as cortex-a53 (no dot product: the SMULL + SMLAL int16-pair kernel) and max
     (SDOT, i8mm). Its first run downloads the sysroot (about a minute) into ~/.cache/pdfs;
     skipped only when that set-up cannot be done here (exit 2: no qemu-aarch64, no network)."""
     if shutil.which("qemu-aarch64") is None:
         pytest.fail("qemu-aarch64 is missing: run scripts/setup.sh (it installs Debian's qemu-user)")
-    r = subprocess.run(["bash", str(repo_root / "scripts/check_int8_arm64.sh"), "models/policy_int8.onnx",
-                        "models/policy.bin", "-n", "1000"], cwd=repo_root, capture_output=True, text=True, timeout=900)
+    r = subprocess.run(["bash", str(repo_root / "scripts/check_int8_arm64.sh"), str(shipped[0]), str(shipped[1]),
+                        "-n", "1000"], cwd=repo_root, capture_output=True, text=True, timeout=900)
     if r.returncode == 2:
         pytest.skip(f"the arm64 sysroot cannot be set up here: {r.stderr.strip()[-300:]}")
     lines = r.stdout.splitlines()
     for cpu_line, result in zip([ln for ln in lines if ln.startswith("aarch64")],
                                 [ln for ln in lines if "vs the int8 reference" in ln]):
-        summary_line(f"int8 exactness, {cpu_line.split('; MLAS')[0]}: {result.split(': ', 1)[1]}")
+        summary_line(f"int8 exactness, {cpu_line.split('; MLAS')[0]}, {_name(shipped)}: {result.split(': ', 1)[1]}")
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert lines.count("== qemu-aarch64 -cpu cortex-a53") == 1 and lines.count("== qemu-aarch64 -cpu max") == 1
     assert sum(" 0 of 1000 inputs differ" in ln for ln in lines) == 2, r.stdout

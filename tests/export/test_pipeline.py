@@ -57,10 +57,10 @@ def test_export_twice_is_byte_identical(tmp_path, untrained_ckpt):
     assert outs[0] == outs[1]
 
 
-def test_shipped_models_are_reproduced(tmp_path, repo_root):
-    """Re-running the command in models/manifest.json gives the shipped bytes (header and
-    vectors up to date, nothing hand-edited)."""
-    manifest = json.loads((repo_root / "models/manifest.json").read_text())
+def test_shipped_models_are_reproduced(tmp_path, repo_root, shipped_dir):
+    """Re-running the command in each shipped policy's manifest.json (models/, models/tank/)
+    gives the shipped bytes (headers and vectors up to date, nothing hand-edited)."""
+    manifest = json.loads((shipped_dir / "manifest.json").read_text())
     argv = shlex.split(manifest["command"])[2:]
     args = SimpleNamespace(**export_command.make_context("export", argv).params)   # as `pdfs export` parses it
     if args.calibration:  # the calibration input at the same place relative to the output
@@ -71,7 +71,8 @@ def test_shipped_models_are_reproduced(tmp_path, repo_root):
         out_dir=tmp_path / args.out, n_vectors=args.vectors, per_channel=args.per_channel, seed=args.seed,
         n_parity=args.parity_inputs, command=manifest["command"], log=lambda _l: None,
         calibration=tmp_path / args.calibration if args.calibration else None,
-        header=tmp_path / args.header, vectors_header=tmp_path / args.vectors_header,  # same places relative to models/
+        header=tmp_path / args.header if args.header else None,     # same places relative to the repository
+        vectors_header=tmp_path / args.vectors_header if args.vectors_header else None,
     )
     pipeline.export(repo_root / args.checkpoint, opts)
     for name in ARTIFACTS:
@@ -88,7 +89,8 @@ def test_shipped_models_are_reproduced(tmp_path, repo_root):
         assert doc["checks"].pop("onnx_vs_torch_max_abs") < 1e-4
     assert made == shipped
     for path in (args.header, args.vectors_header):
-        assert (tmp_path / path).read_bytes() == (repo_root / path).read_bytes(), path
+        if path:
+            assert (tmp_path / path).read_bytes() == (repo_root / path).read_bytes(), path
 
 
 def test_cli_json(tmp_path, untrained_ckpt, capsys):

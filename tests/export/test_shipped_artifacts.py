@@ -1,12 +1,14 @@
-"""The shipped artifacts agree with each other (torch-free): models/manifest.json hashes,
-the C headers hold exactly models/policy.bin, the vectors were made from it, the NumPy
-reference reproduces them, and the untrained placeholder is marked as such everywhere."""
+"""The shipped artifacts agree with each other (torch-free), for each shipped policy (the
+default in models/, the whole-tank policy in models/tank/): the manifest's hashes, the C
+headers hold exactly its policy.bin, the vectors were made from it, the NumPy reference
+reproduces them, and the untrained placeholder is marked as such everywhere."""
 
 from __future__ import annotations
 
 import hashlib
 import json
 import re
+import shlex
 
 import numpy as np
 import onnx
@@ -17,8 +19,23 @@ from pdfs_train.export.cheader import header_blob
 
 
 @pytest.fixture(scope="module")
-def models(repo_root):
-    return repo_root / "models"
+def models(shipped_dir):
+    return shipped_dir
+
+
+def _export_option(manifest: dict, name: str) -> str | None:
+    """The value of `--name` in the manifest's export command (None if it was not given)."""
+    argv = shlex.split(manifest["command"])
+    return argv[argv.index(name) + 1] if name in argv else None
+
+
+@pytest.fixture(scope="module")
+def headers(repo_root, models, manifest):
+    """(the policy's C header, its vectors header or None): where its export wrote them (the
+    default policy's into the firmware, where the firmware reads them; another beside it)."""
+    header = _export_option(manifest, "--header")
+    vectors = _export_option(manifest, "--vectors-header")
+    return (repo_root / header if header else models / "policy_default.h"), (repo_root / vectors if vectors else None)
 
 
 @pytest.fixture(scope="module")
@@ -42,18 +59,26 @@ def test_manifest_hashes_match_files(models, manifest):
         assert hashlib.sha256(data).hexdigest() == item["sha256"], item["path"]
         assert len(data) == item["size"], item["path"]
         names.add(path.name)
-    assert {"policy.onnx", "policy_int8.onnx", "policy.bin", "vectors.json", "policy_default.h", "policy_vectors.h"} <= names
+    assert {"policy.onnx", "policy_int8.onnx", "policy.bin", "vectors.json", "policy_default.h"} <= names
     assert manifest["command"].startswith("pdfs export ")
     checks = manifest["checks"]
     assert checks["int8_ref_vs_ort_mismatches"] == 0 and checks["c_vs_ref_mismatches"] == 0
     assert checks["parity_inputs"] >= 100_000
 
 
-def test_headers_hold_the_blob(repo_root, models):
+def test_the_default_policy_is_the_firmwares(repo_root, manifest, models):
+    if models != repo_root / "models":
+        pytest.skip("not the default policy")
+    assert _export_option(manifest, "--header") == "firmware/src/generated/policy_default.h"
+    assert _export_option(manifest, "--vectors-header") == "firmware/test/vectors/policy_vectors.h"
+    assert not (models / "policy_default.h").exists()  # committed once, where the firmware reads it
+
+
+def test_headers_hold_the_blob(repo_root, models, headers):
     blob = (models / "policy.bin").read_bytes()
     parsed = parse_blob(blob)
-    assert not (models / "policy_default.h").exists()  # committed once, where the firmware reads it
-    for path in (repo_root / "firmware/src/generated/policy_default.h",):
+    header, vectors_header = headers
+    for path in (header,):
         text = path.read_text()
         assert header_blob(text) == blob, f"{path} is stale: re-run the export in models/manifest.json"
         assert f'#define PDFS_POLICY_DEFAULT_HASH "{parsed.policy_hash.hex()}"' in text
@@ -61,8 +86,8 @@ def test_headers_hold_the_blob(repo_root, models):
         assert "__attribute__((aligned(4)))" in text
         assert hashlib.sha256((models / "policy.onnx").read_bytes()).hexdigest() in text
         assert parsed.payload_sha256 in text
-    vectors_h = (repo_root / "firmware/test/vectors/policy_vectors.h").read_text()
-    assert c_array_bytes(vectors_h, "pdfs_vectors_blob") == blob
+    if vectors_header is not None:
+        assert c_array_bytes(vectors_header.read_text(), "pdfs_vectors_blob") == blob
 
 
 def test_vectors_reproduced_by_the_reference(models):
@@ -87,10 +112,10 @@ def test_int8_model_records_pinned_runtime(models):
     assert quant["format"] == "QDQ" and quant["calibrate_method"] == "MinMax"
 
 
-def test_untrained_placeholder_is_marked(repo_root, models, manifest):
+def test_untrained_placeholder_is_marked(models, manifest, headers):
     meta = {p.key: p.value for p in onnx.load(str(models / "policy.onnx")).metadata_props}
     untrained = json.loads(meta["pdfs.untrained"])
     assert manifest["untrained"] is untrained
-    header = (repo_root / "firmware/src/generated/policy_default.h").read_text()
+    header = headers[0].read_text()
     assert re.search(rf"#define PDFS_POLICY_DEFAULT_UNTRAINED {1 if untrained else 0}\b", header)
     assert ("UNTRAINED POLICY" in header) is untrained
