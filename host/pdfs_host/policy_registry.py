@@ -3,8 +3,10 @@
 `pdfs flash --policy DIR/policy.bin` keeps the `manifest.json` beside the blob (the one `pdfs
 export` wrote with it, when its policy hash is the blob's) as `<cache>/pdfs/policies/<hash>.json`;
 `pdfs trial` asks the board for its policy hash (INFO) and reads that policy's manifest back from
-here, or from the repository's `models/manifest.json` for the shipped policy every board build
-carries as its default. What it uses: the `trained_tasks` (pdfs_core.spec.trained_tasks).
+here, or from the repository's shipped manifests (`models/manifest.json`, the policy every board
+build carries as its default, and `models/tank/manifest.json`, the whole-tank policy, which a
+board may hold flashed from another host). What it uses: the `trained_tasks`
+(pdfs_core.spec.trained_tasks).
 """
 
 from __future__ import annotations
@@ -13,7 +15,8 @@ import json
 import os
 from pathlib import Path
 
-SHIPPED_MANIFEST = Path(__file__).resolve().parents[2] / "models" / "manifest.json"
+_MODELS = Path(__file__).resolve().parents[2] / "models"
+SHIPPED_MANIFESTS = (_MODELS / "manifest.json", _MODELS / "tank" / "manifest.json")
 
 
 def registry_dir() -> Path:
@@ -68,7 +71,7 @@ def manifest_beside(path: str | Path, sha256: str) -> dict | None:
 def lookup(policy_hash: str) -> dict | None:
     """The manifest of the policy with this hash (hex), or None when this host does not know it."""
     h = policy_hash.lower()
-    for path in (registry_dir() / f"{h}.json", SHIPPED_MANIFEST):
+    for path in (registry_dir() / f"{h}.json", *SHIPPED_MANIFESTS):
         doc = _read(path)
         if doc is not None and _hash_of(doc) == h:
             return doc

@@ -52,7 +52,7 @@ def test_outside_says_nothing_without_complete_ranges():
 
 def test_flash_keeps_the_manifest_beside_the_blob_and_trial_finds_it_by_hash(tmp_path, monkeypatch, repo_root):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    monkeypatch.setattr(policy_registry, "SHIPPED_MANIFEST", tmp_path / "none.json")
+    monkeypatch.setattr(policy_registry, "SHIPPED_MANIFESTS", ())
     out = tmp_path / "export"
     out.mkdir()
     shutil.copy(repo_root / "models" / "policy.bin", out / "policy.bin")
@@ -78,6 +78,16 @@ def test_the_shipped_policy_is_known_without_a_flash(tmp_path, monkeypatch, repo
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     doc = json.loads((repo_root / "models" / "manifest.json").read_text())
     assert policy_registry.lookup(doc["policy"]["hash"])["trained_tasks"] == SHIPPED
+
+
+def test_the_whole_tank_policy_is_known_without_a_flash_from_this_host(tmp_path, monkeypatch, repo_root):
+    # a board flashed with models/tank/policy.bin by another host: the repository's manifest says
+    # what it was trained for, so `pdfs trial` warns by the tank's ranges, not by none
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    doc = json.loads((repo_root / "models" / "tank" / "manifest.json").read_text())
+    tasks = policy_registry.lookup(doc["policy"]["hash"])["trained_tasks"]
+    assert tasks["distribution"] == "tank" and tasks["horizon_max_s"] == 30.0
+    assert outside((-1.0, 0.2), 14.0, tasks) == [] and outside((0.3, 0.3), 2.0, tasks) != []
 
 
 def test_the_manifest_beside_a_host_policy_counts_only_when_it_lists_that_file(tmp_path, repo_root):
