@@ -5,11 +5,11 @@
 # so other paths would give the same weights in other bytes).
 #   0. the `full` preset's dataset and surrogate, and stage 1 of its seed 2 (the ahead tasks);
 #   1. full_tank_warm: stage 1 and the refinement on the whole tank, started from that policy;
-#   2. full_tank_cont: the same again from step 1's refined policy, seeds 0 and 1 side by side;
-#   3. the seed chosen as `pdfs train all --seeds` chooses (the validation, docs/training.md);
-#   4. its checkpoint exported into models/tank/ (the calibration on its own rollouts).
-# Every step reads the one dataset and surrogate of step 0 (the same bytes each config's own
-# dataset and surrogate stages write: task.distribution does not change them). 24 minutes on a
+#   2. full_tank_cont: the same again from step 1's refined policy, `pdfs train all --seeds 0-1`
+#      (its own dataset and surrogate stages, the same bytes as step 0's: task.distribution does
+#      not change them; the two seeds side by side; the validation's choice, docs/training.md);
+#   3. the chosen seed's checkpoint exported into models/tank/ (the calibration on its own rollouts).
+# Steps 0 and 1 read the one dataset and surrogate of step 0. 24 minutes on a
 # 2-core AMD EPYC (AVX-512 with VNNI), 2026-12-25 11:32-11:56 UTC, where the two seeds validated
 # to 0.600 and 0.522 as in the run of docs/results.md 9 (six seeds); torch is slower per core on
 # some machines (the refinement's rounds about 3x on a 2-core Intel Xeon without VNNI).
@@ -33,37 +33,11 @@ shared "$R/warm"
 $P train pretrain --config $CFG/full_tank_warm.toml --out "$R/warm"
 $P train refine --config $CFG/full_tank_warm.toml --out "$R/warm" --workers 2
 
-for s in 0 1; do
-    d=$R/cont/seeds/seed_$s
-    mkdir -p "$d"
-    shared "$d"
-    ( $P train pretrain --config $CFG/full_tank_cont.toml --seed $s --out "$d" &&
-      $P train refine --config $CFG/full_tank_cont.toml --seed $s --out "$d" --workers 1 ) > "$d/train.log" 2>&1 &
-done
-wait
-
-chosen=$($PY - $CFG/full_tank_cont.toml "$R/cont" <<'EOF'
-import json, sys
-from pathlib import Path
-from pdfs_train import multiseed
-from pdfs_train.config import load_config
-cfg_file, out = sys.argv[1], Path(sys.argv[2])
-cfg_dict = load_config(cfg_file).to_dict()
-summaries = {}
-for seed in (0, 1):
-    d = out / "seeds" / f"seed_{seed}"
-    val = multiseed.validate_seed(cfg_dict, seed, (d / "policy_refine.pt").read_bytes())["validation"]
-    (d / "validation.json").write_text(json.dumps(val, indent=1, default=float))
-    rep = json.loads((d / "report.json").read_text())
-    summaries[seed] = multiseed.seed_summary(rep, val)
-    print(f"seed {seed}: validation success {val['success']:.3f}", file=sys.stderr)
-print(multiseed.choose(summaries, cfg_dict["select"]["rule"]))
-EOF
-)
-echo "chosen seed $chosen" >&2
+$P train all --config $CFG/full_tank_cont.toml --seeds 0-1 --workers 2 --out "$R/cont"
 
 mkdir -p models/tank/checkpoints
+chosen=$($PY -c 'import json, sys; print(json.load(open(sys.argv[1]))["chosen"]["seed"])' "$R/cont/report.json")
 CKPT=models/tank/checkpoints/pdfs_full_tank_cont_seed$chosen.pt
-cp "$R/cont/seeds/seed_$chosen/policy_refine.pt" "$CKPT"
+cp "$R/cont/policy_refine.pt" "$CKPT"
 $PY -m pdfs_train.export.calibration "$CKPT" --out models/tank/calibration.npy
 $P export "$CKPT" --out models/tank --calibration models/tank/calibration.npy

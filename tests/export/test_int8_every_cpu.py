@@ -21,6 +21,7 @@ import platform
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,6 +32,7 @@ from pdfs_host.errors import PdfsError
 X86 = platform.machine().lower() in ("x86_64", "amd64")
 QEMU_CPUS = ("Haswell", "Nehalem")
 QEMU_INPUTS = 3000
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 def _qemu() -> str:
     path = shutil.which("qemu-x86_64")
@@ -41,8 +43,7 @@ def _qemu() -> str:
 
 def _name(shipped) -> str:
     """The shipped policy's folder (models, models/tank), for the reported figures."""
-    blob = shipped[1]
-    return f"{blob.parent.parent.name}/{blob.parent.name}" if blob.parent.name != "models" else "models"
+    return shipped[1].parent.relative_to(REPO_ROOT).as_posix()
 
 
 def _under_qemu(cpu: str, int8_onnx, blob, n: int = QEMU_INPUTS) -> dict:
