@@ -74,18 +74,17 @@ def test_the_default_policy_is_the_firmwares(repo_root, manifest, models):
     assert not (models / "policy_default.h").exists()  # committed once, where the firmware reads it
 
 
-def test_headers_hold_the_blob(repo_root, models, headers):
+def test_headers_hold_the_blob(models, headers):
     blob = (models / "policy.bin").read_bytes()
     parsed = parse_blob(blob)
     header, vectors_header = headers
-    for path in (header,):
-        text = path.read_text()
-        assert header_blob(text) == blob, f"{path} is stale: re-run the export in models/manifest.json"
-        assert f'#define PDFS_POLICY_DEFAULT_HASH "{parsed.policy_hash.hex()}"' in text
-        assert f"#define PDFS_POLICY_DEFAULT_CRC32 0x{parsed.crc32:08X}u" in text
-        assert "__attribute__((aligned(4)))" in text
-        assert hashlib.sha256((models / "policy.onnx").read_bytes()).hexdigest() in text
-        assert parsed.payload_sha256 in text
+    text = header.read_text()
+    assert header_blob(text) == blob, f"{header} is stale: re-run the export in {models / 'manifest.json'}"
+    assert f'#define PDFS_POLICY_DEFAULT_HASH "{parsed.policy_hash.hex()}"' in text
+    assert f"#define PDFS_POLICY_DEFAULT_CRC32 0x{parsed.crc32:08X}u" in text
+    assert "__attribute__((aligned(4)))" in text
+    assert hashlib.sha256((models / "policy.onnx").read_bytes()).hexdigest() in text
+    assert parsed.payload_sha256 in text
     if vectors_header is not None:
         assert c_array_bytes(vectors_header.read_text(), "pdfs_vectors_blob") == blob
 
