@@ -9,9 +9,11 @@
 #      (its own dataset and surrogate stages, the same bytes as step 0's: task.distribution does
 #      not change them; the two seeds side by side; the validation's choice, docs/training.md);
 #   3. the chosen seed's checkpoint exported into models/tank/ (the calibration on its own rollouts).
-# Steps 0 and 1 read the one dataset and surrogate of step 0. 24 minutes on a
-# 2-core AMD EPYC (AVX-512 with VNNI), 2026-12-25 11:32-11:56 UTC, where the two seeds validated
-# to 0.600 and 0.522 as in the run of docs/results.md 9 (six seeds); torch is slower per core on
+# Steps 0 and 1 read the one dataset and surrogate of step 0. About 42 minutes on a 2-core AMD
+# EPYC (AVX-512 with VNNI), 2026-12-25: steps 0-1 14 min, step 2 28 min (of which its evaluate
+# stage, every controller on the tank's tasks, 17 min), where the two seeds validated to 0.600
+# and 0.522 as in the run of docs/results.md 9 (six seeds) and the chosen checkpoint's tensors
+# are those of models/tank/ (only its recorded git_rev differs); torch is slower per core on
 # some machines (the refinement's rounds about 3x on a 2-core Intel Xeon without VNNI).
 # Usage: bash scripts/train_tank_policy.sh
 set -euo pipefail
